@@ -1,0 +1,74 @@
+"""The `trustmotion` command line.
+
+Each concern registers its own sub-commands from a small `commands.py` module (listed in
+COMMAND_MODULES) with `register(subparsers)`; handlers import heavy libraries lazily so that
+`trustmotion --help` stays fast. Every user-facing failure is a TrustmotionError (or an OSError
+about a file) and is printed as one line, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from collections.abc import Sequence
+
+from trustmotion import __version__
+from trustmotion.errors import TrustmotionError
+
+COMMAND_MODULES = [
+    "trustmotion.data.commands",
+    "trustmotion.text.commands",
+    "trustmotion.eval.commands",
+    "trustmotion.train.commands",
+    "trustmotion.generate_commands",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="trustmotion", description="Trustworthy text-to-motion generation."
+    )
+    parser.add_argument("--version", action="version", version=f"trustmotion {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:  # a concern not yet installed must not break the others
+            if exc.name != name:
+                raise
+            continue
+        module.register(subparsers)
+    return parser
+
+
+def print_json(obj: object) -> None:
+    """Machine-readable output for `--json` flags."""
+    print(json.dumps(obj, indent=2, default=str))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler = getattr(args, "handler", None)
+    if handler is None:
+        # a group without its sub-command: show that group's help
+        (getattr(args, "group_parser", None) or parser).print_help()
+        return 2
+    try:
+        result = handler(args)
+    except TrustmotionError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+        print(f"error: {exc.strerror or exc}: {exc.filename}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    return int(result or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,25 @@
+"""Shared fixtures. Tests that need the real shared data skip, with the reason, when it is absent."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from trustmotion.paths import default_data_dir
+
+
+@pytest.fixture(scope="session")
+def data_root() -> Path:
+    root = default_data_dir()
+    if root is None or not root.is_dir():
+        pytest.skip("../shared/data is not present (set TRUSTMOTION_DATA to run tests on real data)")
+    return root
+
+
+@pytest.fixture(scope="session")
+def h3d_ref(data_root: Path) -> Path:
+    path = data_root / "humanml3d-reference"
+    if not path.is_dir():
+        pytest.skip(f"{path} is missing")
+    return path
