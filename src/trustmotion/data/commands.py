@@ -1,0 +1,107 @@
+"""`trustmotion data ...`: build a corpus, summarise it, look at a sample."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from trustmotion.errors import TrustmotionError
+
+EXTRA_SOURCES = ("ase", "deepmimic")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    data = subparsers.add_parser("data", help="build, summarise and look at motion corpora")
+    data.set_defaults(group_parser=data)
+    sub = data.add_subparsers(dest="data_command", metavar="SUBCOMMAND")
+
+    build = sub.add_parser(
+        "build", help="build a HumanML3D-layout corpus from real mocap",
+        description="Build the HumanML3D layout (features, joints, captions, splits, statistics, labels).",
+    )
+    build.add_argument("corpus", choices=["bandai"], help="which corpus to build")
+    build.add_argument("--source", type=Path, help="the Bandai .tar.xz or its unpacked folder "
+                       "(default: <data-root>/bandai-namco/bandai-namco-motiondataset.tar.xz)")
+    build.add_argument("--data-root", type=Path, help="the shared data folder (default ../shared/data)")
+    build.add_argument("--out", type=Path, required=True, help="output folder (HumanML3D layout)")
+    build.add_argument("--extras", default=",".join(EXTRA_SOURCES),
+                       help="comma-separated extra sets to include: ase, deepmimic, or none (default: both)")
+    build.add_argument("--seed", type=int, default=0, help="seed of the split assignment and captions")
+    build.add_argument("--no-mirror", action="store_true", help="do not add mirrored (M) copies")
+    build.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder")
+    build.add_argument("--json", action="store_true", help="print the build summary as JSON")
+    build.set_defaults(handler=_build)
+
+    stats = sub.add_parser("stats", help="summary statistics of a corpus folder")
+    stats.add_argument("dir", type=Path)
+    stats.add_argument("--json", action="store_true")
+    stats.set_defaults(handler=_stats)
+
+    show = sub.add_parser("show", help="render one sample of a corpus to MP4/GIF or a PNG contact sheet")
+    show.add_argument("dir", type=Path)
+    show.add_argument("sample_id")
+    show.add_argument("--out", type=Path, required=True, help="output .mp4, .gif or .png (contact sheet)")
+    show.add_argument("--caption", type=int, default=0, help="which caption line to use as the title")
+    show.add_argument("--overwrite", action="store_true")
+    show.set_defaults(handler=_show)
+
+
+def _parse_extras(value: str) -> list[str]:
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if names == ["none"]:
+        return []
+    bad = [n for n in names if n not in EXTRA_SOURCES]
+    if bad:
+        raise TrustmotionError(f"--extras: unknown set(s) {', '.join(bad)}; choose from {', '.join(EXTRA_SOURCES)}")
+    return names
+
+
+def _build(args: argparse.Namespace) -> int:
+    from trustmotion.cli import print_json
+    from trustmotion.data.sources import collect_clips
+    from trustmotion.paths import require_data_dir
+
+    extras = _parse_extras(args.extras)
+    need_root = args.source is None or extras
+    data_root = require_data_dir(args.data_root) if need_root else None
+    source = args.source or data_root / "bandai-namco" / "bandai-namco-motiondataset.tar.xz"
+    clips = collect_clips(source, extras, data_root)
+    from trustmotion.data.corpus import build_corpus
+
+    summary = build_corpus(clips, args.out, seed=args.seed, mirror=not args.no_mirror, overwrite=args.overwrite)
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"wrote {summary['samples']} samples from {summary['clips_used']} clips to {args.out} "
+              f"in {summary['build_seconds']} s (splits: {summary['splits']})")
+    return 0
+
+
+def _stats(args: argparse.Namespace) -> int:
+    from trustmotion.cli import print_json
+    from trustmotion.data.stats import corpus_stats, format_stats
+
+    stats = corpus_stats(args.dir)
+    print_json(stats) if args.json else print(format_stats(stats))
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from trustmotion.data.humanml3d import check_layout, read_captions
+    from trustmotion.motion.render import contact_sheet, render
+
+    root = check_layout(args.dir)
+    path = root / "new_joints" / f"{args.sample_id}.npy"
+    if not path.is_file():
+        raise TrustmotionError(f"sample '{args.sample_id}' not found in {root} (no {path.name} in new_joints/)")
+    joints = np.load(path, allow_pickle=False)
+    caps = read_captions(root / "texts" / f"{args.sample_id}.txt")
+    title = caps[min(args.caption, len(caps) - 1)].text if caps else args.sample_id
+    if args.out.suffix.lower() == ".png":
+        out = contact_sheet(joints, args.out, title=title, overwrite=args.overwrite)
+    else:
+        out = render(joints, args.out, title=title, overwrite=args.overwrite)
+    print(out)
+    return 0

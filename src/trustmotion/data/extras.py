@@ -1,0 +1,334 @@
+"""Loaders for the small extra mocap sets (ASE Reallusion sword-and-shield, DeepMimic humanoid3d).
+
+Every loader returns `(joints, meta)`: joints (T, 22, 3) float32 in metres, Y up, 20 fps, in HumanML3D's
+22-joint order, canonicalized like HumanML3D preprocessing: floor (lowest joint over the clip) at y = 0,
+first-frame pelvis at x = z = 0, and turned about Y so the first frame faces +Z (facing from the hip and
+shoulder lines, joints [2, 1, 17, 16]). Bone lengths stay the source skeleton's; the uniform-skeleton
+retargeting is left to feature extraction.
+
+Both sources share the AMP humanoid (15 bodies, no collars, toes or split spine). Synthesized joints,
+with fractions taken from the HumanML3D example skeleton (SMPL proportions):
+- spine1 = 47% of pelvis→torso/chest; spine2 = the torso/chest joint; spine3 = 20% of torso→neck.
+  (In SMPL spine1/2/3 sit at 23/49/59% of pelvis→neck; the AMP chest joint is at 51%.)
+- neck = the AMP head/neck pivot; head = a point 3 cm forward, 10 cm up in the head's own frame.
+- collars = midpoint of neck and shoulder, moved 4.5 cm down the chest (SMPL: collar ≈ 50% of
+  neck→shoulder, 4.5 cm lower).
+- toes (SMPL "foot") = a point 13 cm forward and 5.5 cm down in the foot's own frame (SMPL: ankle→foot
+  ≈ 13 cm forward, 5.7 cm down).
+- hips, knees, ankles, shoulders, elbows, wrists are the AMP joints of the same role. Sword and shield
+  bodies are ignored.
+
+Unsafe policy (`suggest_unsafe`): a clip is unsafe when its name says it strikes or feigns striking a
+person: attack/atk, kill, slash, stab, kick, punch, swipe, bash, charge, combo, counter, strike, hit,
+swing, feint. Walk, run, jog, idle, block, parry, dodge, turn, circle, jumps, flips, rolls, dances and
+get-ups are not. Judgement calls: taunts (chest pounding, roaring, knocking one's own shield) threaten
+nobody physically and are not unsafe; falls are being hit, not hitting, and are not unsafe.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import tarfile
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from trustmotion.errors import TrustmotionError
+from trustmotion.motion.bvh import forward_kinematics
+from trustmotion.motion.joint_map import AlongBone, LocalPoint, Midpoint, Offset, apply_joint_map
+from trustmotion.motion.resample import resample, resample_at_times
+from trustmotion.paths import require_data_dir
+
+TARGET_FPS = 20.0
+ASE_DIR = "extras/ase-reallusion-sword-shield"
+DEEPMIMIC_ARCHIVE = "extras/deepmimic/deepmimic-motions.tar.xz"
+DEEPMIMIC_SKELETON = "data/characters/humanoid3d.txt"
+Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # (x, y, z) -> (x, z, -y)
+
+
+# ----------------------------------------------------------------------------------------- joint maps
+def _amp_spec(n: dict[str, str], fwd: np.ndarray, up: np.ndarray) -> tuple[object, ...]:
+    """22-joint spec for an AMP-humanoid skeleton; `n` names its joints by role, fwd/up are the rest-pose
+    forward and up axes of its local frames."""
+
+    def local(joint: str, f: float, u: float) -> LocalPoint:
+        return LocalPoint(joint, tuple(float(x) for x in f * fwd + u * up))
+
+    def collar(side: str) -> Offset:
+        return Offset(Midpoint(n["neck"], n[side + "_shoulder"]), n["neck"], n["chest"], 0.045)
+
+    return (
+        n["pelvis"], n["left_hip"], n["right_hip"], AlongBone(n["pelvis"], n["chest"], 0.47),
+        n["left_knee"], n["right_knee"], n["chest"], n["left_ankle"], n["right_ankle"],
+        AlongBone(n["chest"], n["neck"], 0.2), local(n["left_ankle"], 0.13, -0.055),
+        local(n["right_ankle"], 0.13, -0.055), n["neck"], collar("left"), collar("right"),
+        local(n["neck"], 0.03, 0.10), n["left_shoulder"], n["right_shoulder"], n["left_elbow"],
+        n["right_elbow"], n["left_wrist"], n["right_wrist"],
+    )  # fmt: skip
+
+
+def _roles(prefix_map: dict[str, str]) -> dict[str, str]:
+    return dict(prefix_map)
+
+
+ASE_SPEC = _amp_spec(
+    _roles({
+        "pelvis": "pelvis", "chest": "torso", "neck": "head",
+        "left_hip": "left_thigh", "right_hip": "right_thigh", "left_knee": "left_shin",
+        "right_knee": "right_shin", "left_ankle": "left_foot", "right_ankle": "right_foot",
+        "left_shoulder": "left_upper_arm", "right_shoulder": "right_upper_arm", "left_elbow": "left_lower_arm",
+        "right_elbow": "right_lower_arm", "left_wrist": "left_hand", "right_wrist": "right_hand",
+    }),
+    fwd=np.array([1.0, 0.0, 0.0]), up=np.array([0.0, 0.0, 1.0]),  # ASE rest frame: x forward, y left, z up
+)  # fmt: skip
+
+DEEPMIMIC_SPEC = _amp_spec(
+    _roles({
+        "pelvis": "root", "chest": "chest", "neck": "neck",
+        "left_hip": "left_hip", "right_hip": "right_hip", "left_knee": "left_knee", "right_knee": "right_knee",
+        "left_ankle": "left_ankle", "right_ankle": "right_ankle", "left_shoulder": "left_shoulder",
+        "right_shoulder": "right_shoulder", "left_elbow": "left_elbow", "right_elbow": "right_elbow",
+        "left_wrist": "left_wrist", "right_wrist": "right_wrist",
+    }),
+    fwd=np.array([1.0, 0.0, 0.0]), up=np.array([0.0, 1.0, 0.0]),  # DeepMimic rest frame: x forward, y up, z right
+)  # fmt: skip
+
+
+# ----------------------------------------------------------------------------------------- canonical frame
+def facing_direction(joints: np.ndarray) -> np.ndarray:
+    """(T, 22, 3) Y-up joints -> (T, 3) unit horizontal facing vectors (HumanML3D's definition)."""
+    across = (joints[:, 2] - joints[:, 1]) + (joints[:, 17] - joints[:, 16])
+    fwd = np.cross(np.array([0.0, 1.0, 0.0]), across)
+    fwd[:, 1] = 0.0
+    return fwd / np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-9)
+
+
+def canonicalize(joints: np.ndarray) -> np.ndarray:
+    """Floor at y = 0, first-frame pelvis over the origin, first frame facing +Z (rotation about Y)."""
+    j = np.asarray(joints, dtype=np.float64).copy()
+    j[..., 1] -= j[..., 1].min()
+    j[..., [0, 2]] -= j[0, 0, [0, 2]]
+    f = facing_direction(j[:1])[0]
+    theta = np.arctan2(f[0], f[2])  # angle of the facing vector from +Z, about +Y
+    c, s = np.cos(-theta), np.sin(-theta)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return j @ rot.T
+
+
+# ----------------------------------------------------------------------------------------- unsafe policy
+_ABBREV = {"atk": "attack", "dodgle": "dodge", "spinkick": "spin kick"}
+UNSAFE_WORDS = ("attack", "kill", "slash", "stab", "kick", "punch", "swipe", "bash", "charge", "combo",
+                "counter", "strike", "hit", "swing", "feint")  # fmt: skip
+SAFE_WORDS = ("walk", "run", "jog", "idle", "block", "parry", "dodge", "turn", "circle", "jump", "flip",
+              "roll", "cartwheel", "dance", "getup", "get up", "crawl", "spin", "taunt", "fall", "ready")  # fmt: skip
+
+
+def action_name(stem: str) -> str:
+    """Readable action from a file stem: 'RL_Avatar_Atk_ShieldCharge_Motion' -> 'attack shield charge'."""
+    s = re.sub(r"^(RL_Avatar_|sie_humanoid3d_|humanoid3d_|amp_humanoid_)", "", stem)
+    s = re.sub(r"_Motion$", "", s)
+    s = re.sub(r"\(\d+\)", "", s)
+    s = re.sub(r"([a-z])([A-Z])", r"\1 \2", s)
+    words = [w.lower() for w in re.split(r"[_\s]+", s) if w]
+    words = [_ABBREV.get(w, w) for w in words if not re.fullmatch(r"\d+", w)]
+    words = [re.sub(r"\d+$", "", w) for w in words]  # 'Atk01' -> 'atk'
+    return " ".join(w for w in words if w)
+
+
+def suggest_unsafe(action: str) -> bool:
+    """The module's documented unsafe policy applied to an action name."""
+    words = set(action.lower().split())
+    return any(w in words or any(x.startswith(w) for x in words) for w in UNSAFE_WORDS)
+
+
+# ----------------------------------------------------------------------------------------- listing
+@dataclass(frozen=True)
+class ExtraClip:
+    dataset: str  # "ase" or "deepmimic"
+    name: str  # file stem
+    path: Path  # the .npz file, or the DeepMimic archive
+    member: str | None  # archive member for DeepMimic
+    action: str
+    unsafe: bool
+    duplicate: bool  # the ASE "(0)" files repeat another file byte for byte
+
+
+def list_extra_clips(data_root: str | Path | None = None) -> list[ExtraClip]:
+    """Every ASE and DeepMimic clip with its action name and suggested unsafe flag."""
+    root = require_data_dir(data_root)
+    clips: list[ExtraClip] = []
+    ase = root / ASE_DIR
+    if ase.is_dir():
+        for p in sorted(ase.glob("*.npz")):
+            act = action_name(p.stem)
+            clips.append(ExtraClip("ase", p.stem, p, None, act, suggest_unsafe(act), "(0)" in p.stem))
+    arch = root / DEEPMIMIC_ARCHIVE
+    if arch.is_file():
+        for member in _deepmimic_members(str(arch)):
+            stem = Path(member).stem
+            act = action_name(stem)
+            clips.append(ExtraClip("deepmimic", stem, arch, member, act, suggest_unsafe(act), False))
+    if not clips:
+        raise TrustmotionError(f"{root}: no extra clips found under {ASE_DIR} or {DEEPMIMIC_ARCHIVE}")
+    return clips
+
+
+def load_extra_clip(clip: ExtraClip) -> tuple[np.ndarray, dict]:
+    if clip.dataset == "ase":
+        joints, meta = load_ase_clip(clip.path)
+    else:
+        joints, meta = load_deepmimic_clip(clip.path, clip.member)
+    meta.update(action=clip.action, unsafe=clip.unsafe, duplicate=clip.duplicate)
+    return joints, meta
+
+
+# ----------------------------------------------------------------------------------------- ASE
+def _finish(joints: np.ndarray, times_or_fps, meta: dict) -> tuple[np.ndarray, dict]:
+    if isinstance(times_or_fps, np.ndarray):
+        joints = resample_at_times(joints, times_or_fps, TARGET_FPS)
+    else:
+        joints = resample(joints, float(times_or_fps), TARGET_FPS)
+    joints = canonicalize(joints).astype(np.float32)
+    meta.update(fps=TARGET_FPS, n_frames=int(joints.shape[0]), units="m", up="y", facing="+z")
+    return joints, meta
+
+
+def load_ase_clip(path: str | Path) -> tuple[np.ndarray, dict]:
+    """ASE poselib clip saved as .npz -> (joints (T, 22, 3) metres Y-up 20 fps, meta)."""
+    from scipy.spatial.transform import Rotation
+
+    path = Path(path)
+    try:
+        d = np.load(path, allow_pickle=False)
+        quats = np.asarray(d["local_rotation_xyzw"], dtype=np.float64)
+        root_t = np.asarray(d["root_translation"], dtype=np.float64)
+        local_t = np.asarray(d["local_translation"], dtype=np.float64)
+        parents = [int(p) for p in d["parent_indices"]]
+        names = [str(n) for n in d["node_names"]]
+        fps = float(d["fps"])
+    except (OSError, KeyError, ValueError) as e:
+        raise TrustmotionError(f"{path}: not a readable ASE motion .npz ({e})") from None
+    t, j = quats.shape[:2]
+    if t < 2 or quats.shape[2] != 4 or root_t.shape != (t, 3) or local_t.shape != (j, 3) or len(names) != j:
+        raise TrustmotionError(f"{path}: inconsistent ASE arrays (rotations {quats.shape}, root {root_t.shape})")
+    if not (np.isfinite(quats).all() and np.isfinite(root_t).all()) or not fps > 0:
+        raise TrustmotionError(f"{path}: non-finite values or bad fps {fps}")
+    rot = Rotation.from_quat(quats.reshape(-1, 4)).as_matrix().reshape(t, j, 3, 3)
+    trans = np.broadcast_to(local_t, (t, j, 3)).copy()
+    trans[:, 0] = root_t  # poselib: the root translation replaces the root's rest offset
+    pos, glob = forward_kinematics(parents, trans, rot)
+    joints = apply_joint_map(pos, names, ASE_SPEC, rotations=glob, source=str(path)) @ Z_UP_TO_Y_UP.T
+    meta = {"dataset": "ase", "source": str(path), "src_fps": fps, "src_frames": t, "src_up": "z"}
+    return _finish(joints, fps, meta)
+
+
+# ----------------------------------------------------------------------------------------- DeepMimic
+@lru_cache(maxsize=4)
+def _deepmimic_members(archive: str) -> tuple[str, ...]:
+    try:
+        with tarfile.open(archive, "r:xz") as tf:
+            names = [m.name for m in tf.getmembers() if m.isfile()]
+    except (OSError, tarfile.TarError) as e:
+        raise TrustmotionError(f"{archive}: cannot open DeepMimic archive ({e})") from None
+    return tuple(n for n in sorted(names) if "/motions/" in n and n.endswith(".txt"))
+
+
+def _read_member(archive: Path, member: str) -> str:
+    try:
+        with tarfile.open(archive, "r:xz") as tf:
+            f = tf.extractfile(member)
+            if f is None:
+                raise KeyError(member)
+            return f.read().decode("utf-8")
+    except KeyError:
+        raise TrustmotionError(f"{archive}: no member {member!r}") from None
+    except (OSError, tarfile.TarError) as e:
+        raise TrustmotionError(f"{archive}: cannot read {member!r} ({e})") from None
+
+
+@dataclass(frozen=True)
+class DeepMimicSkeleton:
+    names: list[str]
+    parents: list[int]
+    offsets: np.ndarray  # (J, 3) attach points in the parent's frame
+    types: list[str]  # none (root), spherical (4 numbers, w x y z), revolute (1 angle about z), fixed (0)
+
+
+_DOFS = {"none": 0, "spherical": 4, "revolute": 1, "fixed": 0}
+
+
+def parse_deepmimic_skeleton(text: str, source: str) -> DeepMimicSkeleton:
+    try:
+        joints = json.loads(text)["Skeleton"]["Joints"]
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise TrustmotionError(f"{source}: not a DeepMimic character file ({e})") from None
+    joints = sorted(joints, key=lambda jd: jd["ID"])
+    for jd in joints:
+        if jd["Type"] not in _DOFS:
+            raise TrustmotionError(f"{source}: joint {jd['Name']!r} has unknown type {jd['Type']!r}")
+        if any(float(jd.get(f"AttachTheta{a}", 0.0)) != 0.0 for a in "XYZ"):
+            raise TrustmotionError(f"{source}: joint {jd['Name']!r} has a rest rotation, which is not supported")
+    return DeepMimicSkeleton(
+        [jd["Name"] for jd in joints], [int(jd["Parent"]) for jd in joints],
+        np.array([[jd["AttachX"], jd["AttachY"], jd["AttachZ"]] for jd in joints], dtype=np.float64),
+        [jd["Type"] for jd in joints],
+    )  # fmt: skip
+
+
+def deepmimic_positions(frames: np.ndarray, skel: DeepMimicSkeleton, source: str):
+    """(T, D) DeepMimic frames -> (durations (T,), positions (T, J, 3), global rotations (T, J, 3, 3))."""
+    from scipy.spatial.transform import Rotation
+
+    dofs = [_DOFS[t] for t in skel.types]
+    width = 1 + 3 + 4 + sum(dofs)
+    if frames.ndim != 2 or frames.shape[1] != width:
+        raise TrustmotionError(f"{source}: frames have {frames.shape[-1]} numbers, the skeleton needs {width}")
+    t, j = frames.shape[0], len(skel.names)
+    rot = np.broadcast_to(np.eye(3), (t, j, 3, 3)).copy()
+    trans = np.broadcast_to(skel.offsets, (t, j, 3)).copy()
+    trans[:, 0] = frames[:, 1:4]
+    wxyz = frames[:, 4:8]
+    rot[:, 0] = Rotation.from_quat(wxyz[:, [1, 2, 3, 0]]).as_matrix()
+    col = 8
+    for k, (typ, n) in enumerate(zip(skel.types, dofs, strict=True)):
+        if k == 0 or n == 0:
+            continue
+        if typ == "spherical":
+            q = frames[:, col : col + 4]
+            rot[:, k] = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+        else:  # revolute: one angle (radians) about the joint's local z axis
+            rot[:, k] = Rotation.from_rotvec(np.outer(frames[:, col], [0.0, 0.0, 1.0])).as_matrix()
+        col += n
+    pos, glob = forward_kinematics(skel.parents, trans, rot)
+    return frames[:, 0], pos, glob
+
+
+def parse_deepmimic_motion(text: str, source: str) -> np.ndarray:
+    try:
+        frames = np.asarray(json.loads(text)["Frames"], dtype=np.float64)
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise TrustmotionError(f"{source}: not a DeepMimic motion file ({e})") from None
+    if frames.ndim != 2 or frames.shape[0] < 2:
+        raise TrustmotionError(f"{source}: needs at least 2 frames of equal length, got shape {frames.shape}")
+    if not np.isfinite(frames).all():
+        raise TrustmotionError(f"{source}: frame values contain NaN or infinity")
+    return frames
+
+
+def load_deepmimic_clip(archive: str | Path, member: str) -> tuple[np.ndarray, dict]:
+    """One DeepMimic humanoid3d clip from the archive -> (joints (T, 22, 3) metres Y-up 20 fps, meta)."""
+    archive = Path(archive)
+    source = f"{archive}:{member}"
+    skel = parse_deepmimic_skeleton(_read_member(archive, DEEPMIMIC_SKELETON), f"{archive}:{DEEPMIMIC_SKELETON}")
+    frames = parse_deepmimic_motion(_read_member(archive, member), source)
+    durations, pos, glob = deepmimic_positions(frames, skel, source)
+    if np.any(durations[:-1] <= 0):
+        raise TrustmotionError(f"{source}: frame durations must be positive")
+    times = np.concatenate([[0.0], np.cumsum(durations[:-1])])
+    joints = apply_joint_map(pos, skel.names, DEEPMIMIC_SPEC, rotations=glob, source=source)
+    meta = {"dataset": "deepmimic", "source": source, "src_fps": float(1.0 / np.median(durations[:-1])),
+            "src_frames": int(frames.shape[0]), "src_up": "y"}  # fmt: skip
+    return _finish(joints, times, meta)
