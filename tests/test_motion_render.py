@@ -162,3 +162,12 @@ def test_refuses_to_overwrite(ref, tmp_path):
     assert path.read_bytes() == b"keep"
     render(ref[:3], path, size=64, overwrite=True)
     assert iio.imread(path, index=None).shape[0] == 3
+
+
+def test_humanml3d_features_render_like_their_joints(ref, h3d_ref, tmp_path):
+    vecs = np.load(h3d_ref / "new_joint_vecs" / "012314.npy")
+    assert vecs.shape == (len(ref), 263)
+    a = contact_sheet(vecs, tmp_path / "feats.png", n_frames=4, cols=4, panel_size=96)
+    b = contact_sheet(ref, tmp_path / "joints.png", n_frames=4, cols=4, panel_size=96)
+    ia, ib = (np.asarray(Image.open(p)).astype(int) for p in (a, b))
+    assert ia.shape == ib.shape and np.abs(ia - ib).mean() < 0.5

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from trustmotion.errors import TrustmotionError
+from trustmotion.motion.features import FEATURE_DIM, features_to_joints
 from trustmotion.motion.skeleton import KINEMATIC_CHAINS, NUM_JOINTS
 
 # One colour per KINEMATIC_CHAINS entry (right leg, left leg, spine, right arm, left arm).
@@ -24,7 +25,6 @@ from trustmotion.motion.skeleton import KINEMATIC_CHAINS, NUM_JOINTS
 _CHAIN_COLOURS = ("#d62728", "#1f77b4", "#303030", "#ff7f0e", "#17becf")
 _CHAIN_LABELS = ("right leg", "left leg", "spine", "right arm", "left arm")
 _FOOT_JOINTS = (7, 8, 10, 11)
-_N_FEATURES = 263
 _PANEL_INCHES = 4.8  # layout is fixed in inches; `size` only changes the pixel density
 _GRID_STEP = 0.5  # metres between floor grid lines
 _VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -33,12 +33,16 @@ _VIDEO_SUFFIXES = (".mp4", ".gif")
 # ----------------------------------------------------------------------------------------- inputs
 def as_joints(motion: object, name: str = "joints") -> np.ndarray:
     """A checked float64 (T, 22, 3) joint array; (T, 263) HumanML3D features are converted first."""
+    if hasattr(motion, "detach"):  # a torch tensor, possibly on a GPU or requiring grad
+        motion = motion.detach().cpu().numpy()
     try:
         arr = np.asarray(motion, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise TrustmotionError(f"{name}: cannot be read as a numeric array ({exc})") from exc
-    if arr.ndim == 2 and arr.shape[1] == _N_FEATURES:
-        arr = _features_to_joints(arr, name)
+    if arr.ndim == 2 and arr.shape[1] == FEATURE_DIM:
+        if not np.isfinite(arr).all():
+            raise TrustmotionError(f"{name}: contains NaN or infinite values")
+        arr = np.asarray(features_to_joints(arr), dtype=np.float64)
     if arr.ndim != 3 or arr.shape[1:] != (NUM_JOINTS, 3):
         raise TrustmotionError(
             f"{name}: expected joints of shape (T, 22, 3) or HumanML3D features (T, 263), got {arr.shape}"
@@ -48,18 +52,6 @@ def as_joints(motion: object, name: str = "joints") -> np.ndarray:
     if not np.isfinite(arr).all():
         raise TrustmotionError(f"{name}: contains NaN or infinite values")
     return arr
-
-
-def _features_to_joints(features: np.ndarray, name: str) -> np.ndarray:
-    try:
-        from trustmotion.motion.features import features_to_joints
-    except ImportError as exc:
-        raise TrustmotionError(
-            f"{name}: (T, 263) features need trustmotion.motion.features, which is not available ({exc})"
-        ) from exc
-    if not np.isfinite(features).all():
-        raise TrustmotionError(f"{name}: contains NaN or infinite values")
-    return np.asarray(features_to_joints(features), dtype=np.float64)
 
 
 def _output_path(path: str | os.PathLike, suffixes: Sequence[str], overwrite: bool) -> Path:
