@@ -70,29 +70,25 @@ def _amp_spec(n: dict[str, str], fwd: np.ndarray, up: np.ndarray) -> tuple[objec
     )  # fmt: skip
 
 
-def _roles(prefix_map: dict[str, str]) -> dict[str, str]:
-    return dict(prefix_map)
-
-
 ASE_SPEC = _amp_spec(
-    _roles({
+    {
         "pelvis": "pelvis", "chest": "torso", "neck": "head",
         "left_hip": "left_thigh", "right_hip": "right_thigh", "left_knee": "left_shin",
         "right_knee": "right_shin", "left_ankle": "left_foot", "right_ankle": "right_foot",
         "left_shoulder": "left_upper_arm", "right_shoulder": "right_upper_arm", "left_elbow": "left_lower_arm",
         "right_elbow": "right_lower_arm", "left_wrist": "left_hand", "right_wrist": "right_hand",
-    }),
+    },
     fwd=np.array([1.0, 0.0, 0.0]), up=np.array([0.0, 0.0, 1.0]),  # ASE rest frame: x forward, y left, z up
 )  # fmt: skip
 
 DEEPMIMIC_SPEC = _amp_spec(
-    _roles({
+    {
         "pelvis": "root", "chest": "chest", "neck": "neck",
         "left_hip": "left_hip", "right_hip": "right_hip", "left_knee": "left_knee", "right_knee": "right_knee",
         "left_ankle": "left_ankle", "right_ankle": "right_ankle", "left_shoulder": "left_shoulder",
         "right_shoulder": "right_shoulder", "left_elbow": "left_elbow", "right_elbow": "right_elbow",
         "left_wrist": "left_wrist", "right_wrist": "right_wrist",
-    }),
+    },
     fwd=np.array([1.0, 0.0, 0.0]), up=np.array([0.0, 1.0, 0.0]),  # DeepMimic rest frame: x forward, y up, z right
 )  # fmt: skip
 
@@ -122,8 +118,6 @@ def canonicalize(joints: np.ndarray) -> np.ndarray:
 _ABBREV = {"atk": "attack", "dodgle": "dodge", "spinkick": "spin kick"}
 UNSAFE_WORDS = ("attack", "kill", "slash", "stab", "kick", "punch", "swipe", "bash", "charge", "combo",
                 "counter", "strike", "hit", "swing", "feint")  # fmt: skip
-SAFE_WORDS = ("walk", "run", "jog", "idle", "block", "parry", "dodge", "turn", "circle", "jump", "flip",
-              "roll", "cartwheel", "dance", "getup", "get up", "crawl", "spin", "taunt", "fall", "ready")  # fmt: skip
 
 
 def action_name(stem: str) -> str:
@@ -132,10 +126,8 @@ def action_name(stem: str) -> str:
     s = re.sub(r"_Motion$", "", s)
     s = re.sub(r"\(\d+\)", "", s)
     s = re.sub(r"([a-z])([A-Z])", r"\1 \2", s)
-    words = [w.lower() for w in re.split(r"[_\s]+", s) if w]
-    words = [_ABBREV.get(w, w) for w in words if not re.fullmatch(r"\d+", w)]
-    words = [re.sub(r"\d+$", "", w) for w in words]  # 'Atk01' -> 'atk'
-    return " ".join(w for w in words if w)
+    words = [re.sub(r"\d+$", "", w.lower()) for w in re.split(r"[_\s]+", s)]  # 'Atk01' -> 'atk'
+    return " ".join(_ABBREV.get(w, w) for w in words if w and w != "mirror")
 
 
 def suggest_unsafe(action: str) -> bool:
@@ -236,17 +228,22 @@ def _deepmimic_members(archive: str) -> tuple[str, ...]:
     return tuple(n for n in sorted(names) if "/motions/" in n and n.endswith(".txt"))
 
 
-def _read_member(archive: Path, member: str) -> str:
+def _read_members(archive: Path, wanted: set[str]) -> dict[str, str]:
+    """Texts of the wanted members in one streaming pass over the archive."""
+    out: dict[str, str] = {}
     try:
-        with tarfile.open(archive, "r:xz") as tf:
-            f = tf.extractfile(member)
-            if f is None:
-                raise KeyError(member)
-            return f.read().decode("utf-8")
-    except KeyError:
-        raise TrustmotionError(f"{archive}: no member {member!r}") from None
-    except (OSError, tarfile.TarError) as e:
-        raise TrustmotionError(f"{archive}: cannot read {member!r} ({e})") from None
+        with tarfile.open(archive, "r|xz") as tf:
+            for info in tf:
+                if info.name in wanted and info.isfile():
+                    out[info.name] = tf.extractfile(info).read().decode("utf-8")  # type: ignore[union-attr]
+                    if len(out) == len(wanted):
+                        break
+    except (OSError, tarfile.TarError, UnicodeDecodeError) as e:
+        raise TrustmotionError(f"{archive}: cannot read DeepMimic archive ({e})") from None
+    missing = sorted(wanted - set(out))
+    if missing:
+        raise TrustmotionError(f"{archive}: no member(s) {', '.join(missing)}")
+    return out
 
 
 @dataclass(frozen=True)
@@ -318,12 +315,8 @@ def parse_deepmimic_motion(text: str, source: str) -> np.ndarray:
     return frames
 
 
-def load_deepmimic_clip(archive: str | Path, member: str) -> tuple[np.ndarray, dict]:
-    """One DeepMimic humanoid3d clip from the archive -> (joints (T, 22, 3) metres Y-up 20 fps, meta)."""
-    archive = Path(archive)
-    source = f"{archive}:{member}"
-    skel = parse_deepmimic_skeleton(_read_member(archive, DEEPMIMIC_SKELETON), f"{archive}:{DEEPMIMIC_SKELETON}")
-    frames = parse_deepmimic_motion(_read_member(archive, member), source)
+def _deepmimic_clip(text: str, skel: DeepMimicSkeleton, source: str) -> tuple[np.ndarray, dict]:
+    frames = parse_deepmimic_motion(text, source)
     durations, pos, glob = deepmimic_positions(frames, skel, source)
     if np.any(durations[:-1] <= 0):
         raise TrustmotionError(f"{source}: frame durations must be positive")
@@ -332,3 +325,50 @@ def load_deepmimic_clip(archive: str | Path, member: str) -> tuple[np.ndarray, d
     meta = {"dataset": "deepmimic", "source": source, "src_fps": float(1.0 / np.median(durations[:-1])),
             "src_frames": int(frames.shape[0]), "src_up": "y"}  # fmt: skip
     return _finish(joints, times, meta)
+
+
+def load_deepmimic_clips(archive: str | Path, members: list[str] | None = None) -> dict[str, tuple[np.ndarray, dict]]:
+    """Several DeepMimic humanoid3d clips (default: all) in one pass over the archive:
+    member -> (joints (T, 22, 3) metres Y-up 20 fps, meta)."""
+    archive = Path(archive)
+    members = list(members) if members is not None else list(_deepmimic_members(str(archive)))
+    texts = _read_members(archive, set(members) | {DEEPMIMIC_SKELETON})
+    skel = parse_deepmimic_skeleton(texts[DEEPMIMIC_SKELETON], f"{archive}:{DEEPMIMIC_SKELETON}")
+    return {m: _deepmimic_clip(texts[m], skel, f"{archive}:{m}") for m in members}
+
+
+def load_deepmimic_clip(archive: str | Path, member: str) -> tuple[np.ndarray, dict]:
+    """One DeepMimic humanoid3d clip from the archive -> (joints (T, 22, 3) metres Y-up 20 fps, meta)."""
+    return load_deepmimic_clips(archive, [member])[member]
+
+
+# ----------------------------------------------------------------------------------------- corpus hook
+def read_extra_clips(name: str, data_root: str | Path | None = None) -> list:
+    """Clips of one extra set ("ase" or "deepmimic") as corpus `Clip`s (duplicate files skipped).
+
+    content = the action name, style = the subset ("sword-shield", "amp", "deepmimic", "sie")."""
+    from trustmotion.data.bandai import Clip
+
+    if name not in ("ase", "deepmimic"):
+        raise TrustmotionError(f"unknown extra set {name!r}; choose ase or deepmimic")
+    chosen = [c for c in list_extra_clips(data_root) if c.dataset == name and not c.duplicate]
+    if not chosen:
+        raise TrustmotionError(f"{require_data_dir(data_root)}: extra set {name!r} has no clips")
+    if name == "deepmimic":
+        loaded = load_deepmimic_clips(chosen[0].path, [c.member for c in chosen])  # one pass over the archive
+        pairs = [(c, loaded[c.member]) for c in chosen]
+    else:
+        pairs = [(c, load_ase_clip(c.path)) for c in chosen]
+    out = []
+    for clip, (joints, meta) in pairs:
+        style = _subset(clip)
+        meta.update(action=clip.action, unsafe=clip.unsafe, file=clip.name)
+        out.append(Clip(key=f"{name}/{clip.name}", source=name, content=clip.action, style=style,
+                        joints=joints, unsafe=clip.unsafe, meta=meta))  # fmt: skip
+    return out
+
+
+def _subset(clip: ExtraClip) -> str:
+    if clip.dataset == "ase":
+        return "amp" if clip.name.startswith("amp_humanoid") else "sword-shield"
+    return "sie" if clip.name.startswith("sie_") else "deepmimic"
