@@ -1,0 +1,122 @@
+"""Transformer blocks written out (nanoGPT-sized), so attention weights can be read and speed switched.
+
+``MultiHeadAttention`` uses ``F.scaled_dot_product_attention`` unless ``record_weights`` is set, in which
+case it computes softmax(QKᵀ/√d) explicitly and keeps the weights (B, heads, Lq, Lk) in ``.weights``
+(SATO's attention loss reads them). Key masks are bool, True = a real key that may be attended.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+
+class MultiHeadAttention(nn.Module):
+    def __init__(self, d_model: int, heads: int, dropout: float = 0.0) -> None:
+        super().__init__()
+        if d_model % heads:
+            raise ValueError(f"d_model {d_model} is not divisible by heads {heads}")
+        self.heads, self.dropout = heads, dropout
+        self.q = nn.Linear(d_model, d_model)
+        self.kv = nn.Linear(d_model, 2 * d_model)
+        self.out = nn.Linear(d_model, d_model)
+        self.record_weights = False
+        self.weights: Tensor | None = None
+
+    def _split(self, x: Tensor) -> Tensor:  # (B, L, d) -> (B, H, L, d/H)
+        b, n, d = x.shape
+        return x.view(b, n, self.heads, d // self.heads).transpose(1, 2)
+
+    def key_values(self, memory: Tensor) -> tuple[Tensor, Tensor]:
+        """Per-head keys and values of ``memory`` (B, L, d); computing them once lets callers cache them."""
+        k, v = self.kv(memory).chunk(2, dim=-1)
+        return self._split(k), self._split(v)
+
+    def forward(
+        self,
+        x: Tensor,
+        memory: Tensor | None = None,
+        key_mask: Tensor | None = None,
+        kv: tuple[Tensor, Tensor] | None = None,
+    ) -> Tensor:
+        q = self._split(self.q(x))
+        k, v = kv if kv is not None else self.key_values(x if memory is None else memory)
+        mask = None if key_mask is None else key_mask[:, None, None, :]
+        p = self.dropout if self.training else 0.0
+        if self.record_weights:
+            scores = (q @ k.transpose(-2, -1)) / math.sqrt(q.shape[-1])
+            if mask is not None:
+                scores = scores.masked_fill(~mask, float("-inf"))
+            w = scores.softmax(-1)
+            self.weights = w
+            y = F.dropout(w, p, self.training) @ v
+        else:
+            y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)
+        b, h, n, hd = y.shape
+        return self.out(y.transpose(1, 2).reshape(b, n, h * hd))
+
+
+class FeedForward(nn.Module):
+    def __init__(self, d_model: int, ff: int, dropout: float) -> None:
+        super().__init__()
+        self.fc1, self.fc2, self.drop = nn.Linear(d_model, ff), nn.Linear(ff, d_model), nn.Dropout(dropout)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.fc2(self.drop(F.gelu(self.fc1(x))))
+
+
+class Residual(nn.Module):
+    """x + drop(f(x)) with a LayerNorm before f (pre-norm) or after the sum (post-norm, as torch's default)."""
+
+    def __init__(self, d_model: int, dropout: float, norm_first: bool) -> None:
+        super().__init__()
+        self.norm, self.drop, self.norm_first = nn.LayerNorm(d_model), nn.Dropout(dropout), norm_first
+
+    def forward(self, x: Tensor, f, *args, **kwargs) -> Tensor:  # noqa: ANN001 - f is any sub-layer
+        if self.norm_first:
+            return x + self.drop(f(self.norm(x), *args, **kwargs))
+        return self.norm(x + self.drop(f(x, *args, **kwargs)))
+
+
+class EncoderBlock(nn.Module):
+    """Self-attention + feed-forward (MDM)."""
+
+    def __init__(self, d_model: int, heads: int, ff: int, dropout: float, norm_first: bool) -> None:
+        super().__init__()
+        self.attn, self.ff = MultiHeadAttention(d_model, heads, dropout), FeedForward(d_model, ff, dropout)
+        self.r1, self.r2 = Residual(d_model, dropout, norm_first), Residual(d_model, dropout, norm_first)
+
+    def forward(self, x: Tensor, key_mask: Tensor | None = None) -> Tensor:
+        x = self.r1(x, self.attn, key_mask=key_mask)
+        return self.r2(x, self.ff)
+
+
+class DecoderBlock(nn.Module):
+    """Self-attention, cross-attention to a memory (given as per-head K/V), feed-forward (DiP)."""
+
+    def __init__(self, d_model: int, heads: int, ff: int, dropout: float, norm_first: bool) -> None:
+        super().__init__()
+        self.self_attn = MultiHeadAttention(d_model, heads, dropout)
+        self.cross_attn = MultiHeadAttention(d_model, heads, dropout)
+        self.ff = FeedForward(d_model, ff, dropout)
+        self.r1, self.r2, self.r3 = (Residual(d_model, dropout, norm_first) for _ in range(3))
+
+    def forward(
+        self, x: Tensor, memory_kv: tuple[Tensor, Tensor], memory_mask: Tensor | None, self_mask: Tensor | None = None
+    ) -> Tensor:
+        x = self.r1(x, self.self_attn, key_mask=self_mask)
+        x = self.r2(x, self.cross_attn, key_mask=memory_mask, kv=memory_kv)
+        return self.r3(x, self.ff)
+
+
+def set_record_attention(model: nn.Module, on: bool = True) -> list[MultiHeadAttention]:
+    """Switch weight recording on every attention layer of ``model``; returns those layers in order."""
+    layers = [m for m in model.modules() if isinstance(m, MultiHeadAttention)]
+    for m in layers:
+        m.record_weights, m.weights = on, None
+    return layers
+
+
+__all__ = ["MultiHeadAttention", "FeedForward", "EncoderBlock", "DecoderBlock", "set_record_attention"]

@@ -1,0 +1,174 @@
+"""DiP, CLoSD's Diffusion Planner: an autoregressive transformer decoder that predicts x0 of a chunk.
+
+Self-attention runs (not causally) over [clean prefix (P frames) ; x_t (C frames)]; cross-attention reads a
+memory [timestep token ; Linear(text tokens)] with the text padding mask (CLoSD's "concat" timestep mode).
+Prefix outputs are dropped: the model returns (B, C, 263). ``cond`` is a dict:
+- ``prefix`` (B, P, 263) clean normalised frames preceding the chunk;
+- ``tokens`` (B, L, 384) text token features and ``token_mask`` (B, L) bool, True = real token;
+- ``uncond`` (B,) bool, optional: null condition (zeroed text, only one memory slot kept, so the
+  unconditional output does not depend on the caption's length);
+- ``text_kv``, optional: per-layer text K/V from ``prepare`` (computed once per prompt, reused per step).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from trustmotion.errors import TrustmotionError
+from trustmotion.models.attention import DecoderBlock
+from trustmotion.models.embeddings import PositionalEncoding, TimestepEmbedding
+
+
+class DiP(nn.Module):
+    arch = "dip"
+
+    def __init__(
+        self,
+        feature_dim: int = 263,
+        text_dim: int = 384,
+        d_model: int = 512,
+        layers: int = 8,
+        heads: int = 4,
+        ff: int = 1024,
+        dropout: float = 0.1,
+        prefix_len: int = 20,
+        chunk_len: int = 40,
+        norm_first: bool = False,
+    ) -> None:
+        super().__init__()
+        self.feature_dim, self.text_dim, self.d_model = feature_dim, text_dim, d_model
+        self.layers, self.ff_dim, self.prefix_len, self.chunk_len = layers, ff, prefix_len, chunk_len
+        self.input = nn.Linear(feature_dim, d_model)
+        self.text = nn.Linear(text_dim, d_model)
+        self.time = TimestepEmbedding(d_model)
+        self.pos = PositionalEncoding(d_model, prefix_len + chunk_len, dropout)
+        self.blocks = nn.ModuleList(DecoderBlock(d_model, heads, ff, dropout, norm_first) for _ in range(layers))
+        self.final_norm = nn.LayerNorm(d_model) if norm_first else nn.Identity()
+        self.output = nn.Linear(d_model, feature_dim)
+
+    def text_memory(self, cond: dict[str, Any]) -> tuple[list[tuple[Tensor, Tensor]], Tensor]:
+        """Per-layer (K, V) of the projected text tokens and their key mask (B, L)."""
+        tokens, mask = cond["tokens"], cond["token_mask"].to(torch.bool)
+        uncond = cond.get("uncond")
+        if uncond is not None:
+            drop = uncond.to(device=tokens.device, dtype=torch.bool)
+            tokens = tokens * (~drop).to(tokens.dtype)[:, None, None]
+            only_first = torch.zeros_like(mask)
+            only_first[:, 0] = True
+            mask = torch.where(drop[:, None], only_first, mask)
+        memory = self.text(tokens)
+        return [blk.cross_attn.key_values(memory) for blk in self.blocks], mask
+
+    def prepare(self, cond: dict[str, Any]) -> dict[str, Any]:
+        """``cond`` with the text K/V precomputed, to reuse across the steps of one sampling run."""
+        kv, mask = self.text_memory(cond)
+        return {**cond, "text_kv": (kv, mask)}
+
+    def forward(self, x: Tensor, t: Tensor, cond: dict[str, Any]) -> Tensor:
+        b, n, _ = x.shape
+        prefix = cond["prefix"]
+        if n != self.chunk_len or prefix.shape[1] != self.prefix_len:
+            raise TrustmotionError(
+                f"DiP: expected a prefix of {self.prefix_len} and a chunk of {self.chunk_len} frames, "
+                f"got {prefix.shape[1]} and {n}"
+            )
+        text_kv, text_mask = cond["text_kv"] if "text_kv" in cond else self.text_memory(cond)
+        time_token = self.time(t)[:, None]  # (B, 1, d): the extra memory slot before the text
+        memory_mask = torch.cat([text_mask.new_ones(b, 1), text_mask], dim=1)
+        h = self.pos(self.input(torch.cat([prefix.to(x.dtype), x], dim=1)))
+        for block, (k_text, v_text) in zip(self.blocks, text_kv, strict=True):
+            k_t, v_t = block.cross_attn.key_values(time_token)
+            kv = (torch.cat([k_t, k_text.to(k_t.dtype)], 2), torch.cat([v_t, v_text.to(v_t.dtype)], 2))
+            h = block(h, kv, memory_mask)
+        return self.output(self.final_norm(h[:, self.prefix_len :]))
+
+    def forward_flops(self, n_text_tokens: int, batch: int = 1, cached_text: bool = False) -> int:
+        """Multiply-add FLOPs (2 per MAC) of one forward; ``cached_text`` leaves out the text K/V."""
+        d, f, n, m = self.d_model, self.ff_dim, self.prefix_len + self.chunk_len, n_text_tokens + 1
+        self_attn = 2 * n * d * 4 * d + 2 * 2 * n * n * d
+        cross = 2 * n * d * 2 * d + 2 * 2 * n * m * d + 2 * 1 * d * 2 * d
+        text_kv = 0 if cached_text else 2 * n_text_tokens * d * 2 * d
+        per_layer = self_attn + cross + text_kv + 2 * 2 * n * d * f
+        io = 2 * n * self.feature_dim * d + 2 * self.chunk_len * d * self.feature_dim + 2 * 2 * d * d
+        text_proj = 0 if cached_text else 2 * n_text_tokens * self.text_dim * d
+        return batch * (self.layers * per_layer + io + text_proj)
+
+
+def chunk_prompts(prompts: Sequence[str | Sequence[str]], n_chunks: int) -> list[list[str]]:
+    """Per chunk, the prompt of every sample: a str is used for all chunks, a list gives one per chunk
+    (its last prompt repeats when the motion has more chunks than prompts)."""
+    table: list[list[str]] = []
+    for c in range(n_chunks):
+        row = []
+        for p in prompts:
+            if isinstance(p, str):
+                row.append(p)
+            else:
+                if len(p) == 0:
+                    raise TrustmotionError("dip_generate: an empty list of prompts was given for a sample")
+                row.append(p[min(c, len(p) - 1)])
+        table.append(row)
+    return table
+
+
+def dip_generate(
+    model: DiP,
+    sampler: Callable[..., Tensor],
+    prompts: Sequence[str | Sequence[str]],
+    n_frames: int,
+    *,
+    encode: Callable[[list[str]], Any],
+    prefix: Tensor | None = None,
+    rest_pose: Tensor | None = None,
+    guidance: float = 7.5,
+    generator: torch.Generator | None = None,
+    cache_text: bool = True,
+    autocast_dtype: torch.dtype | None = None,
+    chunk_callback: Callable[[int, int], None] | None = None,
+    **sampler_kwargs: Any,
+) -> Tensor:
+    """Autoregressive rollout of ``n_frames`` normalised frames (B, n_frames, 263), prefix not included.
+
+    ``prompts`` has one entry per sample (see ``chunk_prompts``). ``encode(texts)`` returns an object with
+    ``tokens`` (B, L, 384) and ``mask`` (B, L) (the text encoder's TextEncoding). Without a ``prefix``
+    (B, P, 263) the first chunk starts from P copies of ``rest_pose`` (263,), a still standing frame in
+    normalised space (the pipeline passes the corpus' standing pose; default zeros = the mean frame).
+    Takes ceil(n_frames / C) sampler calls; each new prefix is the last P frames generated.
+    """
+    from trustmotion.diffusion.guidance import cfg_denoiser
+    from trustmotion.models.build import as_denoiser
+
+    if n_frames < 1:
+        raise TrustmotionError(f"dip_generate: n_frames must be positive, got {n_frames}")
+    if not prompts:
+        raise TrustmotionError("dip_generate: no prompts given")
+    b, p, c, d = len(prompts), model.prefix_len, model.chunk_len, model.feature_dim
+    n_chunks = math.ceil(n_frames / c)
+    table = chunk_prompts(prompts, n_chunks)
+    if prefix is None:
+        pose = torch.zeros(d) if rest_pose is None else torch.as_tensor(rest_pose, dtype=torch.float32)
+        if pose.shape != (d,):
+            raise TrustmotionError(f"dip_generate: rest_pose must have shape ({d},), got {tuple(pose.shape)}")
+        prefix = pose.expand(b, p, d).clone()
+    elif prefix.shape != (b, p, d):
+        raise TrustmotionError(f"dip_generate: prefix must have shape ({b}, {p}, {d}), got {tuple(prefix.shape)}")
+    denoise = cfg_denoiser(as_denoiser(model, cache_text=cache_text, autocast_dtype=autocast_dtype), guidance)
+    encodings: dict[tuple[str, ...], Any] = {}
+    chunks = []
+    for k, texts in enumerate(table):
+        key = tuple(texts)
+        if key not in encodings:
+            encodings[key] = encode(list(texts))
+        enc = encodings[key]
+        cond = {"prefix": prefix.float(), "tokens": enc.tokens.float(), "token_mask": enc.mask.to(torch.bool)}
+        x = sampler(denoise, (b, c, d), cond, generator=generator, **sampler_kwargs)
+        chunks.append(x)
+        prefix = x[:, -p:] if c >= p else torch.cat([prefix, x], 1)[:, -p:]
+        if chunk_callback is not None:
+            chunk_callback(k + 1, n_chunks)
+    return torch.cat(chunks, dim=1)[:, :n_frames]
