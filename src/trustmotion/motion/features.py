@@ -156,7 +156,10 @@ def joints_to_features(
     data_root: str | Path | None = None,
     heading_wrap_fix: bool = True,
 ) -> np.ndarray:
-    """HumanML3D features (T-1, 263) float32 from world joints (T, 22, 3), metres, Y up.
+    """HumanML3D features (T-1, 263) float32 from world joints (T, 22, 3), Y up.
+
+    Any length unit works (the uniform-skeleton step rescales by leg length to the target's metres),
+    and neither the start position nor the initial heading matters.
 
     `target_offsets` (22, 3) is the uniform-skeleton target; by default the example skeleton
     from the shared data folder (`data_root`, else the default one). Vectorized over frames.
