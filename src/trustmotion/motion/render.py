@@ -279,7 +279,7 @@ def _write_video(frames, out: Path, n_frames: int, width: int, height: int, fps:
         else:
             from PIL import Image
 
-            images = [Image.fromarray(f).quantize(colors=64, method=Image.Quantize.MEDIANCUT) for f in frames]
+            images = [Image.fromarray(f).quantize(colors=64, method=Image.Quantize.FASTOCTREE) for f in frames]
             images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
                            duration=round(1000.0 / fps), loop=0, optimize=False, disposal=1)
         os.replace(tmp, out)
