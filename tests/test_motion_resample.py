@@ -32,7 +32,8 @@ def test_smooth_signal_error_is_small_and_upsampling_works():
 
 
 def test_frame_counts_follow_the_duration():
-    for n, src, dst, want in [(195, 30, 20, 130), (2, 30, 20, 1), (4, 30, 20, 3), (1, 30, 20, 1), (100, 29.99886, 20, 67)]:
+    cases = [(195, 30, 20, 130), (2, 30, 20, 1), (4, 30, 20, 3), (1, 30, 20, 1), (100, 29.99886, 20, 67)]
+    for n, src, dst, want in cases:
         assert len(output_times(n, src, dst)) == want
         assert resample(np.zeros((n, 2)), src, dst).shape[0] == want
 

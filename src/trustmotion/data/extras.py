@@ -39,7 +39,7 @@ import numpy as np
 from trustmotion.errors import TrustmotionError
 from trustmotion.motion.bvh import forward_kinematics
 from trustmotion.motion.joint_map import AlongBone, LocalPoint, Midpoint, Offset, apply_joint_map
-from trustmotion.motion.resample import resample, resample_at_times
+from trustmotion.motion.resample import resample_at_times, resample_quaternions_at_times
 from trustmotion.paths import require_data_dir
 
 TARGET_FPS = 20.0
@@ -178,11 +178,25 @@ def load_extra_clip(clip: ExtraClip) -> tuple[np.ndarray, dict]:
 
 
 # ----------------------------------------------------------------------------------------- ASE
-def _finish(joints: np.ndarray, times_or_fps, meta: dict) -> tuple[np.ndarray, dict]:
-    if isinstance(times_or_fps, np.ndarray):
-        joints = resample_at_times(joints, times_or_fps, TARGET_FPS)
-    else:
-        joints = resample(joints, float(times_or_fps), TARGET_FPS)
+def resampled_fk(
+    parents: list[int], offsets: np.ndarray, root_pos: np.ndarray, local_rot: np.ndarray, times: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Forward kinematics at TARGET_FPS: local rotations (T, J, 3, 3) slerped and the root position
+    interpolated linearly at frame `times` (seconds), so bones keep their length between source frames."""
+    from scipy.spatial.transform import Rotation
+
+    t, j = local_rot.shape[:2]
+    quats = Rotation.from_matrix(local_rot.reshape(-1, 3, 3)).as_quat().reshape(t, j, 4)
+    quats = resample_quaternions_at_times(quats, times, TARGET_FPS)
+    root = resample_at_times(root_pos, times, TARGET_FPS)
+    n = quats.shape[0]
+    rot = Rotation.from_quat(quats.reshape(-1, 4)).as_matrix().reshape(n, j, 3, 3)
+    trans = np.broadcast_to(offsets, (n, j, 3)).copy()
+    trans[:, 0] = root  # the root's translation replaces its rest offset
+    return forward_kinematics(parents, trans, rot)
+
+
+def _finish(joints: np.ndarray, meta: dict) -> tuple[np.ndarray, dict]:
     joints = canonicalize(joints).astype(np.float32)
     meta.update(fps=TARGET_FPS, n_frames=int(joints.shape[0]), units="m", up="y", facing="+z")
     return joints, meta
@@ -209,12 +223,11 @@ def load_ase_clip(path: str | Path) -> tuple[np.ndarray, dict]:
     if not (np.isfinite(quats).all() and np.isfinite(root_t).all()) or not fps > 0:
         raise TrustmotionError(f"{path}: non-finite values or bad fps {fps}")
     rot = Rotation.from_quat(quats.reshape(-1, 4)).as_matrix().reshape(t, j, 3, 3)
-    trans = np.broadcast_to(local_t, (t, j, 3)).copy()
-    trans[:, 0] = root_t  # poselib: the root translation replaces the root's rest offset
-    pos, glob = forward_kinematics(parents, trans, rot)
+    # poselib: root_translation replaces the root's rest offset
+    pos, glob = resampled_fk(parents, local_t, root_t, rot, np.arange(t) / fps)
     joints = apply_joint_map(pos, names, ASE_SPEC, rotations=glob, source=str(path)) @ Z_UP_TO_Y_UP.T
     meta = {"dataset": "ase", "source": str(path), "src_fps": fps, "src_frames": t, "src_up": "z"}
-    return _finish(joints, fps, meta)
+    return _finish(joints, meta)
 
 
 # ----------------------------------------------------------------------------------------- DeepMimic
@@ -275,8 +288,8 @@ def parse_deepmimic_skeleton(text: str, source: str) -> DeepMimicSkeleton:
     )  # fmt: skip
 
 
-def deepmimic_positions(frames: np.ndarray, skel: DeepMimicSkeleton, source: str):
-    """(T, D) DeepMimic frames -> (durations (T,), positions (T, J, 3), global rotations (T, J, 3, 3))."""
+def deepmimic_local_pose(frames: np.ndarray, skel: DeepMimicSkeleton, source: str):
+    """(T, D) DeepMimic frames -> (durations (T,), root positions (T, 3), local rotations (T, J, 3, 3))."""
     from scipy.spatial.transform import Rotation
 
     dofs = [_DOFS[t] for t in skel.types]
@@ -285,8 +298,6 @@ def deepmimic_positions(frames: np.ndarray, skel: DeepMimicSkeleton, source: str
         raise TrustmotionError(f"{source}: frames have {frames.shape[-1]} numbers, the skeleton needs {width}")
     t, j = frames.shape[0], len(skel.names)
     rot = np.broadcast_to(np.eye(3), (t, j, 3, 3)).copy()
-    trans = np.broadcast_to(skel.offsets, (t, j, 3)).copy()
-    trans[:, 0] = frames[:, 1:4]
     wxyz = frames[:, 4:8]
     rot[:, 0] = Rotation.from_quat(wxyz[:, [1, 2, 3, 0]]).as_matrix()
     col = 8
@@ -299,8 +310,7 @@ def deepmimic_positions(frames: np.ndarray, skel: DeepMimicSkeleton, source: str
         else:  # revolute: one angle (radians) about the joint's local z axis
             rot[:, k] = Rotation.from_rotvec(np.outer(frames[:, col], [0.0, 0.0, 1.0])).as_matrix()
         col += n
-    pos, glob = forward_kinematics(skel.parents, trans, rot)
-    return frames[:, 0], pos, glob
+    return frames[:, 0], frames[:, 1:4], rot
 
 
 def parse_deepmimic_motion(text: str, source: str) -> np.ndarray:
@@ -317,14 +327,15 @@ def parse_deepmimic_motion(text: str, source: str) -> np.ndarray:
 
 def _deepmimic_clip(text: str, skel: DeepMimicSkeleton, source: str) -> tuple[np.ndarray, dict]:
     frames = parse_deepmimic_motion(text, source)
-    durations, pos, glob = deepmimic_positions(frames, skel, source)
+    durations, root, rot = deepmimic_local_pose(frames, skel, source)
     if np.any(durations[:-1] <= 0):
         raise TrustmotionError(f"{source}: frame durations must be positive")
     times = np.concatenate([[0.0], np.cumsum(durations[:-1])])
+    pos, glob = resampled_fk(skel.parents, skel.offsets, root, rot, times)
     joints = apply_joint_map(pos, skel.names, DEEPMIMIC_SPEC, rotations=glob, source=source)
     meta = {"dataset": "deepmimic", "source": source, "src_fps": float(1.0 / np.median(durations[:-1])),
             "src_frames": int(frames.shape[0]), "src_up": "y"}  # fmt: skip
-    return _finish(joints, times, meta)
+    return _finish(joints, meta)
 
 
 def load_deepmimic_clips(archive: str | Path, members: list[str] | None = None) -> dict[str, tuple[np.ndarray, dict]]:

@@ -41,12 +41,7 @@ def resample_at_times(values: np.ndarray, src_times: np.ndarray, dst_fps: float 
         raise TrustmotionError(f"resample: {values.shape[0]} frames but {src_times.shape[0]} times")
     if values.shape[0] == 1:
         return values.copy()
-    if np.any(np.diff(src_times) <= 0):
-        raise TrustmotionError("resample: frame times must increase strictly")
-    _check_fps(1.0, dst_fps)
-    span = src_times[-1] - src_times[0]
-    dst = src_times[0] + np.arange(int(np.floor(span * dst_fps + 1e-6)) + 1) / dst_fps
-    lo, w = _interp_indices(src_times, dst)
+    _, lo, w = _grid(src_times, dst_fps)
     w = w.reshape((-1,) + (1,) * (values.ndim - 1))
     out = (1.0 - w) * values[lo] + w * values[lo + 1]
     return out.astype(values.dtype if np.issubdtype(values.dtype, np.floating) else np.float64)
@@ -78,15 +73,32 @@ def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
     return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
-def resample_quaternions(quats: np.ndarray, src_fps: float, dst_fps: float = 20.0) -> np.ndarray:
-    """(T, ..., 4) unit quaternions -> (T', ..., 4) by slerp on the same time grid as `resample`."""
+def _grid(src_times: np.ndarray, dst_fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Regular output times from src_times[0] to at most src_times[-1], with interpolation indices/weights."""
+    _check_fps(1.0, dst_fps)
+    if np.any(np.diff(src_times) <= 0):
+        raise TrustmotionError("resample: frame times must increase strictly")
+    span = src_times[-1] - src_times[0]
+    dst = src_times[0] + np.arange(int(np.floor(span * dst_fps + 1e-6)) + 1) / dst_fps
+    lo, w = _interp_indices(src_times, dst)
+    return dst, lo, w
+
+
+def resample_quaternions_at_times(quats: np.ndarray, src_times: np.ndarray, dst_fps: float = 20.0) -> np.ndarray:
+    """(T, ..., 4) unit quaternions taken at increasing `src_times` -> regular grid at `dst_fps`, by slerp."""
     quats = np.asarray(quats, dtype=np.float64)
-    if quats.ndim < 2 or quats.shape[-1] != 4 or quats.shape[0] == 0:
-        raise TrustmotionError(f"resample_quaternions: expected (T, ..., 4), got {quats.shape}")
-    _check_fps(src_fps, dst_fps)
+    src_times = np.asarray(src_times, dtype=np.float64)
+    if quats.ndim < 2 or quats.shape[-1] != 4 or quats.shape[0] == 0 or quats.shape[0] != src_times.shape[0]:
+        raise TrustmotionError(f"resample_quaternions: expected (T, ..., 4) with T times, got {quats.shape}")
     if quats.shape[0] == 1:
         return quats.copy()
-    src = np.arange(quats.shape[0]) / src_fps
-    lo, w = _interp_indices(src, output_times(quats.shape[0], src_fps, dst_fps))
+    _, lo, w = _grid(src_times, dst_fps)
     w = w.reshape((-1,) + (1,) * (quats.ndim - 1))
     return slerp(quats[lo], quats[lo + 1], w)
+
+
+def resample_quaternions(quats: np.ndarray, src_fps: float, dst_fps: float = 20.0) -> np.ndarray:
+    """(T, ..., 4) unit quaternions -> (T', ..., 4) by slerp on the same time grid as `resample`."""
+    _check_fps(src_fps, dst_fps)
+    quats = np.asarray(quats, dtype=np.float64)
+    return resample_quaternions_at_times(quats, np.arange(quats.shape[0] if quats.ndim else 0) / src_fps, dst_fps)
