@@ -10,7 +10,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from trustmotion.errors import TrustmotionError
-from trustmotion.motion.bvh import euler_to_matrix, matrix_to_euler, parse_bvh, read_bvh, write_bvh
+from trustmotion.motion.bvh import (
+    euler_to_matrix,
+    matrix_to_euler,
+    parse_bvh,
+    read_bvh,
+    resample_motion,
+    write_bvh,
+)
 from trustmotion.motion.joint_map import bandai_joints
 from trustmotion.motion.skeleton import JOINT_NAMES
 
@@ -66,6 +73,23 @@ def test_reads_real_bandai_with_translation_channels(bandai_texts, tmp_path):
     assert np.array_equal(read_bvh(path).positions, m.positions)
     with path.open("rb") as fh:
         assert np.array_equal(read_bvh(fh, name="x").positions, m.positions)
+
+
+def test_resample_motion_keeps_bones_and_shared_frames(bandai_texts):
+    name, text = next(iter(bandai_texts.items()))
+    m = parse_bvh(text, source=name)
+    r = resample_motion(m, 20.0)
+    span = (m.n_frames - 1) / m.fps
+    assert r.fps == 20.0 and r.n_frames == int(np.floor(span * 20 + 1e-6)) + 1
+    for k, p in enumerate(m.parents):
+        if p >= 0:
+            bone = np.linalg.norm(r.positions[:, k] - r.positions[:, p], axis=-1)
+            assert np.allclose(bone, np.linalg.norm(r.translations[:, k], axis=-1), atol=1e-6)
+    # 20 fps frame 2k falls on 30 fps frame 3k (to the file's 0.0333333 s frame time).
+    n = min(len(r.positions[::2]), len(m.positions[::3]))
+    assert np.abs(r.positions[::2][:n] - m.positions[::3][:n]).max() < 0.01  # cm
+    # 20 fps frame 1 sits half-way between 30 fps frames 1 and 2: close to their mean pose.
+    assert np.abs(r.positions[1] - (m.positions[1] + m.positions[2]) / 2).max() < 1.0  # cm
 
 
 def _chain_bvh(order: str, angles: tuple[float, float, float], extra: str = "") -> str:

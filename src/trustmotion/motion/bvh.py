@@ -462,3 +462,34 @@ def write_bvh(
     except OSError as e:
         raise TrustmotionError(f"{path}: cannot write BVH ({e.strerror or e})") from None
     return path
+
+
+def resample_motion(motion: Motion, dst_fps: float = 20.0) -> Motion:
+    """The clip at `dst_fps` (same duration, see motion.resample): three-axis rotations by slerp, translations
+    linearly, positions by forward kinematics, so bones keep their length between source frames."""
+    from scipy.spatial.transform import Rotation
+
+    from trustmotion.motion.resample import resample, resample_quaternions
+
+    if dst_fps == motion.fps:
+        return motion
+    t, j = motion.rotations.shape[:2]
+    translations = resample(motion.translations, motion.fps, dst_fps)
+    n = translations.shape[0]
+    rotations = np.zeros((n, j, 3))
+    local = np.empty((n, j, 3, 3))
+    for order in set(motion.rotation_orders):  # joints sharing an order are converted in one batch
+        ks = [k for k, o in enumerate(motion.rotation_orders) if o == order]
+        if len(order) == 3:
+            mats = euler_to_matrix(motion.rotations[:, ks].reshape(-1, 3), order)
+            q = Rotation.from_matrix(mats).as_quat().reshape(t, len(ks), 4)
+            mats = Rotation.from_quat(resample_quaternions(q, motion.fps, dst_fps).reshape(-1, 4)).as_matrix()
+            rotations[:, ks] = matrix_to_euler(mats, order).reshape(n, len(ks), 3)
+            local[:, ks] = mats.reshape(n, len(ks), 3, 3)
+        else:  # zero to two rotation axes: angles interpolate linearly
+            rotations[:, ks] = resample(motion.rotations[:, ks], motion.fps, dst_fps)
+            local[:, ks] = euler_to_matrix(rotations[:, ks, : len(order)], order)
+    positions, _ = forward_kinematics(motion.parents, translations, local)
+    return Motion(motion.joint_names, motion.parents, motion.offsets, motion.channels, rotations,
+                  motion.rotation_orders, translations, positions, float(dst_fps), motion.source,
+                  motion.end_sites)  # fmt: skip

@@ -169,9 +169,11 @@ def bandai_to_metres(motion):
 
 def bandai_joints(motion, dst_fps: float | None = 20.0) -> np.ndarray:
     """Bandai bvh.Motion (cm, 30 fps, Y up, walking along +Z) -> (T', 22, 3) metres at `dst_fps`
-    (None keeps the source rate). Bandai already uses HumanML3D's axes, so no rotation is applied."""
-    from trustmotion.motion.resample import resample
+    (None keeps the source rate). Bandai already uses HumanML3D's axes, so no rotation is applied.
+    Frames are resampled by slerping the joint rotations (see bvh.resample_motion)."""
+    from trustmotion.motion.bvh import resample_motion
 
-    joints = apply_joint_map(motion.positions * BANDAI_UNIT_TO_METRES, motion.joint_names, BANDAI_SPEC,
-                             source=motion.source)
-    return joints if dst_fps is None else resample(joints, motion.fps, dst_fps)
+    if dst_fps is not None:
+        motion = resample_motion(motion, dst_fps)  # in rotation space, so bones keep their length
+    return apply_joint_map(motion.positions * BANDAI_UNIT_TO_METRES, motion.joint_names, BANDAI_SPEC,
+                           source=motion.source)
