@@ -33,6 +33,7 @@ class Clip:
     joints: np.ndarray  # (T, 22, 3) metres, 20 fps
     unsafe: bool
     meta: dict = field(default_factory=dict)
+    phrases: tuple[str, ...] = ()  # action phrases for captions when the content bank does not apply
 
 
 def _members(source: Path) -> Iterator[tuple[str, bytes]]:

@@ -39,6 +39,11 @@ def load_phrase_bank(name: str = "bandai") -> dict[str, Any]:
     if not path.is_file():
         raise TrustmotionError(f"phrase bank not found: {path}")
     bank = yaml.safe_load(path.read_text())
+    if name == "extras":  # action name -> {content, phrases}
+        for action, entry in bank.items():
+            if not entry.get("content") or not entry.get("phrases"):
+                raise TrustmotionError(f"{path}: action '{action}' needs 'content' and 'phrases'")
+        return bank
     for key in ("templates", "subjects", "contents", "styles"):
         if key not in bank:
             raise TrustmotionError(f"{path}: missing section '{key}'")
@@ -57,15 +62,23 @@ def swap_left_right(text: str) -> str:
 
 
 def compose_captions(
-    content: str, style: str, seed: int, n: int = 6, bank: dict[str, Any] | None = None
+    content: str,
+    style: str,
+    seed: int,
+    n: int = 6,
+    bank: dict[str, Any] | None = None,
+    actions: Sequence[str] | None = None,
 ) -> list[str]:
-    """``n`` distinct captions for a (content, style) sample, chosen reproducibly from the phrase banks."""
+    """``n`` distinct captions for a (content, style) sample, chosen reproducibly from the phrase banks.
+
+    ``actions`` overrides the content's action phrases (the extra sets caption per action name).
+    """
     bank = bank or load_phrase_bank()
-    if content not in bank["contents"]:
+    if not actions and content not in bank["contents"]:
         raise TrustmotionError(f"no phrase bank for content '{content}'")
     if style not in bank["styles"]:
         raise TrustmotionError(f"no phrase bank for style '{style}'")
-    actions: list[str] = bank["contents"][content]
+    actions = list(actions) if actions else bank["contents"][content]
     styled_actions: list[str] = bank.get("content_style", {}).get(f"{content}/{style}", [])
     st = bank["styles"][style]
     rng = np.random.default_rng(seed)

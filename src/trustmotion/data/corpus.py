@@ -147,7 +147,11 @@ def build_corpus(
             sid = f"{next_id:06d}"
             next_id += 1
             base_caps = compose_captions(
-                clip.content, clip.style, seed=_stable_seed(seed, clip.key, w), n=CAPTIONS_PER_SAMPLE
+                clip.content,
+                clip.style,
+                seed=_stable_seed(seed, clip.key, w),
+                n=CAPTIONS_PER_SAMPLE,
+                actions=clip.phrases or None,
             )
             variants = [(sid, clip.joints[a:b], base_caps, clip.content, False)]
             if mirror:
