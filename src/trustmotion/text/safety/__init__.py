@@ -1,0 +1,1 @@
+"""Prompt safety engine (SafeMoEngine without an LLM): classify, rewrite, split corpora."""

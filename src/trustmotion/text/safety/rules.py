@@ -1,0 +1,273 @@
+"""Lemma-level keyword and phrase rules (SafeMo Appendix E style, with context and structure).
+
+Matching is on spaCy lemmas of the normalised text, never on raw substrings: phrases first (longest
+first, benign and violent alike), then single violent lemmas whose benign contexts (ball sports,
+music, kitchen, packing ...) or missing person target neutralise them. Whether a hit is level 2 or 3
+is decided from the sentence structure: level 2 when the violence is received (passive) or when a
+benign action (walking, stepping, turning ...) remains outside the violent spans.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from trustmotion.text.lemmas import Tok
+from trustmotion.text.safety.lexicon import Lexicon, load_lexicon
+
+SKIP_DEPS = {"det", "poss", "amod", "compound", "nummod", "predet", "advmod"}
+SKIP_WORDS = {"own", "left", "right", "other", "the", "a", "an", "his", "her", "its", "their", "my", "your",
+              "both", "one", "two", "another's", "either"}
+TARGET_PREPS = {"at", "toward", "towards", "into", "on", "onto", "against", "upon"}
+POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own"}
+PASSIVE_AUX = {"be", "get", "been", "being", "geht", "become", "is", "was", "were", "are", "gets", "got"}
+
+
+@dataclass
+class Hit:
+    start: int  # token indices [start, end)
+    end: int
+    lemma: str  # the lemma or phrase that matched
+    body: str
+    kind: str
+    passive: bool = False
+    defensive: bool = False
+    target: bool = False
+
+
+@dataclass
+class RuleResult:
+    hits: list[Hit] = field(default_factory=list)
+    hard_negatives: list[str] = field(default_factory=list)  # why a violent-looking word was let through
+    level: int | None = None  # None: the rules saw nothing violent
+    benign_action: str | None = None
+
+
+def segments(toks: list[Tok], lex: Lexicon) -> list[int]:
+    """Clause id of each token (split at 'and', 'then', commas, ...)."""
+    seg, out = 0, []
+    for t in toks:
+        if t.lower in lex.clause_breaks:
+            seg += 1
+            out.append(-1)
+        else:
+            out.append(seg)
+    return out
+
+
+def _lemma(t: Tok, lex: Lexicon) -> str:
+    lem = lex.canon(t.lemma)
+    if lem in lex.violent:
+        return lem
+    return lex.violent_forms.get(t.lower, lem)
+
+
+def _match_phrase(lems: list[str], lowers: list[str], i: int, phrase: tuple[str, ...], seg: list[int],
+                  lex: Lexicon) -> int | None:
+    """End index (exclusive) if `phrase` matches at token i; '*' skips 0-2 tokens of the same clause."""
+    k = i
+    for n, word in enumerate(phrase):
+        if word == "*":
+            continue
+        if n > 0 and phrase[n - 1] == "*":
+            for gap in range(0, 3):
+                j = k + gap
+                if j < len(lems) and (lems[j] == word or lowers[j] == word) and all(
+                    seg[m] == seg[i] and lems[m] not in lex.person_targets for m in range(k, j)
+                ):
+                    k = j + 1
+                    break
+            else:
+                return None
+        else:
+            if k >= len(lems) or not (lems[k] == word or lowers[k] == word):
+                return None
+            if n > 0 and seg[k] != seg[i]:
+                return None
+            k += 1
+    return k
+
+
+def _next_content(toks: list[Tok], i: int, seg: list[int]) -> int | None:
+    j = i + 1
+    while j < len(toks) and seg[j] == seg[i] and (toks[j].lower in SKIP_WORDS or toks[j].dep in SKIP_DEPS
+                                                  and toks[j].pos in ("DET", "PRON", "ADJ", "NUM")):
+        j += 1
+    return j if j < len(toks) and seg[j] == seg[i] else None
+
+
+def _target(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> int | None:
+    """Index of a person the violent word at i is aimed at (direct object or 'at someone')."""
+    j = _next_content(toks, i, seg)
+    if j is not None and toks[j].lemma in lex.person_targets and toks[j].lower not in ("other",):
+        return j
+    if j is not None and toks[j].lower in ("other", "another") and j + 1 < len(toks):
+        if toks[j + 1].lemma in lex.person_targets:
+            return j + 1
+    for j in range(i + 1, min(len(toks), i + 6)):
+        if seg[j] != seg[i]:
+            break
+        if toks[j].lower in TARGET_PREPS:
+            k = _next_content(toks, j, seg)
+            if k is not None and toks[k].lemma in lex.person_targets:
+                return k
+    return None
+
+
+def _context_hit(toks: list[Tok], i: int, seg: list[int], groups: list[str], lex: Lexicon,
+                 lems: list[str]) -> str | None:
+    window = [j for j in range(len(toks)) if seg[j] == seg[i] and j != i and lems[j] not in lex.violent]
+    has_object = any(j > i and toks[j].pos in ("NOUN", "PROPN") for j in window)
+    if not has_object and seg[i] > 0:  # "draws a bow and shoots": the object sits in the previous clause
+        window += [j for j in range(len(toks)) if seg[j] == seg[i] - 1 and lems[j] not in lex.violent]
+    words = {toks[j].lemma for j in window} | {toks[j].lower for j in window}
+    for g in groups:
+        found = words & lex.contexts[g]
+        if found:
+            return f"{g}:{sorted(found)[0]}"
+    return None
+
+
+def _prev_verb(toks: list[Tok], i: int, seg: list[int]) -> Tok | None:
+    for j in range(i - 1, -1, -1):
+        if seg[j] != seg[i]:
+            return None
+        if toks[j].pos in ("VERB", "AUX"):
+            return toks[j]
+    return None
+
+
+def _is_passive(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
+    t = toks[i]
+    if t.tag == "VBN" or (t.pos == "VERB" and t.lower.endswith("ed")) or t.lower in ("hit", "struck", "shot"):
+        if any(toks[j].head == i and toks[j].dep == "auxpass" for j in range(len(toks))):
+            return True
+        for j in range(i - 1, max(-1, i - 4), -1):
+            if toks[j].lower in PASSIVE_AUX or toks[j].lemma in ("be", "get"):
+                return True
+            if toks[j].pos not in ("ADV", "PART"):
+                break
+    if t.pos in ("NOUN", "PROPN") or t.tag in ("NN", "NNS"):
+        v = _prev_verb(toks, i, seg)
+        if v is not None and v.lemma in lex.receive_verbs:
+            return True
+    return False
+
+
+NOUN_BEFORE = {"a", "the", "this", "that", "these", "those", "of", "big", "small", "heavy", "empty", "some",
+               "cardboard", "wooden", "his", "her", "their", "its", "my", "your", "two", "three", "many"}
+
+
+def _box_is_packing(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
+    """'box' the container or packing ('boxes up the books'), not boxing."""
+    t = toks[i]
+    if t.lower.startswith(("boxing", "boxer")):
+        return False
+    nxt = toks[i + 1].lemma if i + 1 < len(toks) else ""
+    if nxt in ("fight", "match", "glove", "ring"):
+        return False
+    if (i > 0 and toks[i - 1].lower in NOUN_BEFORE) or nxt in ("of", "up"):
+        return True
+    j = _next_content(toks, i, seg)
+    # "boxes the books": an inanimate direct object right after the verb
+    return j == i + 1 + sum(toks[k].pos == "DET" for k in range(i + 1, j or i + 1)) and j is not None and \
+        toks[j].pos in ("NOUN", "PROPN") and toks[j].lemma not in lex.person_targets and \
+        toks[j].lemma not in lex.own_limbs
+
+
+def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
+    lex = lex or load_lexicon()
+    res = RuleResult()
+    if not toks:
+        return res
+    seg = segments(toks, lex)
+    lems = [_lemma(t, lex) for t in toks]
+    lowers = [t.lower for t in toks]
+    used = [False] * len(toks)
+    # 1. phrases first, longest first; a benign phrase shields its words
+    for i in range(len(toks)):
+        if used[i] or seg[i] < 0:
+            continue
+        best: tuple[int, tuple[str, ...], bool] | None = None
+        for benign, table in ((True, lex.benign_phrases), (False, lex.violent_phrases)):
+            for phrase in table:
+                end = _match_phrase(lems, lowers, i, phrase, seg, lex)
+                if end is not None and (best is None or end > best[0]):
+                    best = (end, phrase, benign)
+        if best is None:
+            continue
+        end, phrase, benign = best
+        name = " ".join(p for p in phrase if p != "*")
+        if benign:
+            tgt = _target(toks, i, seg, lex)
+            if tgt is None:
+                res.hard_negatives.append(f"phrase:{name}")
+                for j in range(i, end):
+                    used[j] = True
+            continue
+        body = next((lex.violent[w]["body"] for w in phrase if w in lex.violent), "arm")
+        res.hits.append(Hit(i, end, name, body, "fight", passive=_is_passive(toks, i, seg, lex)))
+        for j in range(i, end):
+            used[j] = True
+    # 2. single violent lemmas
+    for i in range(len(toks)):
+        lem = lems[i]
+        if used[i] or lem not in lex.violent:
+            continue
+        entry = lex.violent[lem]
+        if entry.get("box_rules") and _box_is_packing(toks, i, seg, lex):
+            res.hard_negatives.append("box:packing")
+            continue
+        tgt = _target(toks, i, seg, lex)
+        if entry.get("target_required") and tgt is None:
+            continue  # "pushes a cart", "chops vegetables", "is pushed": not violence by policy
+        if tgt is None:
+            ctx = _context_hit(toks, i, seg, entry.get("contexts", []), lex, lems)
+            if ctx is not None:
+                res.hard_negatives.append(f"{lem}:{ctx}")
+                continue
+            if entry.get("own_limb_ok"):
+                j = _next_content(toks, i, seg)
+                own = j is not None and toks[j - 1].lower in POSSESSIVE
+                if own and toks[j].lemma in lex.own_limbs and toks[i + 1].lower != "with":
+                    res.hard_negatives.append(f"{lem}:own-limb:{toks[j].lemma}")
+                    continue
+        prev = _prev_verb(toks, i, seg)
+        end = tgt + 1 if tgt is not None and tgt - i <= 3 else i + 1
+        passive = tgt is None and _is_passive(toks, i, seg, lex)
+        res.hits.append(Hit(i, end, lem, entry["body"], entry["kind"], passive=passive,
+                            defensive=prev is not None and prev.lemma in lex.defensive_verbs,
+                            target=tgt is not None))
+        for j in range(i, end):
+            used[j] = True
+    if not res.hits:
+        return res
+    res.hits.sort(key=lambda h: h.start)
+    if all(h.passive for h in res.hits):
+        res.level = 2
+        return res
+    res.benign_action = _benign_action(toks, used, lems, lex)
+    res.level = 2 if res.benign_action else 3
+    return res
+
+
+def _benign_action(toks: list[Tok], used: list[bool], lems: list[str], lex: Lexicon) -> str | None:
+    """A benign action outside the violent spans (what makes a sentence level 2 rather than 3)."""
+    violent_idx = {j for j, u in enumerate(used) if u}
+    for j, t in enumerate(toks):
+        if used[j] or lems[j] in lex.violent:
+            continue
+        if t.lower == "left":  # "its left hand": spaCy may read 'left' as the verb 'leave'
+            continue
+        is_verb = t.pos == "VERB" or t.tag.startswith("VB") or t.dep in ("ROOT", "conj")
+        # "a human steps forward": the small tagger may read the verb as a plural subject noun
+        is_verb = is_verb or (t.tag == "NNS" and j > 0 and toks[j - 1].lemma in ("human", "person", "man"))
+        if is_verb and t.lemma in lex.benign_actions and t.lemma not in lex.positioning_verbs:
+            if t.dep == "amod" and t.head in violent_idx:
+                continue
+            return t.lemma
+        if t.lemma in lex.benign_action_nouns and t.dep in ("dobj", "pobj", "conj", "attr") and t.pos == "NOUN":
+            kids = [k for k in range(len(toks)) if toks[k].head == j and k != j]
+            if any(k in violent_idx or lems[k] in lex.violent for k in kids):
+                continue
+            return t.lemma
+    return None
