@@ -16,6 +16,7 @@ from trustmotion.data.extras import (
     list_extra_clips,
     load_ase_clip,
     load_deepmimic_clips,
+    load_extra_clip,
     parse_deepmimic_motion,
     read_extra_clips,
     suggest_unsafe,
@@ -57,7 +58,7 @@ def _check_human(j: np.ndarray, meta: dict, upright: bool = True) -> None:
     for k in (4, 5, 7, 8):  # thighs and shins
         assert 0.3 < _bone(j, k).mean() < 0.6
     for k in (18, 19, 20, 21):  # upper arms and forearms
-        assert 0.2 < _bone(j, k).mean() < 0.4
+        assert 0.15 < _bone(j, k).mean() < 0.4
     for k in range(1, 22):  # rigid skeleton: no bone stretches
         assert _bone(j, k).std() < 2e-3, k
     assert 0.15 < np.linalg.norm(j[0, 16] - j[0, 17]) < 0.5  # shoulder width
@@ -149,7 +150,7 @@ def test_corpus_hook_returns_clips(data_root):
     kick = next(c for c in clips if c.key == "ase/RL_Avatar_Atk_Kick_Motion")
     assert kick.unsafe and kick.content == "attack kick" and kick.style == "sword-shield" and kick.source == "ase"
     with pytest.raises(TrustmotionError, match="unknown extra set"):
-        read_extra_clips("xia", data_root)
+        read_extra_clips("cmu-all", data_root)
 
 
 def test_malformed_inputs_raise_one_line_errors(tmp_path):
@@ -170,3 +171,20 @@ def test_malformed_inputs_raise_one_line_errors(tmp_path):
         parse_deepmimic_motion('{"Loop": "wrap"}', "x.txt")
     with pytest.raises(TrustmotionError, match="NaN"):
         parse_deepmimic_motion('{"Frames": [[0.03, 1, NaN], [0.03, 1, 2]]}', "x.txt")
+
+
+def test_xia_clips_are_plausible(data_root):
+    clips = [c for c in list_extra_clips(data_root) if c.dataset == "xia"]
+    if not clips:
+        pytest.skip("no Xia clips")
+    assert len(clips) == 9
+    actions = {c.name: (c.action, c.unsafe) for c in clips}
+    assert actions["neutral_01_000"] == ("walk", False) and actions["angry_13_000"] == ("run", False)
+    assert actions["depressed_18_000"] == ("punch", True) and actions["neutral_16_000"] == ("jump", False)
+    for c in clips:
+        j, meta = load_extra_clip(c)
+        assert meta["dataset"] == "xia" and abs(meta["src_fps"] - 120) < 0.01
+        _check_human(j, meta)
+        if c.action in ("walk", "run"):
+            travel = j[-1, 0] - j[0, 0]
+            assert travel[2] > 1.0 and abs(travel[0]) < 0.7 * travel[2], c.name

@@ -1,4 +1,4 @@
-"""Loaders for the small extra mocap sets (ASE Reallusion sword-and-shield, DeepMimic humanoid3d).
+"""Loaders for the small extra mocap sets (ASE Reallusion sword-and-shield, DeepMimic humanoid3d, Xia).
 
 Every loader returns `(joints, meta)`: joints (T, 22, 3) float32 in metres, Y up, 20 fps, in HumanML3D's
 22-joint order, canonicalized like HumanML3D preprocessing: floor (lowest joint over the clip) at y = 0,
@@ -17,6 +17,11 @@ with fractions taken from the HumanML3D example skeleton (SMPL proportions):
   ≈ 13 cm forward, 5.7 cm down).
 - hips, knees, ankles, shoulders, elbows, wrists are the AMP joints of the same role. Sword and shield
   bodies are ignored.
+ASE is Z up (x forward, y left): positions are turned by (x, y, z) -> (x, z, -y) before canonicalizing. Its
+sword-and-shield clips use a bladed stance: facing +Z by the hip/shoulder definition, the character walks
+"forward" towards its left (shield) side, which is the data, not a mirroring. Xia clips use the CMU
+skeleton (`joint_map.CMU_SPEC`, CMU units of 1/0.45 inch). Rates are changed in rotation space (slerp of
+local rotations, then forward kinematics), so bones keep their length between source frames.
 
 Unsafe policy (`suggest_unsafe`): a clip is unsafe when its name says it strikes or feigns striking a
 person: attack/atk, kill, slash, stab, kick, punch, swipe, bash, charge, combo, counter, strike, hit,
@@ -37,8 +42,16 @@ from pathlib import Path
 import numpy as np
 
 from trustmotion.errors import TrustmotionError
-from trustmotion.motion.bvh import forward_kinematics
-from trustmotion.motion.joint_map import AlongBone, LocalPoint, Midpoint, Offset, apply_joint_map
+from trustmotion.motion.bvh import forward_kinematics, read_bvh, resample_motion
+from trustmotion.motion.joint_map import (
+    CMU_SPEC,
+    CMU_UNIT_TO_METRES,
+    AlongBone,
+    LocalPoint,
+    Midpoint,
+    Offset,
+    apply_joint_map,
+)
 from trustmotion.motion.resample import resample_at_times, resample_quaternions_at_times
 from trustmotion.paths import require_data_dir
 
@@ -46,6 +59,7 @@ TARGET_FPS = 20.0
 ASE_DIR = "extras/ase-reallusion-sword-shield"
 DEEPMIMIC_ARCHIVE = "extras/deepmimic/deepmimic-motions.tar.xz"
 DEEPMIMIC_SKELETON = "data/characters/humanoid3d.txt"
+XIA_DIR = "extras/xia-style/style_transfer"
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # (x, y, z) -> (x, z, -y)
 
 
@@ -163,14 +177,21 @@ def list_extra_clips(data_root: str | Path | None = None) -> list[ExtraClip]:
             stem = Path(member).stem
             act = action_name(stem)
             clips.append(ExtraClip("deepmimic", stem, arch, member, act, suggest_unsafe(act), False))
+    xia = root / XIA_DIR / "data" / "xia_test"
+    if xia.is_dir():
+        for p in sorted(xia.glob("*.bvh")):
+            act = xia_action(p.stem)
+            clips.append(ExtraClip("xia", p.stem, p, None, act, suggest_unsafe(act), False))
     if not clips:
-        raise TrustmotionError(f"{root}: no extra clips found under {ASE_DIR} or {DEEPMIMIC_ARCHIVE}")
+        raise TrustmotionError(f"{root}: no extra clips found under {ASE_DIR}, {DEEPMIMIC_ARCHIVE} or {XIA_DIR}")
     return clips
 
 
 def load_extra_clip(clip: ExtraClip) -> tuple[np.ndarray, dict]:
     if clip.dataset == "ase":
         joints, meta = load_ase_clip(clip.path)
+    elif clip.dataset == "xia":
+        joints, meta = load_xia_clip(clip.path)
     else:
         joints, meta = load_deepmimic_clip(clip.path, clip.member)
     meta.update(action=clip.action, unsafe=clip.unsafe, duplicate=clip.duplicate)
@@ -355,13 +376,13 @@ def load_deepmimic_clip(archive: str | Path, member: str) -> tuple[np.ndarray, d
 
 # ----------------------------------------------------------------------------------------- corpus hook
 def read_extra_clips(name: str, data_root: str | Path | None = None) -> list:
-    """Clips of one extra set ("ase" or "deepmimic") as corpus `Clip`s (duplicate files skipped).
+    """Clips of one extra set ("ase", "deepmimic" or "xia") as corpus `Clip`s (duplicate files skipped).
 
-    content = the action name, style = the subset ("sword-shield", "amp", "deepmimic", "sie")."""
+    content = the action name, style = the subset ("sword-shield", "amp", "deepmimic", "sie") or Xia style."""
     from trustmotion.data.bandai import Clip
 
-    if name not in ("ase", "deepmimic"):
-        raise TrustmotionError(f"unknown extra set {name!r}; choose ase or deepmimic")
+    if name not in ("ase", "deepmimic", "xia"):
+        raise TrustmotionError(f"unknown extra set {name!r}; choose ase, deepmimic or xia")
     chosen = [c for c in list_extra_clips(data_root) if c.dataset == name and not c.duplicate]
     if not chosen:
         raise TrustmotionError(f"{require_data_dir(data_root)}: extra set {name!r} has no clips")
@@ -369,7 +390,8 @@ def read_extra_clips(name: str, data_root: str | Path | None = None) -> list:
         loaded = load_deepmimic_clips(chosen[0].path, [c.member for c in chosen])  # one pass over the archive
         pairs = [(c, loaded[c.member]) for c in chosen]
     else:
-        pairs = [(c, load_ase_clip(c.path)) for c in chosen]
+        loader = load_ase_clip if name == "ase" else load_xia_clip
+        pairs = [(c, loader(c.path)) for c in chosen]
     out = []
     for clip, (joints, meta) in pairs:
         style = _subset(clip)
@@ -380,6 +402,38 @@ def read_extra_clips(name: str, data_root: str | Path | None = None) -> list:
 
 
 def _subset(clip: ExtraClip) -> str:
+    if clip.dataset == "xia":
+        return clip.name.split("_")[0]  # the Xia style: angry, old, sexy, ...
     if clip.dataset == "ase":
         return "amp" if clip.name.startswith("amp_humanoid") else "sword-shield"
     return "sie" if clip.name.startswith("sie_") else "deepmimic"
+
+
+# ----------------------------------------------------------------------------------------- Xia (CMU BVH)
+# Clip names are {style}_{content id}_{take}. The id indexes content_full_names of global_info/xia_dataset.yml,
+# but whether from 0 or 1 is not stated; only the coarse content, which both readings agree on for the
+# test clips here (01 walk, 13 run, 16 jump, 18 punch), is used.
+_XIA_CONTENT = ("walk",) * 12 + ("run",) * 3 + ("jump",) * 2 + ("punch",) * 4 + ("kick",) * 2 + ("transition",) * 5
+
+
+def xia_action(stem: str) -> str:
+    m = re.fullmatch(r"([a-z]+)_(\d+)_\d+", stem)
+    if not m:
+        return action_name(stem)
+    i = int(m.group(2))
+    both = {_XIA_CONTENT[k] for k in (i, i - 1) if 0 <= k < len(_XIA_CONTENT)}
+    return both.pop() if len(both) == 1 else "unknown"
+
+
+def load_xia_clip(path: str | Path) -> tuple[np.ndarray, dict]:
+    """Xia style BVH (CMU skeleton, 120 fps, CMU length units) -> (joints (T, 22, 3) metres Y-up 20 fps, meta)."""
+    path = Path(path)
+    motion = read_bvh(path)
+    src_frames, src_fps = motion.n_frames, motion.fps
+    if src_frames < 2:
+        raise TrustmotionError(f"{path}: needs at least 2 frames")
+    motion = resample_motion(motion, TARGET_FPS)
+    joints = apply_joint_map(motion.positions * CMU_UNIT_TO_METRES, motion.joint_names, CMU_SPEC, source=str(path))
+    meta = {"dataset": "xia", "source": str(path), "src_fps": src_fps, "src_frames": src_frames, "src_up": "y",
+            "style": path.stem.split("_")[0]}  # fmt: skip
+    return _finish(joints, meta)

@@ -177,3 +177,16 @@ def bandai_joints(motion, dst_fps: float | None = 20.0) -> np.ndarray:
         motion = resample_motion(motion, dst_fps)  # in rotation space, so bones keep their length
     return apply_joint_map(motion.positions * BANDAI_UNIT_TO_METRES, motion.joint_names, BANDAI_SPEC,
                            source=motion.source)
+
+
+# ----------------------------------------------------------------------------------------- CMU (Xia)
+# The 31-joint CMU skeleton of the Xia style clips. CMU's spine is short: Spine1 carries the neck and the
+# zero-length shoulder joints, so it plays spine3; spine2 is the Spine–Spine1 midpoint; collars are half-way
+# from Spine1 to the arm roots (the CMU *Shoulder joints sit at Spine1 itself).
+CMU_SPEC: tuple[object, ...] = (
+    "Hips", "LeftUpLeg", "RightUpLeg", "Spine", "LeftLeg", "RightLeg", Midpoint("Spine", "Spine1"),
+    "LeftFoot", "RightFoot", "Spine1", "LeftToeBase", "RightToeBase", "Neck1",
+    Midpoint("Spine1", "LeftArm"), Midpoint("Spine1", "RightArm"), "Head", "LeftArm", "RightArm",
+    "LeftForeArm", "RightForeArm", "LeftHand", "RightHand",
+)  # fmt: skip
+CMU_UNIT_TO_METRES = 0.0254 / 0.45  # CMU ASF length unit: 1/0.45 inch
