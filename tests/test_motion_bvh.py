@@ -217,8 +217,28 @@ def test_write_round_trip_humanml3d_sample(h3d_ref, tmp_path):
     assert np.linalg.norm(back - joints, axis=-1).max() < 0.01
     _check_bvhio(tmp_path / "h.bvh", joints.shape[0])
     text = (tmp_path / "h.bvh").read_text()
-    assert "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" in text
-    assert text.count("CHANNELS 3 ") == 21 and "Frame Time: 0.0500000" in text
+    assert "CHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation" in text
+    assert text.count("CHANNELS 3 Zrotation Yrotation Xrotation") == 21 and "Frame Time: 0.0500000" in text
+
+
+def test_written_euler_curves_avoid_gimbal_flips(h3d_ref, tmp_path):
+    from trustmotion.motion.bvh import euler_to_matrix
+
+    joints = np.load(h3d_ref / "new_joints" / "012314.npy")
+    m = read_bvh(write_bvh(joints, tmp_path / "g.bvh"))
+    for k, order in enumerate(m.rotation_orders):
+        rot = Rotation.from_matrix(euler_to_matrix(m.rotations[:, k], order))
+        speed = np.degrees((rot[1:] * rot[:-1].inv()).magnitude())  # true angle turned per frame
+        jump = np.abs(np.diff(m.rotations[:, k], axis=0)).max(axis=1)
+        assert (jump <= 1.5 * speed + 2.0).all(), m.joint_names[k]  # no Euler flips beyond the real motion
+
+
+def test_noisy_joints_do_not_pile_up_errors(h3d_ref, tmp_path):
+    joints = np.load(h3d_ref / "new_joints" / "012314.npy")
+    noisy = joints + np.random.default_rng(0).normal(0.0, 0.005, joints.shape)  # generated motions are not rigid
+    back = _round_trip(noisy, tmp_path / "n.bvh")
+    err = np.linalg.norm(back - noisy, axis=-1)
+    assert err.mean() < 0.01 and np.median(err[:, [20, 21]]) < 0.012  # wrists, ends of the longest chains
 
 
 def test_write_round_trip_real_bandai_clip(bandai_texts, tmp_path):

@@ -340,9 +340,10 @@ def solve_rotations(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     BVH gives each joint one rotation for all its children, so HumanML3D's chain-wise IK (one rotation
     per bone, arm chains restarting from the root) cannot be written as is. Here a joint with one child
     gets the shortest arc, in its parent's frame, from the rest bone (the Skeleton's rest direction times
-    the clip's median bone length) to the observed bone; pelvis and spine3, which carry several children,
-    get the best rigid fit (Kabsch) of their children's mean heading-free geometry. Leaves copy their
-    parent. Joints are reproduced exactly up to bone-length changes and non-rigidity of those two fans.
+    the clip's median bone length) to the bone aimed from the already reconstructed parent at the
+    observed child; pelvis and spine3, which carry several children, get the best rigid fit (Kabsch) of
+    their children's mean heading-free geometry. Leaves copy their parent. Joints are reproduced exactly
+    up to bone-length changes and non-rigidity of those two fans, and errors do not pile up along chains.
     """
     from trustmotion.motion.quaternion import qbetween, quat_to_matrix
     from trustmotion.motion.skeleton import PARENTS, REST_DIRECTIONS, Skeleton
@@ -353,7 +354,11 @@ def solve_rotations(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lengths = np.zeros(n)
     for c in range(1, n):
         lengths[c] = np.median(np.linalg.norm(j[:, c] - j[:, PARENTS[c]], axis=-1))
-    offsets = REST_DIRECTIONS * lengths[:, None]
+    rest_dirs = REST_DIRECTIONS.copy()
+    # HumanML3D rests the collar->shoulder bones pointing down and the head forward; a BVH rest pose reads
+    # better in a viewer with shoulders out to the sides and the head up (directions only; no effect on poses).
+    rest_dirs[16], rest_dirs[17], rest_dirs[15] = (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0)
+    offsets = rest_dirs * lengths[:, None]
     heading = quat_to_matrix(Skeleton().root_rotation(j))  # world -> facing +Z, per frame
     for k, ch in enumerate(children):
         if len(ch) > 1:
@@ -361,16 +366,20 @@ def solve_rotations(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 mean = np.einsum("tab,tb->a", heading, j[:, c] - j[:, k]) / t
                 offsets[c] = mean / max(np.linalg.norm(mean), 1e-12) * lengths[c]
     glob = np.empty((t, n, 3, 3))
+    rec = j.copy()  # reconstructed positions; bones aim from them so errors do not pile up along chains
     for k, ch in enumerate(children):
         parent = np.broadcast_to(np.eye(3), (t, 3, 3)) if PARENTS[k] < 0 else glob[:, PARENTS[k]]
         if not ch:
             glob[:, k] = parent
-        elif len(ch) == 1:
-            local_bone = np.einsum("tba,tb->ta", parent, j[:, ch[0]] - j[:, k])  # parent^T · bone
+            continue
+        if len(ch) == 1:
+            local_bone = np.einsum("tba,tb->ta", parent, j[:, ch[0]] - rec[:, k])  # parent^T · bone
             rest = np.broadcast_to(offsets[ch[0]], local_bone.shape)
             glob[:, k] = parent @ quat_to_matrix(qbetween(rest, local_bone))
         else:
-            glob[:, k] = _kabsch(offsets[ch], j[:, ch] - j[:, k][:, None])
+            glob[:, k] = _kabsch(offsets[ch], j[:, ch] - rec[:, k][:, None])
+        for c in ch:
+            rec[:, c] = rec[:, k] + np.einsum("tab,b->ta", glob[:, k], offsets[c])
     return offsets, glob
 
 
@@ -395,15 +404,18 @@ def write_bvh(
     path: str | Path,
     fps: float = 20.0,
     units: str = "m",
-    rotation_order: str = "ZXY",
+    rotation_order: str = "auto",
     overwrite: bool = False,
 ) -> Path:
     """Write a 22-joint motion ((T, 22, 3) metres or (T, 263) HumanML3D features) as a standard BVH.
 
     Y up, SMPL joint names, root with 6 channels (position then rotation), other joints 3 rotation
-    channels in `rotation_order`, root OFFSET zero (so readers that add or replace agree), offsets from
-    the motion's own median bone lengths in the rest pose of the HumanML3D skeleton (facing +Z, arms
-    down). `units`: "m" (1 unit = 1 metre, Blender's default scale) or "cm" (game engines).
+    channels, root OFFSET zero (so readers that add or replace agree), offsets from the motion's own
+    median bone lengths in the rest pose of the HumanML3D skeleton (facing +Z, arms down). `units`: "m"
+    (1 unit = 1 metre, Blender's default scale) or "cm" (game engines). `rotation_order` "auto" writes the
+    root as YXZ (heading first) and the other joints as ZYX: their rotations swing bones that rest along
+    ±Y, and with Y in the middle Euler angles stay far from gimbal lock (a knee bent 90° about X would
+    lock ZXY). Any permutation of XYZ forces one order for every joint.
     """
     from trustmotion.motion.skeleton import JOINT_NAMES, PARENTS
 
@@ -412,9 +424,14 @@ def write_bvh(
         raise TrustmotionError(f"{path}: already exists (pass overwrite=True to replace it)")
     if units not in _UNITS:
         raise TrustmotionError(f"write_bvh: units must be one of {sorted(_UNITS)}, not {units!r}")
-    order = rotation_order.upper()
-    if sorted(order) != ["X", "Y", "Z"]:
-        raise TrustmotionError(f"write_bvh: rotation_order must be a permutation of XYZ, not {rotation_order!r}")
+    if rotation_order == "auto":
+        root_order, order = "YXZ", "ZYX"
+    else:
+        root_order = order = rotation_order.upper()
+        if sorted(order) != ["X", "Y", "Z"]:
+            raise TrustmotionError(
+                f"write_bvh: rotation_order must be 'auto' or a permutation of XYZ, not {rotation_order!r}"
+            )
     if not np.isfinite(fps) or fps <= 0:
         raise TrustmotionError(f"write_bvh: fps must be positive, got {fps!r}")
     joints = _as_joints(joints_or_features)
@@ -426,11 +443,12 @@ def write_bvh(
     for k in range(1, n):
         local[:, k] = np.swapaxes(glob[:, PARENTS[k]], 1, 2) @ glob[:, k]
     t = joints.shape[0]
-    euler = matrix_to_euler(local.reshape(-1, 3, 3), order).reshape(t, n, 3)
+    euler = np.empty((t, n, 3))
+    euler[:, 0] = matrix_to_euler(local[:, 0], root_order)
+    euler[:, 1:] = matrix_to_euler(local[:, 1:].reshape(-1, 3, 3), order).reshape(t, n - 1, 3)
     euler = np.degrees(np.unwrap(np.radians(euler), axis=0))  # continuous curves for interpolation
 
     children = [[c for c in range(n) if PARENTS[c] == k] for k in range(n)]
-    rot_channels = " ".join(f"{a}rotation" for a in order)
     lines = ["HIERARCHY"]
     dfs: list[int] = []
 
@@ -442,6 +460,7 @@ def write_bvh(
         lines.append(f"{pad}{{")
         lines.append(f"{pad}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
         pos = "Xposition Yposition Zposition " if k == 0 else ""
+        rot_channels = " ".join(f"{a}rotation" for a in (root_order if k == 0 else order))
         lines.append(f"{pad}  CHANNELS {6 if k == 0 else 3} {pos}{rot_channels}")
         for c in children[k]:
             emit(c, depth + 1)
