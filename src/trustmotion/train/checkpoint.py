@@ -1,0 +1,183 @@
+"""Checkpoints as safetensors + JSON, written atomically; never pickle (torch.load is not used).
+
+A training checkpoint is a folder ``<run>/checkpoints/step_XXXXXXXX/`` holding
+``model.safetensors`` (raw weights), ``ema.safetensors`` (EMA weights), ``optimizer.safetensors``
+(AdamW moments, plus the torch RNG state) and ``state.json`` (step, config, optimiser hyper-parameters).
+The folder is filled under a temporary name and renamed into place (atomic on POSIX), then
+``latest.json`` is replaced atomically; a kill at any moment leaves the previous checkpoint usable.
+
+An exported model is one ``.safetensors`` file whose metadata holds the JSON config, so the file alone
+rebuilds the network (``load_model``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, safe_open, save_file
+from torch import nn
+
+from trustmotion.errors import TrustmotionError
+
+STATE_FILES = ("model.safetensors", "ema.safetensors", "optimizer.safetensors", "state.json")
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _atomic_save_tensors(tensors: dict[str, torch.Tensor], path: Path, metadata: dict[str, str] | None = None):
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, tmp, metadata=metadata)
+    os.replace(tmp, path)
+
+
+def _unwrap(model: nn.Module) -> nn.Module:
+    return getattr(model, "module", model)  # DistributedDataParallel
+
+
+def optimizer_tensors(optimizer: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """Split an optimiser state_dict into flat tensors and a JSON-able remainder."""
+    sd = optimizer.state_dict()
+    tensors: dict[str, torch.Tensor] = {}
+    scalars: dict[str, dict[str, Any]] = {}
+    for pid, st in sd["state"].items():
+        for key, value in st.items():
+            if isinstance(value, torch.Tensor):
+                tensors[f"state.{pid}.{key}"] = value.clone()
+            else:
+                scalars.setdefault(str(pid), {})[key] = value
+    return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
+
+
+def optimizer_state_from(tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> dict[str, Any]:
+    state: dict[int, dict[str, Any]] = {}
+    for name, value in tensors.items():
+        if not name.startswith("state."):
+            continue
+        _, pid, key = name.split(".", 2)
+        state.setdefault(int(pid), {})[key] = value
+    for pid, extra in meta.get("scalars", {}).items():
+        state.setdefault(int(pid), {}).update(extra)
+    return {"state": state, "param_groups": meta["param_groups"]}
+
+
+def save_checkpoint(
+    run_dir: str | Path,
+    step: int,
+    model: nn.Module,
+    ema: Any,
+    optimizer: torch.optim.Optimizer,
+    config: dict[str, Any],
+    extra: dict[str, Any] | None = None,
+    keep: int = 2,
+) -> Path:
+    """Write checkpoint ``step`` atomically; keep the newest ``keep`` checkpoints. Returns its folder."""
+    root = Path(run_dir) / "checkpoints"
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / f"step_{step:08d}"
+    tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{final.name}.", suffix=".tmp"))
+    try:
+        _atomic_save_tensors(_unwrap(model).state_dict(), tmp / "model.safetensors")
+        _atomic_save_tensors(ema.state_dict(), tmp / "ema.safetensors")
+        opt_tensors, opt_meta = optimizer_tensors(optimizer)
+        opt_tensors["rng.torch"] = torch.get_rng_state()
+        _atomic_save_tensors(opt_tensors, tmp / "optimizer.safetensors")
+        state = {"step": step, "config": config, "optimizer": opt_meta,
+                 "ema_updates": ema.num_updates, "extra": extra or {}}
+        _atomic_write_text(tmp / "state.json", json.dumps(state, indent=1))
+        if final.exists():  # a re-run of the same step replaces it
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    _atomic_write_text(root / "latest.json", json.dumps({"step": step, "path": final.name}))
+    old = sorted(p for p in root.glob("step_*") if p.is_dir() and p != final)
+    for p in old[: max(0, len(old) - (keep - 1))]:
+        shutil.rmtree(p, ignore_errors=True)
+    return final
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path | None:
+    """The newest complete checkpoint folder of a run, or None."""
+    root = Path(run_dir) / "checkpoints"
+    pointer = root / "latest.json"
+    if pointer.is_file():
+        path = root / json.loads(pointer.read_text())["path"]
+        if all((path / f).is_file() for f in STATE_FILES):
+            return path
+    complete = [p for p in sorted(root.glob("step_*")) if all((p / f).is_file() for f in STATE_FILES)]
+    return complete[-1] if complete else None
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Everything in a checkpoint folder: ``state`` (JSON), ``model``, ``ema``, ``optimizer`` tensors."""
+    path = Path(path)
+    missing = [f for f in STATE_FILES if not (path / f).is_file()]
+    if missing:
+        raise TrustmotionError(f"{path}: not a complete checkpoint (missing {', '.join(missing)})")
+    return {
+        "state": json.loads((path / "state.json").read_text()),
+        "model": load_file(path / "model.safetensors"),
+        "ema": load_file(path / "ema.safetensors"),
+        "optimizer": load_file(path / "optimizer.safetensors"),
+    }
+
+
+def restore(ckpt: dict[str, Any], model: nn.Module, ema: Any, optimizer: torch.optim.Optimizer) -> int:
+    """Load a ``load_checkpoint`` result into live objects (and the torch RNG); returns the step."""
+    _unwrap(model).load_state_dict(ckpt["model"])
+    ema.load_state_dict(ckpt["ema"], ckpt["state"]["ema_updates"])
+    optimizer.load_state_dict(optimizer_state_from(ckpt["optimizer"], ckpt["state"]["optimizer"]))
+    if "rng.torch" in ckpt["optimizer"]:
+        torch.set_rng_state(ckpt["optimizer"]["rng.torch"])
+    return int(ckpt["state"]["step"])
+
+
+def export_model(
+    checkpoint: str | Path, out_path: str | Path, *, use_ema: bool = True, dtype: torch.dtype = torch.float16
+) -> Path:
+    """One shippable file: the (EMA) weights in ``dtype`` with the config in the safetensors metadata."""
+    ckpt = load_checkpoint(checkpoint)
+    weights = ckpt["ema" if use_ema else "model"]
+    tensors = {k: (v.to(dtype) if v.is_floating_point() else v) for k, v in weights.items()}
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"config": json.dumps(ckpt["state"]["config"]), "step": str(ckpt["state"]["step"]),
+            "weights": "ema" if use_ema else "raw"}
+    _atomic_save_tensors(tensors, out, metadata=meta)
+    return out
+
+
+def load_model(path: str | Path, *, use_ema: bool = True) -> tuple[nn.Module, dict[str, Any]]:
+    """A float32 model in eval mode and its config, from an exported file or a checkpoint folder."""
+    from trustmotion.models.build import build_model
+
+    path = Path(path)
+    if path.is_dir():
+        ckpt = load_checkpoint(path)
+        config, weights = ckpt["state"]["config"], ckpt["ema" if use_ema else "model"]
+    elif path.is_file():
+        with safe_open(str(path), framework="pt") as fh:
+            meta = fh.metadata() or {}
+        if "config" not in meta:
+            raise TrustmotionError(f"{path}: safetensors file has no 'config' metadata (not a trustmotion model)")
+        config, weights = json.loads(meta["config"]), load_file(path)
+    else:
+        raise TrustmotionError(f"model file not found: {path}")
+    model = build_model(config)
+    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in weights.items()})
+    return model.eval(), config

@@ -1,0 +1,145 @@
+"""Training: windows and batch plans, overfitting a tiny set, checkpoints bit-exact, exact resume."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from trustmotion.diffusion.schedule import cosine_schedule
+from trustmotion.models.build import build_model
+from trustmotion.train.checkpoint import (
+    export_model,
+    latest_checkpoint,
+    load_checkpoint,
+    load_model,
+    restore,
+    save_checkpoint,
+)
+from trustmotion.train.dataset import TRAIN_STREAM, MotionWindows, TextBank, plan_batch
+from trustmotion.train.ema import EMA
+from trustmotion.train.loop import TrainConfig, diffusion_batch, train, validate
+from trustmotion.train.synthetic import HashTextEncoder, statistics, synthetic_samples
+
+torch.set_num_threads(2)
+
+MDM_TINY = {"arch": "mdm", "d_model": 32, "layers": 2, "heads": 2, "ff": 64, "dropout": 0.0, "max_frames": 32,
+            "norm_first": True}
+DIP_TINY = {"arch": "dip", "d_model": 32, "layers": 2, "heads": 2, "ff": 64, "dropout": 0.1, "norm_first": True}
+
+
+def dataset(mode, n=4, length=64, **kw):
+    samples = synthetic_samples(n, length=length)
+    mean, std = statistics(samples)
+    return MotionWindows(samples, mean, std, mode=mode, text=TextBank(HashTextEncoder()), max_frames=32, **kw)
+
+
+def test_windows_normalisation_and_text_cache():
+    short = synthetic_samples(1, length=60, seed=9)[0]
+    short.captions = ["a shorter one"]
+    samples = synthetic_samples(3, length=70) + [short]
+    mean, std = statistics(samples)
+    bank = TextBank(HashTextEncoder())
+    dip = MotionWindows(samples, mean, std, mode="dip", text=bank)
+    assert len(dip) == 4 and dip.skipped == 0
+    rng = np.random.default_rng(0)
+    batch = dip.collate([dip.item(i, rng) for i in (0, 1, 3, 0)])
+    assert batch["x0"].shape == (4, 40, 263) and batch["cond"]["prefix"].shape == (4, 20, 263)
+    # the prefix and target are one contiguous normalised window of the sample
+    it = dip.item(0, np.random.default_rng(5))
+    start = next(s for s in range(11) if np.allclose(it["frames"][0], (samples[0].features[s] - mean) / std))
+    assert np.allclose(it["frames"], (samples[0].features[start : start + 60] - mean) / std, atol=1e-5)
+    assert MotionWindows(samples, mean, std, mode="dip", text=bank, chunk_len=40, prefix_len=20).skipped == 0
+    assert MotionWindows(samples, mean, std, mode="dip", text=bank, chunk_len=45).skipped == 1
+    mdm62 = MotionWindows(samples, mean, std, mode="mdm", text=bank, max_frames=62)
+    b = mdm62.collate([mdm62.item(i, rng) for i in (0, 3)])
+    assert b["x0"].shape == (2, 62, 263) and b["mask"].sum(1).tolist() == [62, 60]
+    assert torch.all(b["x0"][1, 60:] == 0)
+    assert bank.encoded == 3 and sum(len(c) for c in bank.encode.calls) == 3  # each used caption once
+
+
+def test_plan_shards_are_slices_of_the_global_batch():
+    full = plan_batch(3, TRAIN_STREAM, 17, 100, 8)
+    shards = plan_batch(3, TRAIN_STREAM, 17, 100, 8, 0, 2) + plan_batch(3, TRAIN_STREAM, 17, 100, 8, 1, 2)
+    assert [i for i, _ in full] == [i for i, _ in shards]
+    assert [r.random() for _, r in full] == [r.random() for _, r in shards]
+    assert [i for i, _ in plan_batch(3, TRAIN_STREAM, 18, 100, 8)] != [i for i, _ in full]
+
+
+@pytest.mark.parametrize("mode,model", [("mdm", MDM_TINY), ("dip", DIP_TINY)])
+def test_tiny_model_overfits_a_tiny_dataset(tmp_path, mode, model):
+    ds = dataset(mode)
+    config = {"model": model, "diffusion": {"num_steps": 100}}
+    cfg = TrainConfig(steps=150, batch_size=8, lr=3e-3, warmup_steps=10, ema_decay=0.9, val_every=150,
+                      val_batches=2, ckpt_every=150, progress=False, cond_drop=0.0)
+    torch.manual_seed(cfg.seed)
+    before = validate(build_model(config), ds, cosine_schedule(100), cfg, 0, 1)
+    out = train(config, ds, tmp_path / "run", val_set=ds, cfg=cfg)
+    assert out["step"] == 150
+    assert out["val_loss"] < 0.3 * before, (before, out["val_loss"])
+    log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    assert log[-1]["step"] == 150 and "val_loss" in log[-1] and len(log) == 15
+
+
+def _tensors_equal(a, b):
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_checkpoint_round_trip_is_bit_exact(tmp_path):
+    ds = dataset("dip")
+    config = {"model": DIP_TINY, "diffusion": {"num_steps": 100}}
+    cfg = TrainConfig(steps=3, batch_size=4, progress=False, ckpt_every=3)
+    train(config, ds, tmp_path / "run", cfg=cfg)
+    path = latest_checkpoint(tmp_path / "run")
+    assert path is not None and path.name == "step_00000003"
+    ckpt = load_checkpoint(path)
+    model = build_model(config)
+    ema = EMA(model, 0.999)
+    opt = torch.optim.AdamW(model.parameters())
+    assert restore(ckpt, model, ema, opt) == 3
+    save_checkpoint(tmp_path / "again", 3, model, ema, opt, ckpt["state"]["config"])
+    again = load_checkpoint(latest_checkpoint(tmp_path / "again"))
+    for key in ("model", "ema", "optimizer"):
+        assert _tensors_equal(ckpt[key], again[key]), key
+    assert _tensors_equal(model.state_dict(), ckpt["model"])
+    assert ckpt["state"]["optimizer"] == again["state"]["optimizer"]
+    # exported fp16 file rebuilds the model from its metadata alone
+    exported = export_model(path, tmp_path / "model.safetensors")
+    loaded, loaded_cfg = load_model(exported)
+    assert loaded_cfg["model"] == ckpt["state"]["config"]["model"]
+    for k, v in loaded.state_dict().items():
+        assert torch.equal(v, ckpt["ema"][k].half().float()), k
+    # leftovers of an interrupted write are ignored
+    (tmp_path / "run" / "checkpoints" / ".step_00000004.abc.tmp").mkdir()
+    (tmp_path / "run" / "checkpoints" / "step_00000009").mkdir()
+    assert latest_checkpoint(tmp_path / "run") == path
+
+
+class Crash(RuntimeError):
+    pass
+
+
+def test_resume_after_a_crash_continues_identically(tmp_path):
+    ds = dataset("dip")  # DIP_TINY has dropout: the torch RNG must be resumed too
+    config = {"model": DIP_TINY, "diffusion": {"num_steps": 100}}
+    cfg = TrainConfig(steps=12, batch_size=4, lr=1e-3, warmup_steps=3, log_every=1, ckpt_every=4, progress=False)
+    straight = train(config, ds, tmp_path / "a", cfg=cfg)
+
+    def crash(step, loss):
+        if step == 10:
+            raise Crash
+
+    with pytest.raises(Crash):
+        train(config, ds, tmp_path / "b", cfg=cfg, on_step=crash)
+    assert latest_checkpoint(tmp_path / "b").name == "step_00000008"  # the lost interval: steps 9-10
+    resumed = train(config, ds, tmp_path / "b", cfg=cfg)
+    assert resumed["step"] == 12
+    assert _tensors_equal(straight["model"].state_dict(), resumed["model"].state_dict())
+    assert _tensors_equal(straight["ema"].state_dict(), resumed["ema"].state_dict())
+    log_a = (tmp_path / "a" / "log.jsonl").read_text().splitlines()
+    log_b = (tmp_path / "b" / "log.jsonl").read_text().splitlines()
+    strip = lambda lines: [{k: v for k, v in json.loads(x).items() if k != "elapsed_s"} for x in lines]  # noqa: E731
+    assert strip(log_a) == strip(log_b) and len(log_b) == 12
+    assert len(list((tmp_path / "b" / "checkpoints").glob("step_*"))) == 2  # keep_checkpoints
+    batch = diffusion_batch(ds, plan_batch(0, TRAIN_STREAM, 0, len(ds), 4), cosine_schedule(100), 0.5)
+    assert batch["cond"]["uncond"].dtype == torch.bool and batch["t"].max() < 100
