@@ -188,6 +188,13 @@ def test_malformed_files_name_file_and_line(text, line, words):
         assert f"line {line}:" in msg
 
 
+def test_blank_lines_crlf_and_tabs_are_tolerated():
+    text = GOOD.replace("Frames: 1", "Frames: 2").rstrip("\n") + "\n\n\t4 5 6 0 0 0 0 0 0  \n\n"
+    m = parse_bvh(text.replace("\n", "\r\n"), "crlf.bvh")
+    assert m.n_frames == 2 and np.allclose(m.positions[1, 1], [4, 6, 6])
+    assert np.allclose(m.positions[0], parse_bvh(GOOD, "good.bvh").positions[0])
+
+
 def test_read_missing_file_is_one_line(tmp_path):
     with pytest.raises(TrustmotionError, match="cannot read BVH"):
         read_bvh(tmp_path / "none.bvh")

@@ -225,6 +225,7 @@ def _frame_block(lines: list[str], first_line: int, n_frames: int, n_channels: i
         except ValueError:
             data = None
     if data is None or data.shape != (n_frames, n_channels) or not np.isfinite(data).all():
+        parsed = []
         for k, ln in rows:
             toks = ln.split()
             if len(toks) != n_channels:
@@ -235,7 +236,8 @@ def _frame_block(lines: list[str], first_line: int, n_frames: int, n_channels: i
                 raise _err(source, first_line + k, "frame has a value that is not a number") from None
             if not np.isfinite(vals).all():
                 raise _err(source, first_line + k, "frame has a NaN or infinite value")
-        raise _err(source, first_line, "could not parse the frame block")  # pragma: no cover
+            parsed.append(vals)
+        data = np.array(parsed).reshape(n_frames, n_channels)
     return data
 
 
