@@ -1,0 +1,225 @@
+"""Contrastive training of the evaluator on a corpus's train split, validated by R-precision on val.
+
+Loss (default ``infonce``): symmetric InfoNCE on cosine similarity with temperature 0.1 (TMR's), the
+embeddings lying on a sphere of radius 10/√2 so that the protocol's Euclidean distances are a monotone
+function of that similarity. Why not the HumanML3D evaluator's margin loss (pull matched pairs to d² = 0,
+push the others beyond max(0, 10 − d)²; kept as ``loss: margin``): on the same model and synthetic data it
+learned several times slower (val R@3 0.44 vs 1.00 after 20 epochs; see the report of issue 4), and CPU
+time is the binding budget here. In both losses every in-batch pair is a candidate negative, and pairs
+that are not true negatives are masked out (same sample, same caption, or the same ``group``, e.g. the
+same content and style in a corpus whose captions paraphrase a few labels), as TMR filters near-duplicate
+captions. No motion autoencoder is pre-trained: both encoders train end to end.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from trustmotion.errors import TrustmotionError
+from trustmotion.eval.evaluator import (
+    Evaluator,
+    EvaluatorConfig,
+    evaluator_statistics,
+    parameter_count,
+    save_evaluator,
+)
+from trustmotion.eval.metrics import mm_dist, r_precision
+from trustmotion.eval.sampling import SampleLike, crop_window, sample_tokens
+
+
+@dataclass
+class TrainConfig:
+    epochs: int = 80
+    batch_size: int = 32
+    lr: float = 3e-4
+    weight_decay: float = 0.0
+    loss: str = "infonce"  # or "margin" (the HumanML3D evaluator's)
+    temperature: float = 0.1  # InfoNCE
+    margin: float = 10.0  # margin loss
+    grad_clip: float = 1.0
+    seed: int = 0
+    threads: int = 2
+    patience: int = 0  # stop after this many epochs without a better val R@3 (0: never stop early)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainConfig:
+        unknown = set(d) - {f.name for f in fields(cls)}
+        if unknown:
+            raise TrustmotionError(f"training config: unknown keys {sorted(unknown)}")
+        return cls(**d)
+
+
+def margin_loss(text: torch.Tensor, motion: torch.Tensor, negative_mask: torch.Tensor,
+                margin: float) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """(positive term, negative term): mean d² of matched pairs, mean max(0, margin − d)² of negatives."""
+    d = torch.cdist(text, motion)
+    pos = torch.diagonal(d).pow(2).mean()
+    neg_terms = torch.clamp(margin - d, min=0).pow(2) * negative_mask
+    neg = neg_terms.sum() / negative_mask.sum().clamp(min=1)
+    return pos, neg
+
+
+def infonce_loss(text: torch.Tensor, motion: torch.Tensor, negative_mask: torch.Tensor,
+                 temperature: float) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """(text→motion, motion→text) cross-entropies on cosine logits; masked pairs leave the softmax."""
+    logits = nn.functional.normalize(text, dim=-1) @ nn.functional.normalize(motion, dim=-1).T
+    keep = (negative_mask + torch.eye(len(logits))) > 0
+    logits = (logits / temperature).masked_fill(~keep, float("-inf"))
+    target = torch.arange(len(logits))
+    return nn.functional.cross_entropy(logits, target), nn.functional.cross_entropy(logits.T, target)
+
+
+def contrastive_loss(text: torch.Tensor, motion: torch.Tensor, mask: torch.Tensor,
+                     cfg: TrainConfig) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """The configured loss as two terms whose sum is minimised."""
+    if cfg.loss == "infonce":
+        return infonce_loss(text, motion, mask, cfg.temperature)
+    if cfg.loss == "margin":
+        return margin_loss(text, motion, mask, cfg.margin)
+    raise TrustmotionError(f"training config: loss must be 'infonce' or 'margin', got {cfg.loss!r}")
+
+
+def negative_mask(ids: Sequence[str], captions: Sequence[str], groups: Sequence | None) -> torch.Tensor:
+    """1 where (text i, motion j) is a true negative pair."""
+    n = len(ids)
+    keys = [c.strip().lower().rstrip(".") for c in captions]
+    mask = torch.ones(n, n)
+    for i in range(n):
+        for j in range(n):
+            if i == j or ids[i] == ids[j] or keys[i] == keys[j] or (
+                groups is not None and groups[i] is not None and groups[i] == groups[j]
+            ):
+                mask[i, j] = 0.0
+    return mask
+
+
+class _Pairs:
+    """Training view of a split: per-sample token lists (computed once) and random crops."""
+
+    def __init__(self, samples: Sequence[SampleLike], groups: Sequence | None = None):
+        self.samples = list(samples)
+        self.tokens = [[sample_tokens(s, i) for i in range(len(s.captions))] for s in self.samples]
+        self.groups = list(groups) if groups is not None else None
+        for s in self.samples:
+            if not s.captions:
+                raise TrustmotionError(f"sample {s.id} has no caption")
+
+    def draw(self, idx: Sequence[int], rng: np.random.Generator):
+        motions, tokens, ids, caps = [], [], [], []
+        for i in idx:
+            s = self.samples[i]
+            c = int(rng.integers(len(s.captions)))
+            start, length = crop_window(len(s.features), rng)
+            motions.append(s.features[start : start + length])
+            tokens.append(self.tokens[i][c])
+            ids.append(s.id)
+            caps.append(s.captions[c].split("#", 1)[0])
+        groups = [self.groups[i] for i in idx] if self.groups is not None else None
+        return motions, tokens, ids, caps, groups
+
+
+def validate(model: Evaluator, pairs: _Pairs, seed: int) -> dict[str, float]:
+    """R-precision (pools of 32, or one pool of all if fewer) and MM-Dist on fixed crops and captions."""
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(pairs.samples))
+    motions, tokens, _, _, groups = pairs.draw(order, rng)
+    t, m = model.embed_texts(tokens), model.embed_motions(motions)
+    pool = min(32, len(t))
+    r = r_precision(t, m, pool=pool)
+    out = {"val_top1": float(r[0]), "val_top2": float(r[1]), "val_top3": float(r[2]),
+           "val_mm_dist": mm_dist(t, m), "val_pool": pool}  # fmt: skip
+    if groups is not None:
+        rg = r_precision(t, m, pool=pool, groups=groups)
+        out.update(val_group_top1=float(rg[0]), val_group_top3=float(rg[2]))
+    return out
+
+
+def train_evaluator(
+    train: Sequence[SampleLike],
+    val: Sequence[SampleLike],
+    out: str | Path,
+    model_cfg: EvaluatorConfig | None = None,
+    train_cfg: TrainConfig | None = None,
+    train_groups: Sequence | None = None,
+    val_groups: Sequence | None = None,
+    log_path: str | Path | None = None,
+    recipe: dict | None = None,
+    progress: bool = True,
+) -> dict:
+    """Train, keep the weights with the best validation R@3, save them to ``out``; returns a summary."""
+    from tqdm import tqdm
+
+    model_cfg = model_cfg or EvaluatorConfig()
+    train_cfg = train_cfg or TrainConfig()
+    if train_cfg.loss not in ("infonce", "margin"):
+        raise TrustmotionError(f"training config: loss must be 'infonce' or 'margin', got {train_cfg.loss!r}")
+    if len(train) < 2:
+        raise TrustmotionError(f"train split has {len(train)} samples; the evaluator needs at least 2")
+    if len(val) < 2:
+        raise TrustmotionError(f"validation split has {len(val)} samples; need at least 2")
+    torch.set_num_threads(train_cfg.threads)
+    torch.manual_seed(train_cfg.seed)
+    rng = np.random.default_rng(train_cfg.seed)
+
+    mean, std = evaluator_statistics([s.features for s in train], model_cfg.feat_bias)
+    model = Evaluator(model_cfg, mean, std)
+    opt = torch.optim.AdamW(model.parameters(), lr=train_cfg.lr, weight_decay=train_cfg.weight_decay)
+    train_pairs, val_pairs = _Pairs(train, train_groups), _Pairs(val, val_groups)
+    log = open(log_path, "w") if log_path else None  # noqa: SIM115 - closed in finally
+    best, best_state, since_best, history = None, None, 0, []
+    t0 = time.time()
+    bs = min(train_cfg.batch_size, len(train))
+    try:
+        bar = tqdm(range(1, train_cfg.epochs + 1), desc="evaluator", unit="epoch", disable=not progress)
+        for epoch in bar:
+            model.train()
+            order = rng.permutation(len(train))
+            sums = np.zeros(3)
+            n_batches = len(order) // bs  # drop the last partial batch: negatives need a full batch
+            for b in range(n_batches):
+                motions, tokens, ids, caps, groups = train_pairs.draw(order[b * bs : (b + 1) * bs], rng)
+                x, n = model.motion_batch(motions)
+                text = model.text_encoder(*model.text_batch(tokens))
+                motion = model.motion_encoder(x, n)
+                a, b = contrastive_loss(text, motion, negative_mask(ids, caps, groups), train_cfg)
+                loss = a + b
+                opt.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), train_cfg.grad_clip)
+                opt.step()
+                sums += [loss.item(), a.item(), b.item()]
+            row = {"epoch": epoch, "loss": sums[0] / n_batches, "term_a": sums[1] / n_batches,
+                   "term_b": sums[2] / n_batches, **validate(model, val_pairs, train_cfg.seed + 1),
+                   "seconds": round(time.time() - t0, 2)}  # fmt: skip
+            history.append(row)
+            if log:
+                log.write(json.dumps(row) + "\n")
+                log.flush()
+            score = (row["val_top3"], row["val_top1"])
+            if best is None or score > best:
+                best, since_best = score, 0
+                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+                best_row = row
+            else:
+                since_best += 1
+            bar.set_postfix(loss=f"{row['loss']:.2f}", r3=f"{row['val_top3']:.3f}")
+            if train_cfg.patience and since_best >= train_cfg.patience:
+                break
+    finally:
+        if log:
+            log.close()
+    model.load_state_dict(best_state)
+    summary = {"best_epoch": best_row["epoch"], "best": best_row, "epochs_run": len(history),
+               "train_samples": len(train), "val_samples": len(val),
+               "parameters": parameter_count(model), "seconds": round(time.time() - t0, 1)}  # fmt: skip
+    side = {"training": asdict(train_cfg), "result": summary, **(recipe or {})}
+    save_evaluator(model, out, recipe=side)
+    return summary
