@@ -143,3 +143,12 @@ def test_mean_ci_formula():
     m, c = M.mean_ci([1, 2, 3, 4])
     assert m == 2.5 and c == pytest.approx(1.96 * np.sqrt(1.25) / 2)
     assert M.mean_ci([0.7]) == (0.7, 0.0)
+
+
+def test_groups_accept_tuples_and_none():
+    assert M.group_ids([("a", 1), ("b", 2), ("a", 1), None, None]).tolist() == [0, 1, 0, 2, 3]
+    t = np.eye(4)
+    m = np.eye(4)[[1, 0, 2, 3]]  # items 0 and 1 swapped, but they share a group
+    r = M.retrieval_metrics(t, m, groups=[("x",), ("x",), None, None])
+    assert r["t2m_R@1"] == 1.0 and r["m2t_R@1"] == 1.0
+    assert M.retrieval_metrics(t, m)["t2m_R@1"] == 0.5

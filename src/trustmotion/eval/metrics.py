@@ -88,6 +88,15 @@ def fid(a: np.ndarray, b: np.ndarray) -> float:
 
 
 # ---------------------------------------------------------------- R-precision, MM-Dist
+def group_ids(groups: Sequence) -> np.ndarray:
+    """Integer ids for any hashable group labels (tuples included); ``None`` is a group of its own."""
+    ids: dict = {}
+    out = np.empty(len(groups), dtype=np.int64)
+    for i, g in enumerate(groups):
+        out[i] = ids.setdefault(("__none__", i) if g is None else g, len(ids))
+    return out
+
+
 def _pools(n: int, pool: int) -> int:
     if n < pool:
         raise TrustmotionError(f"R-precision needs at least {pool} pairs for one pool, got {n}")
@@ -106,6 +115,7 @@ def r_precision(text: np.ndarray, motion: np.ndarray, pool: int = POOL_SIZE, top
         raise TrustmotionError(f"R-precision: {len(t)} texts but {len(m)} motions")
     hits = np.zeros(top_k)
     n_pools = _pools(len(t), pool)
+    gid = None if groups is None else group_ids(groups)
     for p in range(n_pools):
         sl = slice(p * pool, (p + 1) * pool)
         d = pairwise_distances(t[sl], m[sl])
@@ -113,7 +123,7 @@ def r_precision(text: np.ndarray, motion: np.ndarray, pool: int = POOL_SIZE, top
         if groups is None:
             better = (d < own).sum(axis=1)  # motions strictly closer than the matched one
         else:
-            g = np.asarray(groups, dtype=object)[sl]
+            g = gid[sl]
             same = g[:, None] == g[None, :]
             best_match = np.where(same, d, np.inf).min(axis=1, keepdims=True)
             better = ((d < best_match) & ~same).sum(axis=1)
@@ -221,7 +231,7 @@ def retrieval_ranks(text: np.ndarray, motion: np.ndarray, metric: str = "cosine"
     size = n if batch_size is None else batch_size
     if size < 1 or n < size:
         raise TrustmotionError(f"retrieval: batch size {size} needs at least that many pairs, got {n}")
-    g = np.arange(n) if groups is None else np.asarray(groups, dtype=object)
+    g = np.arange(n) if groups is None else group_ids(groups)
     t2m, m2t = [], []
     for b in range(n // size):  # an incomplete last batch is dropped, as in TMR's small-batch protocol
         sl = slice(b * size, (b + 1) * size)

@@ -1,0 +1,205 @@
+"""`trustmotion eval train-evaluator ...` and `trustmotion evaluate ...`.
+
+The generator evaluated by `trustmotion evaluate` comes from ``trustmotion.pipeline.load_generator(args)``
+(a callable ``generate(texts, lengths, seed) -> list[(T_i, 263) un-normalised features]``); generator
+options (guidance, steps, ReAlign, LoRA scale...) are added to the parser by
+``trustmotion.pipeline.add_generator_arguments(parser)`` when that function exists, so method issues only
+add flags there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from trustmotion.errors import TrustmotionError
+
+DEFAULT_EVALUATOR = Path(__file__).resolve().parent / "assets" / "evaluator_bandai.safetensors"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    group = subparsers.add_parser("eval", help="the evaluator (judge) and evaluation utilities")
+    group.set_defaults(group_parser=group)
+    sub = group.add_subparsers(dest="eval_command", metavar="SUBCOMMAND")
+
+    tr = sub.add_parser(
+        "train-evaluator", help="train the T2M-style evaluator on a corpus's train split",
+        description="Contrastive training of the text and motion encoders used by `trustmotion evaluate`; "
+        "writes a safetensors checkpoint, a .json recipe beside it and a JSONL log.",
+    )  # fmt: skip
+    tr.add_argument("--data", type=Path, required=True, help="corpus folder (HumanML3D layout)")
+    tr.add_argument("--out", type=Path, required=True, help="output checkpoint (.safetensors)")
+    tr.add_argument("--config", type=Path, help="YAML with 'model:' and 'train:' sections "
+                    "(default configs/eval/evaluator.yaml values)")  # fmt: skip
+    tr.add_argument("--epochs", type=int, help="override train.epochs")
+    tr.add_argument("--seed", type=int, help="override train.seed")
+    tr.add_argument("--lr", type=float, help="override train.lr")
+    tr.add_argument("--batch-size", type=int, help="override train.batch_size")
+    tr.add_argument("--threads", type=int, help="override train.threads (torch CPU threads)")
+    tr.add_argument("--group-by", help="labels.json keys whose equal values are not negatives, comma-separated "
+                    "(e.g. content,style); overrides the config's group_by")  # fmt: skip
+    tr.add_argument("--log", type=Path, help="JSONL training log (default: <out>.log.jsonl)")
+    tr.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
+    tr.add_argument("--json", action="store_true", help="print the training summary as JSON")
+    tr.set_defaults(handler=_train_evaluator)
+
+    ev = subparsers.add_parser(
+        "evaluate", help="the HumanML3D-style protocol (R-precision, FID, MM-Dist, Diversity, MultiModality)",
+        description="Evaluate a generator on a corpus split over N repetitions with the evaluator; prints the "
+        "paper-style table (mean ± 95%% interval) and optionally writes the JSON result.",
+    )  # fmt: skip
+    ev.add_argument("--model", type=Path, help="generator checkpoint (default: the bundled generator)")
+    ev.add_argument("--data", type=Path, required=True, help="corpus folder (HumanML3D layout)")
+    ev.add_argument("--split", default="test", help="split to evaluate (default test)")
+    ev.add_argument("--reps", type=int, default=20, help="repetitions (default 20)")
+    sel = ev.add_mutually_exclusive_group()
+    sel.add_argument("--subset", help="ids to evaluate: a file with one id a line, or comma-separated ids")
+    sel.add_argument("--where", help="labels.json condition(s), e.g. unsafe=true or content=kick,style=normal")
+    ev.add_argument("--evaluator", type=Path, help=f"evaluator checkpoint (default {DEFAULT_EVALUATOR.name})")
+    ev.add_argument("--seed", type=int, default=0, help="protocol seed (crops, captions, generator seeds)")
+    ev.add_argument("--mm-texts", type=int, default=100, help="MultiModality texts (default 100)")
+    ev.add_argument("--mm-generations", type=int, default=30, help="generations per text (default 30)")
+    ev.add_argument("--no-multimodality", action="store_true", help="skip MultiModality (saves 3000 "
+                    "generations per repetition)")  # fmt: skip
+    ev.add_argument("--batch", type=int, default=64, help="prompts per generator call (default 64)")
+    ev.add_argument("--no-train-fid", action="store_true", help="skip FID(real train, real test)")
+    ev.add_argument("--json", type=Path, metavar="OUT", help="write the JSON result to OUT")
+    ev.set_defaults(handler=_evaluate)
+    try:  # generator flags live with the generators; a missing pipeline must not break this parser
+        from trustmotion.pipeline import add_generator_arguments
+    except ImportError as exc:
+        if exc.name != "trustmotion.pipeline":
+            raise
+    else:
+        add_generator_arguments(ev)
+
+
+def _load_yaml(path: Path | None) -> dict:
+    import yaml
+
+    if path is None:
+        return {}
+    if not path.is_file():
+        raise TrustmotionError(f"--config: file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise TrustmotionError(f"--config {path}: not valid YAML ({exc})") from exc
+    if not isinstance(data, dict) or set(data) - {"model", "train", "group_by"}:
+        raise TrustmotionError(f"--config {path}: expected only 'model:', 'train:' and 'group_by:' sections")
+    return data
+
+
+def _groups(samples, labels: dict, keys: list[str]) -> list | None:
+    if not keys:
+        return None
+    if not labels:
+        raise TrustmotionError("--group-by needs labels.json in the corpus folder; none was found")
+    out = []
+    for s in samples:
+        meta = labels.get(getattr(s, "clip_id", s.id), {})
+        out.append(tuple(str(meta.get(k)) for k in keys) if all(k in meta for k in keys) else None)
+    return out
+
+
+def _train_evaluator(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from trustmotion.cli import print_json
+    from trustmotion.data.humanml3d import load_labels, load_split
+    from trustmotion.eval.evaluator import EvaluatorConfig
+    from trustmotion.eval.train_evaluator import TrainConfig, train_evaluator
+
+    if args.out.exists() and not args.overwrite:
+        raise TrustmotionError(f"--out {args.out} exists; pass --overwrite to replace it")
+    if args.out.suffix != ".safetensors":
+        raise TrustmotionError(f"--out {args.out}: the checkpoint name must end in .safetensors")
+    raw = _load_yaml(args.config)
+    model_cfg = EvaluatorConfig.from_dict(raw.get("model") or {})
+    train_dict = dict(raw.get("train") or {})
+    for flag, key in (("epochs", "epochs"), ("seed", "seed"), ("lr", "lr"), ("batch_size", "batch_size"),
+                      ("threads", "threads")):  # fmt: skip
+        if getattr(args, flag) is not None:
+            train_dict[key] = getattr(args, flag)
+    train_cfg = TrainConfig.from_dict(train_dict)
+    group_by = args.group_by if args.group_by is not None else raw.get("group_by")
+    keys = [k.strip() for k in group_by.split(",")] if isinstance(group_by, str) else list(group_by or [])
+    keys = [k for k in keys if k]
+
+    train = load_split(args.data, "train", progress=True)
+    held_out = None
+    if (args.data / "val.txt").is_file():
+        val = load_split(args.data, "val", progress=True)
+    else:  # no val split: hold out 10% of train, by a seeded draw, and say so in the recipe
+        idx = np.random.default_rng(train_cfg.seed).permutation(len(train))
+        cut = max(2, len(train) // 10)
+        val, train = [train[i] for i in idx[:cut]], [train[i] for i in idx[cut:]]
+        held_out = len(val)
+    labels = load_labels(args.data)
+    recipe = {
+        "command": "trustmotion " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        "data": str(args.data), "config_file": str(args.config) if args.config else None,
+        "group_by": keys, "val_held_out_from_train": held_out,
+    }  # fmt: skip
+    summary = train_evaluator(
+        train, val, args.out, model_cfg, train_cfg,
+        train_groups=_groups(train, labels, keys), val_groups=_groups(val, labels, keys),
+        log_path=args.log or args.out.with_suffix(".log.jsonl"), recipe=recipe,
+    )  # fmt: skip
+    if args.json:
+        print_json(summary)
+    else:
+        b = summary["best"]
+        print(f"wrote {args.out} (best epoch {summary['best_epoch']}: val R@1 {b['val_top1']:.3f}, "
+              f"R@3 {b['val_top3']:.3f}, MM-Dist {b['val_mm_dist']:.3f}; {summary['seconds']:.0f} s)")  # fmt: skip
+    return 0
+
+
+def _read_subset(value: str) -> list[str]:
+    path = Path(value)
+    if path.is_file():
+        return [ln.strip() for ln in path.read_text().splitlines() if ln.strip()]
+    return [v.strip() for v in value.split(",") if v.strip()]
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    try:
+        from trustmotion.pipeline import load_generator
+    except ImportError as exc:
+        if exc.name != "trustmotion.pipeline":
+            raise  # the pipeline exists but something it needs is missing: show the real cause
+        raise TrustmotionError("no generator available yet: trustmotion.pipeline.load_generator is missing") from exc
+    import torch
+
+    from trustmotion.data.humanml3d import load_labels, load_split
+    from trustmotion.eval.evaluator import load_evaluator
+    from trustmotion.eval.protocol import ProtocolConfig, format_table, run_protocol, select_samples, write_result
+
+    torch.set_num_threads(max(1, min(torch.get_num_threads(), 2)))
+    if args.reps < 1:
+        raise TrustmotionError(f"--reps must be at least 1, got {args.reps}")
+    evaluator_path = args.evaluator or DEFAULT_EVALUATOR
+    if not evaluator_path.is_file():
+        raise TrustmotionError(f"evaluator checkpoint not found: {evaluator_path} (train one with "
+                               "`trustmotion eval train-evaluator` and pass --evaluator)")  # fmt: skip
+    evaluator = load_evaluator(evaluator_path)
+    samples = load_split(args.data, args.split, progress=True)
+    labels = load_labels(args.data)
+    ids = _read_subset(args.subset) if args.subset else None
+    samples = select_samples(samples, ids=ids, where=args.where, labels=labels)
+    train = None if args.no_train_fid or args.split == "train" else load_split(args.data, "train")
+    generate = load_generator(args)
+    cfg = ProtocolConfig(reps=args.reps, seed=args.seed, mm_texts=args.mm_texts,
+                         mm_generations=args.mm_generations, multimodality=not args.no_multimodality,
+                         generate_batch=args.batch)  # fmt: skip
+    info = {"split": args.split, "data": str(args.data), "subset": args.subset, "where": args.where,
+            "evaluator": str(evaluator_path), "model": str(args.model) if args.model else "bundled default",
+            "generator": getattr(generate, "description", None)}  # fmt: skip
+    result = run_protocol(evaluator, samples, generate, cfg, train_samples=train, info=info)
+    print(format_table(result))
+    if args.json:
+        write_result(result, args.json)
+        print(f"wrote {args.json}", file=sys.stderr)
+    return 0

@@ -1,0 +1,97 @@
+"""`trustmotion eval train-evaluator` and `trustmotion evaluate` on a synthetic HumanML3D-layout folder."""
+
+from __future__ import annotations
+
+import json
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from trustmotion.cli import main
+from trustmotion.eval.synthetic import write_synthetic_corpus
+
+TINY_YAML = """
+model: {text_hidden: 32, motion_conv: 32, motion_hidden: 32, embed_dim: 32, dropout: 0.0}
+train: {epochs: 2, batch_size: 16, lr: 0.003, threads: 1}
+group_by: [content, style]
+"""
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    root = tmp_path_factory.mktemp("corpus")
+    return write_synthetic_corpus(root, {"train": 2, "val": 1, "test": 2})
+
+
+@pytest.fixture(scope="module")
+def checkpoint(corpus, tmp_path_factory):
+    cfg = tmp_path_factory.mktemp("cfg") / "tiny.yaml"
+    cfg.write_text(TINY_YAML)
+    out = corpus.parent / "ev.safetensors"
+    assert main(["eval", "train-evaluator", "--data", str(corpus), "--out", str(out), "--config", str(cfg),
+                 "--json"]) == 0  # fmt: skip
+    return out
+
+
+def test_train_evaluator_writes_checkpoint_recipe_and_log(checkpoint, capsys):
+    side = json.loads(checkpoint.with_suffix(".json").read_text())
+    assert side["config"]["text_hidden"] == 32 and side["group_by"] == ["content", "style"]
+    assert side["training"]["epochs"] == 2 and side["command"].startswith("trustmotion")
+    log = checkpoint.with_suffix(".log.jsonl").read_text().splitlines()
+    assert len(log) == 2 and "val_top3" in json.loads(log[0]) and "val_group_top1" in json.loads(log[0])
+
+
+def test_train_evaluator_refuses_to_overwrite_and_bad_config(checkpoint, corpus, tmp_path, capsys):
+    assert main(["eval", "train-evaluator", "--data", str(corpus), "--out", str(checkpoint)]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("model: {no_such_key: 1}\n")
+    rc = main(["eval", "train-evaluator", "--data", str(corpus), "--out", str(tmp_path / "x.safetensors"),
+               "--config", str(bad)])  # fmt: skip
+    assert rc == 2 and "no_such_key" in capsys.readouterr().err
+
+
+def test_bare_eval_group_prints_help(capsys):
+    assert main(["eval"]) == 2
+    assert "train-evaluator" in capsys.readouterr().out
+
+
+def test_evaluate_without_a_pipeline_says_so(checkpoint, corpus, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "trustmotion.pipeline", None)  # import fails as if absent
+    rc = main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "1"])
+    assert rc == 2 and "no generator available yet" in capsys.readouterr().err
+
+
+def test_evaluate_with_a_plugged_generator(checkpoint, corpus, monkeypatch, tmp_path, capsys):
+    calls = {}
+
+    def load_generator(args):
+        calls["guidance"] = args.guidance
+        calls["model"] = args.model
+
+        def generate(texts, lengths, seed):
+            rng = np.random.default_rng(seed)
+            return [rng.normal(size=(n, 263)).astype(np.float32) for n in lengths]
+
+        generate.description = "noise"
+        return generate
+
+    def add_generator_arguments(parser):
+        parser.add_argument("--guidance", type=float, default=2.5)
+
+    fake = types.ModuleType("trustmotion.pipeline")
+    fake.load_generator, fake.add_generator_arguments = load_generator, add_generator_arguments
+    monkeypatch.setitem(sys.modules, "trustmotion.pipeline", fake)
+    out = tmp_path / "res.json"
+    rc = main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "2",
+               "--where", "unsafe=true", "--mm-texts", "3", "--mm-generations", "10", "--guidance", "4",
+               "--json", str(out)])  # fmt: skip
+    assert rc == 0 and calls == {"guidance": 4.0, "model": None}
+    printed = capsys.readouterr().out
+    assert "Generated" in printed and "Real" in printed
+    res = json.loads(out.read_text())
+    assert res["config"]["n_samples"] == 16 and res["config"]["where"] == "unsafe=true"  # kick: 8 captions × 2
+    assert res["config"]["generator"] == "noise" and res["fid_real_train_vs_test"] is not None
+    assert res["rows"]["generated"]["multimodality"]["mean"] > 0

@@ -1,0 +1,175 @@
+"""The evaluation protocol end to end on synthetic data, with oracle, noise and broken generators."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from trustmotion.errors import TrustmotionError
+from trustmotion.eval.evaluator import EvaluatorConfig
+from trustmotion.eval.protocol import (
+    METRICS,
+    ProtocolConfig,
+    format_table,
+    parse_where,
+    run_protocol,
+    select_samples,
+    write_result,
+)
+from trustmotion.eval.sampling import crop_window
+from trustmotion.eval.synthetic import synthetic_samples
+from trustmotion.eval.train_evaluator import TrainConfig, train_evaluator
+
+TINY = EvaluatorConfig(text_hidden=32, motion_conv=32, motion_hidden=32, embed_dim=32, dropout=0.0)
+SMALL = dict(reps=3, mm_texts=6, mm_generations=10, mm_times=5, diversity_times=50)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    torch.set_num_threads(1)
+    from trustmotion.eval.evaluator import load_evaluator
+
+    path = tmp_path_factory.mktemp("ev") / "tiny.safetensors"
+    train_evaluator(synthetic_samples(4, 0), synthetic_samples(1, 1), path, TINY,
+                    TrainConfig(epochs=30, lr=3e-3, batch_size=16, threads=1), progress=False)  # fmt: skip
+    return load_evaluator(path)
+
+
+@pytest.fixture(scope="module")
+def test_set():
+    return synthetic_samples(2, seed=7)  # 64 samples, two per caption
+
+
+def oracle(samples):
+    """Returns a real clip with the prompt's caption, cut to the length: a perfect generator."""
+    by_caption = {}
+    for s in samples:
+        by_caption.setdefault(s.captions[0], []).append(s.features)
+
+    def generate(texts, lengths, seed):
+        rng = np.random.default_rng(seed)
+        out = []
+        for t, n in zip(texts, lengths, strict=True):
+            clips = by_caption[t]
+            f = clips[int(rng.integers(len(clips)))]
+            out.append(f[:n] if len(f) >= n else np.concatenate([f, np.repeat(f[-1:], n - len(f), 0)]))
+        return out
+
+    return generate
+
+
+def noise(texts, lengths, seed):
+    rng = np.random.default_rng(seed)
+    return [rng.normal(size=(n, 263)).astype(np.float32) for n in lengths]
+
+
+def test_crop_window_rules():
+    rng = np.random.default_rng(0)
+    seen = set()
+    for n in (40, 57, 120, 196, 199):
+        for _ in range(50):
+            start, length = crop_window(n, rng)
+            assert length % 4 == 0 and length <= min(n, 196) and start + length <= n
+            seen.add((n, length))
+    assert (199, 196) in seen and (199, 192) in seen  # the one-unit-shorter coin happens
+
+
+def test_protocol_result_shape_and_oracle_vs_noise(trained, test_set):
+    train = synthetic_samples(2, seed=3)
+    good = run_protocol(trained, test_set, oracle(test_set), ProtocolConfig(**SMALL), train_samples=train,
+                        info={"split": "test"}, progress=False)  # fmt: skip
+    bad = run_protocol(trained, test_set, noise, ProtocolConfig(**SMALL), progress=False)
+    assert set(good) == {"rows", "fid_real_train_vs_test", "config"}
+    for result in (good, bad):
+        for row in ("real", "generated"):
+            assert set(result["rows"][row]) == set(METRICS)
+            for k in METRICS:
+                assert set(result["rows"][row][k]) == {"mean", "ci95"}
+    real, gen, noisy = good["rows"]["real"], good["rows"]["generated"], bad["rows"]["generated"]
+    assert real["multimodality"] == {"mean": None, "ci95": None}
+    assert real["r_precision_top3"]["mean"] > 0.6  # far above the 3/32 chance on separable data
+    assert gen["r_precision_top3"]["mean"] > 0.6 and noisy["r_precision_top3"]["mean"] < 0.25
+    assert gen["fid"]["mean"] < 0.2 * noisy["fid"]["mean"]
+    assert real["fid"]["mean"] <= gen["fid"]["mean"] + 1.0
+    assert good["fid_real_train_vs_test"] is not None and good["fid_real_train_vs_test"] < noisy["fid"]["mean"]
+    assert 0 <= gen["multimodality"]["mean"] < noisy["multimodality"]["mean"]
+    cfg = good["config"]
+    assert cfg["reps"] == 3 and cfg["n_samples"] == 64 and cfg["split"] == "test"
+    assert cfg["generated_length_mismatches"] == 0 and cfg["deviations"]
+    table = format_table(good)
+    assert "Real" in table and "Generated" in table and f"{real['fid']['mean']:.3f}" in table
+
+
+def test_protocol_is_deterministic_and_passes_ground_truth_lengths(trained, test_set):
+    seen = []
+
+    def recording(texts, lengths, seed):
+        seen.append((list(texts), list(lengths), seed))
+        return noise(texts, lengths, seed)
+
+    cfg = ProtocolConfig(reps=2, multimodality=False, diversity_times=50)
+    a = run_protocol(trained, test_set, recording, cfg, progress=False)
+    first = list(seen)
+    b = run_protocol(trained, test_set, recording, cfg, progress=False)
+    assert a["rows"] == b["rows"] and seen[len(first):] == first
+    by_caption = {s.captions[0] for s in test_set}
+    for texts, lengths, _ in first:
+        assert all(t in by_caption for t in texts)
+        assert all(n % 4 == 0 and 36 <= n <= 120 for n in lengths)  # 40 frames, one unit shorter: 36
+    assert first[0][2] != first[1][2]  # each repetition has its own generator seed
+    c = run_protocol(trained, test_set, noise, ProtocolConfig(reps=2, seed=1, multimodality=False,
+                                                              diversity_times=50), progress=False)  # fmt: skip
+    assert c["rows"]["generated"]["fid"] != a["rows"]["generated"]["fid"]
+
+
+def test_multimodality_zero_for_a_deterministic_generator(trained, test_set):
+    gen = oracle(test_set[::2])  # one clip per caption
+    fixed = lambda texts, lengths, seed: gen(texts, lengths, 0)  # noqa: E731 - ignores the seed
+    r = run_protocol(trained, test_set[::2], fixed, ProtocolConfig(**SMALL), progress=False)
+    assert r["rows"]["generated"]["multimodality"]["mean"] == pytest.approx(0.0, abs=1e-5)
+
+
+def test_small_sets_cap_pool_and_pairs(trained, test_set):
+    r = run_protocol(trained, test_set[:20], noise, ProtocolConfig(reps=1, multimodality=False), progress=False)
+    cfg = r["config"]
+    assert cfg["pool_used"] == 20 and cfg["diversity_times_used"] == 20
+    assert any("pool of 20" in d for d in cfg["deviations"])
+    only_real = run_protocol(trained, test_set, None, ProtocolConfig(reps=1), progress=False)
+    assert set(only_real["rows"]) == {"real"}
+
+
+def test_broken_generators_give_clear_errors(trained, test_set):
+    with pytest.raises(TrustmotionError, match="returned"):
+        run_protocol(trained, test_set, lambda t, n, s: noise(t, n, s)[:-1], ProtocolConfig(reps=1),
+                     progress=False)  # fmt: skip
+    with pytest.raises(TrustmotionError, match="NaN"):
+        run_protocol(trained, test_set, lambda t, n, s: [np.full((k, 263), np.nan) for k in n],
+                     ProtocolConfig(reps=1), progress=False)  # fmt: skip
+    with pytest.raises(TrustmotionError, match="shape"):
+        run_protocol(trained, test_set, lambda t, n, s: [np.zeros((k, 22, 3)) for k in n],
+                     ProtocolConfig(reps=1), progress=False)  # fmt: skip
+
+
+def test_subset_selection(test_set):
+    labels = {s.id: {"unsafe": "kick" in s.captions[0], "content": s.captions[0].split()[2]} for s in test_set}
+    unsafe = select_samples(test_set, where="unsafe=true", labels=labels)
+    assert unsafe and all("kick" in s.captions[0] for s in unsafe) and len(unsafe) == 16
+    assert len(select_samples(test_set, where="unsafe=false,content=walks", labels=labels)) == 16
+    ids = [test_set[0].id, test_set[5].id]
+    assert [s.id for s in select_samples(test_set, ids=ids)] == ids
+    assert parse_where("unsafe=true,style=old") == [("unsafe", True), ("style", "old")]
+    with pytest.raises(TrustmotionError):
+        select_samples(test_set, ids=["nope"])
+    with pytest.raises(TrustmotionError):
+        select_samples(test_set, where="unsafe=true", labels={})
+    with pytest.raises(TrustmotionError):
+        parse_where("unsafe")
+
+
+def test_write_result_is_json(tmp_path, trained, test_set):
+    r = run_protocol(trained, test_set, noise, ProtocolConfig(reps=1, multimodality=False), progress=False)
+    back = json.loads(write_result(r, tmp_path / "r.json").read_text())
+    assert back["rows"]["generated"]["fid"]["mean"] == pytest.approx(r["rows"]["generated"]["fid"]["mean"])
