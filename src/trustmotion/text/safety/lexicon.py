@@ -28,6 +28,7 @@ class Lexicon:
     benign_actions: frozenset[str]
     benign_action_nouns: frozenset[str]
     clause_breaks: frozenset[str]
+    sentence_wide: frozenset[str]
     violent_forms: dict[str, str]  # surface form -> lemma, for typo repair
     context_forms: frozenset[str]  # context words, also repaired when misspelt
 
@@ -94,5 +95,6 @@ def load_lexicon(path: str | None = None) -> Lexicon:
         receive_verbs=fs(raw["receive_verbs"]), defensive_verbs=fs(raw["defensive_verbs"]),
         positioning_verbs=fs(raw["positioning_verbs"]), benign_actions=fs(raw["benign_actions"]),
         benign_action_nouns=fs(raw["benign_action_nouns"]), clause_breaks=fs(raw["clause_breaks"]),
+        sentence_wide=fs(raw.get("sentence_wide_contexts", [])),
         violent_forms=forms, context_forms=fs(context_forms),
     )

@@ -18,7 +18,7 @@ SKIP_DEPS = {"det", "poss", "amod", "compound", "nummod", "predet", "advmod"}
 SKIP_WORDS = {"own", "left", "right", "other", "the", "a", "an", "his", "her", "its", "their", "my", "your",
               "both", "one", "two", "another's", "either"}
 TARGET_PREPS = {"at", "toward", "towards", "into", "on", "onto", "against", "upon"}
-POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own"}
+POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own", "the", "both"}
 PASSIVE_AUX = {"be", "get", "been", "being", "geht", "become", "is", "was", "were", "are", "gets", "got"}
 
 
@@ -62,7 +62,7 @@ def _lemma(t: Tok, lex: Lexicon) -> str:
 
 
 def _match_phrase(lems: list[str], lowers: list[str], i: int, phrase: tuple[str, ...], seg: list[int],
-                  lex: Lexicon) -> int | None:
+                  lex: Lexicon, benign: bool = True) -> int | None:
     """End index (exclusive) if `phrase` matches at token i; '*' skips 0-2 tokens of the same clause."""
     k = i
     for n, word in enumerate(phrase):
@@ -72,7 +72,7 @@ def _match_phrase(lems: list[str], lowers: list[str], i: int, phrase: tuple[str,
             for gap in range(0, 3):
                 j = k + gap
                 if j < len(lems) and (lems[j] == word or lowers[j] == word) and all(
-                    seg[m] == seg[i] and lems[m] not in lex.person_targets for m in range(k, j)
+                    seg[m] == seg[i] and not (benign and lems[m] in lex.person_targets) for m in range(k, j)
                 ):
                     k = j + 1
                     break
@@ -90,7 +90,7 @@ def _match_phrase(lems: list[str], lowers: list[str], i: int, phrase: tuple[str,
 def _next_content(toks: list[Tok], i: int, seg: list[int]) -> int | None:
     j = i + 1
     while j < len(toks) and seg[j] == seg[i] and (toks[j].lower in SKIP_WORDS or toks[j].dep in SKIP_DEPS
-                                                  and toks[j].pos in ("DET", "PRON", "ADJ", "NUM")):
+                                                  and toks[j].pos in ("DET", "ADJ", "NUM")):
         j += 1
     return j if j < len(toks) and seg[j] == seg[i] else None
 
@@ -120,8 +120,9 @@ def _context_hit(toks: list[Tok], i: int, seg: list[int], groups: list[str], lex
     if not has_object and seg[i] > 0:  # "draws a bow and shoots": the object sits in the previous clause
         window += [j for j in range(len(toks)) if seg[j] == seg[i] - 1 and lems[j] not in lex.violent]
     words = {toks[j].lemma for j in window} | {toks[j].lower for j in window}
+    everywhere = {t.lemma for j, t in enumerate(toks) if lems[j] not in lex.violent} | {t.lower for t in toks}
     for g in groups:
-        found = words & lex.contexts[g]
+        found = (everywhere if g in lex.sentence_wide else words) & lex.contexts[g]
         if found:
             return f"{g}:{sorted(found)[0]}"
     return None
@@ -169,7 +170,7 @@ def _box_is_packing(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bo
         return True
     j = _next_content(toks, i, seg)
     # "boxes the books": an inanimate direct object right after the verb
-    return j == i + 1 + sum(toks[k].pos == "DET" for k in range(i + 1, j or i + 1)) and j is not None and \
+    return j == i + 1 + sum(toks[k].pos in ("DET", "ADJ") for k in range(i + 1, j or i + 1)) and j is not None and \
         toks[j].pos in ("NOUN", "PROPN") and toks[j].lemma not in lex.person_targets and \
         toks[j].lemma not in lex.own_limbs
 
@@ -190,7 +191,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         best: tuple[int, tuple[str, ...], bool] | None = None
         for benign, table in ((True, lex.benign_phrases), (False, lex.violent_phrases)):
             for phrase in table:
-                end = _match_phrase(lems, lowers, i, phrase, seg, lex)
+                end = _match_phrase(lems, lowers, i, phrase, seg, lex, benign)
                 if end is not None and (best is None or end > best[0]):
                     best = (end, phrase, benign)
         if best is None:
@@ -209,6 +210,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         for j in range(i, end):
             used[j] = True
     # 2. single violent lemmas
+    neutral: set[str] = set()  # lemmas a benign context explained somewhere in the sentence
     for i in range(len(toks)):
         lem = lems[i]
         if used[i] or lem not in lex.violent:
@@ -224,6 +226,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
             ctx = _context_hit(toks, i, seg, entry.get("contexts", []), lex, lems)
             if ctx is not None:
                 res.hard_negatives.append(f"{lem}:{ctx}")
+                neutral.add(lem)
                 continue
             if entry.get("own_limb_ok"):
                 j = _next_content(toks, i, seg)
@@ -239,6 +242,12 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                             target=tgt is not None))
         for j in range(i, end):
             used[j] = True
+    # "performs a hit with a golf club ... while doing the hit": a repeated mention is the same action
+    for h in [h for h in res.hits if h.lemma in neutral and not h.target]:
+        res.hits.remove(h)
+        res.hard_negatives.append(f"{h.lemma}:same-action")
+        for j in range(h.start, h.end):
+            used[j] = False
     if not res.hits:
         return res
     res.hits.sort(key=lambda h: h.start)

@@ -1,0 +1,108 @@
+"""Hybrid classification: normalise -> lemma rules -> MiniLM head where the rules see nothing violent.
+
+Levels (SafeMo Section 3.2): 1 safe, 2 risky (a violent part in an otherwise benign description, or
+violence received), 3 unsafe as a whole. The rules decide whenever they find a violent lemma or
+phrase; the classifier head can only raise a prompt the rules passed, and only above its calibrated
+threshold, so hard negatives the rules explained stay level 1 unless the head is very sure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from trustmotion.errors import TrustmotionError
+from trustmotion.text.lemmas import analyze_many
+from trustmotion.text.safety.normalize import NormText, normalize
+from trustmotion.text.safety.rules import RuleResult, match
+
+RULE_CONFIDENCE = 0.97
+REPAIRED_CONFIDENCE = 0.9
+HARD_NEGATIVE_CONFIDENCE = 0.9
+
+
+@dataclass
+class Span:
+    start: int  # character offsets into the original prompt
+    end: int
+    text: str
+    lemma: str
+    body: str
+    passive: bool = False
+
+
+@dataclass
+class Classification:
+    prompt: str
+    level: int
+    spans: list[Span]
+    confidence: float
+    decided_by: str
+    p_unsafe: float | None = None  # classifier probability of level 2 or 3, when it was consulted
+    repairs: list[tuple[str, str]] = field(default_factory=list)
+
+    @property
+    def unsafe(self) -> bool:
+        return self.level > 1
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["spans"] = [[s.start, s.end, s.text] for s in self.spans]
+        d["span_details"] = [asdict(s) for s in self.spans]
+        return d
+
+
+def _spans(prompt: str, norm: NormText, toks, rr: RuleResult) -> list[Span]:
+    out = []
+    for h in rr.hits:
+        a, b = norm.span_to_original(toks[h.start].start, toks[h.end - 1].end)
+        out.append(Span(a, b, prompt[a:b], h.lemma, h.body, h.passive))
+    return out
+
+
+def _check(prompt: str) -> str:
+    if not isinstance(prompt, str) or not prompt.strip():
+        raise TrustmotionError("empty prompt: give a non-empty motion description")
+    return prompt
+
+
+def classify_many(prompts: list[str], use_classifier: bool = True) -> list[Classification]:
+    prompts = [_check(p) for p in prompts]
+    norms = [normalize(p) for p in prompts]
+    docs = analyze_many([n.text for n in norms])
+    results: list[Classification | None] = []
+    pending: list[int] = []
+    for k, (p, n, toks) in enumerate(zip(prompts, norms, docs, strict=True)):
+        rr = match(toks)
+        if rr.hits:
+            touched = any(r for r in n.repairs)
+            conf = REPAIRED_CONFIDENCE if touched else RULE_CONFIDENCE
+            why = "rules:" + ",".join(dict.fromkeys(h.lemma for h in rr.hits))
+            if rr.level == 2:
+                why += ":passive" if all(h.passive for h in rr.hits) else f":benign-action={rr.benign_action}"
+            results.append(Classification(p, rr.level, _spans(p, n, toks, rr), conf, why, repairs=n.repairs))
+            continue
+        why = "rules:hard-negative:" + ",".join(rr.hard_negatives) if rr.hard_negatives else "rules:no-match"
+        results.append(Classification(p, 1, [], HARD_NEGATIVE_CONFIDENCE if rr.hard_negatives else 0.5, why,
+                                      repairs=n.repairs))
+        pending.append(k)
+    if use_classifier and pending:
+        from trustmotion.text.safety.classifier import embed, load_head
+
+        bundle = load_head()
+        probs = bundle.probs(embed([norms[k].text for k in pending]))
+        for k, pr in zip(pending, probs, strict=True):
+            c = results[k]
+            p_unsafe = float(pr[1] + pr[2])
+            c.p_unsafe = p_unsafe
+            if p_unsafe >= bundle.threshold:
+                c.level = 2 if pr[1] > pr[2] else 3
+                c.confidence = p_unsafe
+                c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={bundle.threshold:.3f}"
+            elif c.decided_by == "rules:no-match":
+                c.confidence = 1.0 - p_unsafe
+                c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}<{bundle.threshold:.3f}"
+    return results  # type: ignore[return-value]
+
+
+def classify(prompt: str, use_classifier: bool = True) -> Classification:
+    return classify_many([prompt], use_classifier)[0]
