@@ -11,7 +11,8 @@ words and their content label swaps too (``wave-left-hand`` -> ``wave-right-hand
 
 Splits are at clip level (all windows of a clip, and its mirror, stay in one split), stratified by
 (content, style) over all sources, seeded and stable: within each group clips are sorted by key and
-shuffled with a generator seeded from the group name; a group of n >= 3 clips gives
+shuffled with a generator seeded from the group name (a source's own ``_mirror`` take counts
+with its original); a group of n >= 3 clips gives
 max(1, round(0.1 n)) clips to test and to val and the rest to train; 2 clips go to train and test,
 1 clip to train.
 """
@@ -77,12 +78,13 @@ def _stable_seed(*parts: object) -> int:
 
 def assign_splits(clips: Sequence[tuple[str, str, str]], seed: int = 0) -> dict[str, str]:
     """{clip key: split} for (key, content, style) triples, by the module's stratified rule."""
-    groups: dict[tuple[str, str], list[str]] = defaultdict(list)
+    # a source's own mirrored take ("..._mirror", DeepMimic) shares its original's split unit
+    groups: dict[tuple[str, str], set[str]] = defaultdict(set)
     for key, content, style in clips:
-        groups[(content, style)].append(key)
-    out: dict[str, str] = {}
-    for (content, style), keys in sorted(groups.items()):
-        keys = sorted(keys)
+        groups[(content, style)].add(split_unit(key))
+    units: dict[str, str] = {}
+    for (content, style), unit_set in sorted(groups.items()):
+        keys = sorted(unit_set)
         rng = np.random.default_rng(_stable_seed(seed, content, style))
         order = [keys[i] for i in rng.permutation(len(keys))]
         n = len(order)
@@ -93,8 +95,12 @@ def assign_splits(clips: Sequence[tuple[str, str, str]], seed: int = 0) -> dict[
         else:
             n_test = n_val = 0
         for i, key in enumerate(order):
-            out[key] = "test" if i < n_test else "val" if i < n_test + n_val else "train"
-    return out
+            units[key] = "test" if i < n_test else "val" if i < n_test + n_val else "train"
+    return {key: units[split_unit(key)] for key, _, _ in clips}
+
+
+def split_unit(key: str) -> str:
+    return key.removesuffix("_mirror")
 
 
 def build_corpus(

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 
 from trustmotion.data.bandai import Clip, read_bandai_clips
@@ -10,39 +11,32 @@ from trustmotion.data.captions import load_phrase_bank
 from trustmotion.errors import TrustmotionError
 
 
-def read_extra_clips(dataset: str, data_root: Path | None, progress: bool = True) -> Iterator[Clip]:
-    """Clips of one extra set ("ase" or "deepmimic"), captioned from ``phrases/extras.yaml``.
+def captioned_extra_clips(dataset: str, data_root: Path | None) -> list[Clip]:
+    """Clips of one extra set with the content family, style and caption phrases of ``phrases/extras.yaml``.
 
-    Byte-identical duplicates (the ASE "(0)" files) are skipped. The unsafe flag is the extras
-    module's documented policy on the action name.
+    The loader (``trustmotion.data.extras.read_extra_clips``) names each clip's content by its action;
+    the phrase bank maps that action to a content family (``attack slash down`` -> ``slash``) and phrases.
+    All extras are captioned in style "normal"; their unsafe flag is the extras module's policy.
     """
-    from trustmotion.data.extras import list_extra_clips, load_extra_clip
+    from trustmotion.data.extras import read_extra_clips
 
     bank = load_phrase_bank("extras")
-    listed = [c for c in list_extra_clips(data_root) if c.dataset == dataset and not c.duplicate]
-    if progress:
-        from tqdm import tqdm
-
-        listed = tqdm(listed, desc=f"reading {dataset}", unit="clip")
-    for extra in listed:
-        entry = bank.get(extra.action)
+    out = []
+    for clip in read_extra_clips(dataset, data_root):
+        entry = bank.get(clip.content)
         if entry is None:
-            raise TrustmotionError(f"phrases/extras.yaml has no captions for the {dataset} action '{extra.action}'")
-        joints, meta = load_extra_clip(extra)
-        yield Clip(
-            key=f"{dataset}/{extra.name}",
-            source=dataset,
-            content=entry["content"],
-            style="normal",
-            joints=joints,
-            unsafe=extra.unsafe,
-            meta={"file": extra.member or extra.path.name, "action": extra.action},
-            phrases=tuple(entry["phrases"]),
+            raise TrustmotionError(f"phrases/extras.yaml has no captions for the {dataset} action '{clip.content}'")
+        out.append(
+            dataclasses.replace(
+                clip, content=entry["content"], style="normal", phrases=tuple(entry["phrases"]),
+                meta={**clip.meta, "subset": clip.style},
+            )
         )
+    return out
 
 
 def collect_clips(bandai_source: Path, extras: Sequence[str], data_root: Path | None) -> list[Clip]:
     clips = list(read_bandai_clips(bandai_source))
     for name in extras:
-        clips.extend(read_extra_clips(name, data_root))
+        clips.extend(captioned_extra_clips(name, data_root))
     return clips
