@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "trustmotion.eval.commands",
     "trustmotion.train.commands",
     "trustmotion.generate_commands",
+    "trustmotion.reward.commands",
 ]
 
 
