@@ -152,3 +152,12 @@ def test_groups_accept_tuples_and_none():
     r = M.retrieval_metrics(t, m, groups=[("x",), ("x",), None, None])
     assert r["t2m_R@1"] == 1.0 and r["m2t_R@1"] == 1.0
     assert M.retrieval_metrics(t, m)["t2m_R@1"] == 0.5
+
+
+def test_retrieval_report_has_both_protocols():
+    rng = np.random.default_rng(11)
+    t = rng.normal(size=(96, 16))
+    m = t + 0.01 * rng.normal(size=(96, 16))
+    rep = M.retrieval_report(t, m)
+    assert set(rep) == {"all", "batch32"}
+    assert rep["all"]["t2m_R@1"] == 1.0 and rep["batch32"]["m2t_median_rank"] == 1.0

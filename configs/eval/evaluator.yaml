@@ -15,16 +15,16 @@ model:
   feat_bias: 5.0        # std of dims 0:4 and 259:263 divided by this (t2m_mean/std style)
   embed_radius: 7.0710678  # 10/sqrt(2): orthogonal embeddings lie 10 apart
 train:
-  epochs: 80
+  epochs: 40
   batch_size: 32
-  lr: 0.0003
+  lr: 0.0005
   weight_decay: 0.0
   loss: infonce         # or margin (the HumanML3D evaluator's); see train_evaluator.py for why
   temperature: 0.1
   margin: 10.0
   grad_clip: 1.0
   seed: 0
-  threads: 2
-  patience: 15
+  threads: 1            # 2 threads on a shared 2-core machine ran 20x slower
+  patience: 8
 # labels.json keys: samples sharing all of them are not used as negatives of each other
 group_by: [content, style]

@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev = subparsers.add_parser(
         "evaluate", help="the HumanML3D-style protocol (R-precision, FID, MM-Dist, Diversity, MultiModality)",
         description="Evaluate a generator on a corpus split over N repetitions with the evaluator; prints the "
-        "paper-style table (mean ± 95%% interval) and optionally writes the JSON result.",
+        "paper-style table (mean ± 95% interval) and optionally writes the JSON result.",
     )  # fmt: skip
     ev.add_argument("--model", type=Path, help="generator checkpoint (default: the bundled generator)")
     ev.add_argument("--data", type=Path, required=True, help="corpus folder (HumanML3D layout)")

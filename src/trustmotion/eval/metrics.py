@@ -253,3 +253,10 @@ def retrieval_metrics(text: np.ndarray, motion: np.ndarray, metric: str = "cosin
             out[f"{name}_R@{k}"] = float((ranks <= k).mean())
         out[f"{name}_median_rank"] = float(np.median(ranks))
     return out
+
+
+def retrieval_report(text: np.ndarray, motion: np.ndarray, metric: str = "cosine", groups: Sequence | None = None,
+                     batch_size: int = POOL_SIZE) -> dict[str, dict[str, float]]:  # fmt: skip
+    """Both retrieval protocols: ``{"all": whole set, "batch32": consecutive batches of 32}``."""
+    return {"all": retrieval_metrics(text, motion, metric, None, groups),
+            f"batch{batch_size}": retrieval_metrics(text, motion, metric, batch_size, groups)}  # fmt: skip

@@ -15,8 +15,9 @@ ground-truth clip at the same length (so its FID is near, not exactly, 0); its M
 repetitions as mean ± 1.96·std/√N. ``fid_real_train_vs_test`` is FID between real train and test crops.
 
 Deviations from the HumanML3D setting (also listed in each result's ``config.deviations``):
-- the Bandai corpus is resampled from 30 to 20 fps by its builder; the 40 ≤ T < 200 frame rule is applied by
-  the corpus loader (``trustmotion.data.humanml3d``), not here;
+- the Bandai corpus is resampled from 30 to 20 fps by its builder, which cuts clips longer than 196 frames
+  into windows instead of dropping them; the 40 ≤ T < 200 frame rule is applied by the corpus loader
+  (``trustmotion.data.humanml3d``), not here;
 - the evaluator is this project's (GloVe 50-d, smaller widths, InfoNCE on a sphere), trained on the corpus;
 - when the evaluated set is smaller than a pool (32), than 300 (Diversity) or than 100 (MultiModality texts),
   the size used is capped to the set size and the cap is recorded;
@@ -43,7 +44,8 @@ Generator = Callable[[list[str], list[int], int], list[np.ndarray]]
 METRICS = ("r_precision_top1", "r_precision_top2", "r_precision_top3", "fid", "mm_dist", "diversity",
            "multimodality")  # fmt: skip
 BASE_DEVIATIONS = (
-    "corpus built by this project at 20 fps (Bandai: resampled from 30 fps); the loader applies 40 <= T < 200",
+    "corpus built by this project at 20 fps (Bandai: resampled from 30 fps, clips over 196 frames cut into "
+    "windows rather than dropped); the loader applies 40 <= T < 200",
     "evaluator is this project's own (GloVe 50-d + POS, BiGRU, InfoNCE on a sphere), trained on the corpus",
     "the whole evaluated set is used in every repetition (MDM used about 1024 samples)",
 )

@@ -4,11 +4,13 @@ Loss (default ``infonce``): symmetric InfoNCE on cosine similarity with temperat
 embeddings lying on a sphere of radius 10/√2 so that the protocol's Euclidean distances are a monotone
 function of that similarity. Why not the HumanML3D evaluator's margin loss (pull matched pairs to d² = 0,
 push the others beyond max(0, 10 − d)²; kept as ``loss: margin``): on the same model and synthetic data it
-learned several times slower (val R@3 0.44 vs 1.00 after 20 epochs; see the report of issue 4), and CPU
-time is the binding budget here. In both losses every in-batch pair is a candidate negative, and pairs
-that are not true negatives are masked out (same sample, same caption, or the same ``group``, e.g. the
-same content and style in a corpus whose captions paraphrase a few labels), as TMR filters near-duplicate
-captions. No motion autoencoder is pre-trained: both encoders train end to end.
+learned far slower (val R@3 about 0.4 vs 1.0 after 20 epochs on the 32-class synthetic set of
+``trustmotion.eval.synthetic``), and CPU time is the binding budget here.
+
+In both losses every in-batch pair is a candidate negative, and pairs that are not true negatives are
+masked out (same sample, same caption, or the same ``group``, e.g. the same content and style in a corpus
+whose captions paraphrase a few labels), as TMR filters near-duplicate captions. No motion autoencoder is
+pre-trained: both encoders train end to end.
 """
 
 from __future__ import annotations
@@ -37,17 +39,17 @@ from trustmotion.eval.sampling import SampleLike, crop_window, sample_tokens
 
 @dataclass
 class TrainConfig:
-    epochs: int = 80
+    epochs: int = 40
     batch_size: int = 32
-    lr: float = 3e-4
+    lr: float = 5e-4
     weight_decay: float = 0.0
     loss: str = "infonce"  # or "margin" (the HumanML3D evaluator's)
     temperature: float = 0.1  # InfoNCE
     margin: float = 10.0  # margin loss
     grad_clip: float = 1.0
     seed: int = 0
-    threads: int = 2
-    patience: int = 0  # stop after this many epochs without a better val R@3 (0: never stop early)
+    threads: int = 1
+    patience: int = 8  # stop after this many epochs without a better val R@3 (0: never stop early)
 
     @classmethod
     def from_dict(cls, d: dict) -> TrainConfig:
