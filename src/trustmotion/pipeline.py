@@ -1,0 +1,340 @@
+"""Text to motion end to end: a bundled model file -> denoiser + sampler -> features, joints, files.
+
+A *bundle* is one safetensors file: the network's weights, the corpus statistics it was trained with
+(``stats.mean``, ``stats.std``) and a still standing frame for DiP's first prefix (``stats.rest_pose``,
+normalised), with the model config and its training recipe in the metadata. The file alone rebuilds
+the generator, so generation needs no corpus.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from trustmotion.errors import TrustmotionError
+from trustmotion.paths import PACKAGE_DIR
+
+FPS = 20
+BUNDLED = {"dip": "dip_default.safetensors", "mdm": "mdm_default.safetensors"}
+CHECKPOINT_DIR = PACKAGE_DIR / "checkpoints"
+MAX_PROMPT_TOKENS = 64  # the MiniLM encoder reads at most 64 word pieces
+DIP_MAX_FRAMES = 60 * FPS  # autoregressive rollout: one minute is the documented limit
+STATS_PREFIX = "stats."
+BUNDLE_FORMAT = "trustmotion-generator-1"
+
+
+# ----------------------------------------------------------------------------------------------- bundles
+def standing_pose(samples: Sequence[Any], mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+    """A still standing frame (normalised): the first frame of the train sample that moves least at its
+    start, with root and joint velocities set to zero and both feet in contact."""
+    best, best_speed = None, math.inf
+    for s in samples:
+        f = np.asarray(s.features[:5], dtype=np.float64)
+        speed = np.abs(f[:, 193:259]).mean() + np.abs(f[:, 0:3]).mean()
+        if speed < best_speed:
+            best, best_speed = f[0].copy(), speed
+    if best is None:
+        raise TrustmotionError("standing_pose: no samples")
+    best[0:3] = 0.0
+    best[193:259] = 0.0
+    best[259:263] = 1.0
+    return ((best - mean) / std).astype(np.float32)
+
+
+def write_bundle(
+    weights: dict[str, torch.Tensor], config: dict, mean: np.ndarray, std: np.ndarray, rest_pose: np.ndarray,
+    out: str | Path, *, step: int = 0, recipe: dict | None = None, dtype: torch.dtype = torch.float16,
+) -> Path:
+    """Write a generator bundle (weights stored in ``dtype``, statistics in float32), atomically."""
+    from trustmotion.train.checkpoint import _atomic_save_tensors
+
+    tensors = {k: (v.to(dtype) if v.is_floating_point() else v) for k, v in weights.items()}
+    for name, arr in (("mean", mean), ("std", std), ("rest_pose", rest_pose)):
+        tensors[STATS_PREFIX + name] = torch.as_tensor(np.asarray(arr, dtype=np.float32))
+    meta = {"format": BUNDLE_FORMAT, "config": json.dumps(config), "step": str(step),
+            "recipe": json.dumps(recipe or {})}
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_save_tensors(tensors, out, metadata=meta)
+    return out
+
+
+def export_bundle(
+    checkpoint: str | Path, corpus: str | Path, out: str | Path, *, recipe: dict | None = None,
+    dtype: torch.dtype = torch.float16,
+) -> Path:
+    """A shippable generator file from a training checkpoint (EMA weights) and its corpus statistics."""
+    from trustmotion.data.humanml3d import load_split, load_statistics
+    from trustmotion.train.checkpoint import latest_checkpoint, load_checkpoint
+
+    checkpoint = Path(checkpoint)
+    if checkpoint.is_dir() and not (checkpoint / "state.json").is_file():
+        found = latest_checkpoint(checkpoint)  # a run folder: take its latest checkpoint
+        if found is None:
+            raise TrustmotionError(f"{checkpoint}: no checkpoint found")
+        checkpoint = found
+    ckpt = load_checkpoint(checkpoint)
+    mean, std = load_statistics(corpus)
+    rest = standing_pose(load_split(corpus, "train"), mean, std)
+    return write_bundle(ckpt["ema"], ckpt["state"]["config"], mean, std, rest, out,
+                        step=int(ckpt["state"]["step"]), recipe=recipe, dtype=dtype)
+
+
+def bundled_path(model: str) -> Path:
+    """The bundled file for "dip"/"mdm", or ``model`` itself as a path."""
+    if model in BUNDLED:
+        path = CHECKPOINT_DIR / BUNDLED[model]
+        if not path.is_file():
+            raise TrustmotionError(f"bundled model '{model}' is missing ({path}); reinstall the package")
+        return path
+    path = Path(model)
+    if not path.is_file():
+        raise TrustmotionError(f"model not found: '{model}' (use dip, mdm or a .safetensors bundle path)")
+    return path
+
+
+# ------------------------------------------------------------------------------------------- generation
+@dataclass
+class MotionBatch:
+    """Generated motions: un-normalised HumanML3D features per sample, with their prompts."""
+
+    texts: list[str]
+    features: list[np.ndarray]  # (T_i, 263)
+    fps: int = FPS
+    timings: dict[str, float] = field(default_factory=dict)
+    prompts: list[list[str]] | None = None  # per-chunk prompts (DiP), when given
+
+    @property
+    def lengths(self) -> list[int]:
+        return [int(f.shape[0]) for f in self.features]
+
+    def joints(self) -> list[np.ndarray]:
+        from trustmotion.motion.features import features_to_joints
+
+        return [features_to_joints(f).astype(np.float32) for f in self.features]
+
+    def save(self, out_dir: str | Path, *, video: str | None = "mp4", overwrite: bool = False) -> dict[str, Any]:
+        """Write ``results.npy`` (MDM layout), ``joints.npy`` and per sample ``motion[_k].bvh`` and a video.
+
+        Existing files are never replaced unless ``overwrite``; the check happens before anything is written.
+        """
+        from trustmotion.motion.bvh import write_bvh
+        from trustmotion.motion.render import render
+        from trustmotion.motion.results import save_results
+
+        out = Path(out_dir)
+        n = len(self.features)
+        names = ["motion"] if n == 1 else [f"motion_{k:02d}" for k in range(n)]
+        planned = {"results": out / "results.npy", "joints": out / "joints.npy"}
+        bvh = [out / f"{name}.bvh" for name in names]
+        videos = [out / f"{name}.{video}" for name in names] if video else []
+        clashes = [p for p in [*planned.values(), *bvh, *videos] if p.exists()]
+        if clashes and not overwrite:
+            raise TrustmotionError(f"{clashes[0]} exists; pass --overwrite (or another --out) to replace it")
+        out.mkdir(parents=True, exist_ok=True)
+        joints = self.joints()
+        save_results(planned["results"], joints, self.texts, self.lengths, overwrite=overwrite)
+        longest = max(self.lengths)
+        padded = np.zeros((n, longest, 22, 3), dtype=np.float32)
+        for k, j in enumerate(joints):
+            padded[k, : len(j)] = j
+        np.save(planned["joints"], padded)
+        for path, j in zip(bvh, joints, strict=True):
+            write_bvh(j, path, fps=self.fps, overwrite=overwrite)
+        for path, j, text in zip(videos, joints, self.texts, strict=False):  # no videos when video=None
+            render(j, path, title=text, fps=self.fps, overwrite=overwrite)
+        return {"results": str(planned["results"]), "joints": str(planned["joints"]),
+                "bvh": [str(p) for p in bvh], "video": [str(p) for p in videos]}
+
+
+def check_prompt(text: str, tokenizer: Callable[[str], Any] | None = None) -> str:
+    """The prompt stripped, or a clear error for an empty or over-long prompt."""
+    if not isinstance(text, str):
+        raise TrustmotionError(f"prompt must be a string, got {type(text).__name__}")
+    stripped = " ".join(text.split())
+    if not stripped:
+        raise TrustmotionError("prompt is empty")
+    n_tokens = len(tokenizer(stripped)["input_ids"]) if tokenizer is not None else len(stripped.split())
+    if n_tokens > MAX_PROMPT_TOKENS:
+        raise TrustmotionError(
+            f"prompt is too long ({n_tokens} tokens; the text encoder reads at most {MAX_PROMPT_TOKENS})"
+        )
+    return stripped
+
+
+class Generator:
+    """A loaded bundle: ``generate(prompts, lengths, seed=...) -> MotionBatch``."""
+
+    def __init__(self, path: str | Path, *, autocast_bf16: bool = False) -> None:
+        from safetensors import safe_open
+
+        from trustmotion.models.build import build_model
+
+        self.path = Path(path)
+        try:
+            with safe_open(str(self.path), framework="pt") as fh:
+                meta = fh.metadata() or {}
+                tensors = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118 - safe_open has no iterator
+        except Exception as exc:  # safetensors raises its own error types for foreign or broken files
+            raise TrustmotionError(f"{self.path}: not a readable safetensors file ({exc})") from exc
+        if meta.get("format") != BUNDLE_FORMAT or "config" not in meta:
+            raise TrustmotionError(f"{self.path}: not a trustmotion generator bundle (no generator metadata)")
+        self.config = json.loads(meta["config"])
+        self.recipe = json.loads(meta.get("recipe", "{}"))
+        self.step = int(meta.get("step", 0))
+        stats = {k[len(STATS_PREFIX):]: v.float() for k, v in tensors.items() if k.startswith(STATS_PREFIX)}
+        weights = {k: v.float() if v.is_floating_point() else v for k, v in tensors.items()
+                   if not k.startswith(STATS_PREFIX)}
+        self.model = build_model(self.config)
+        try:
+            self.model.load_state_dict(weights)
+        except RuntimeError as exc:
+            first = str(exc).splitlines()[0]
+            raise TrustmotionError(f"{self.path}: weights do not match its config ({first})") from exc
+        self.model.eval()
+        self.mean, self.std, self.rest_pose = stats["mean"], stats["std"], stats["rest_pose"]
+        self.arch = self.config["model"]["arch"]
+        self.autocast_dtype = torch.bfloat16 if autocast_bf16 else None
+        self._encoder = None
+
+    @property
+    def encoder(self):  # noqa: ANN201 - trustmotion.text.encoder.TextEncoder, imported lazily
+        if self._encoder is None:
+            from trustmotion.text.encoder import load_text_encoder
+
+            self._encoder = load_text_encoder()
+        return self._encoder
+
+    @property
+    def max_frames(self) -> int:
+        return int(self.model.max_frames) if self.arch == "mdm" else DIP_MAX_FRAMES
+
+    @property
+    def default_guidance(self) -> float:
+        return float(self.config["diffusion"]["guidance"])
+
+    @property
+    def default_steps(self) -> int:
+        return int(self.config["diffusion"]["sample_steps"])
+
+    def denormalise(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self.std + self.mean
+
+    def generate(
+        self,
+        prompts: Sequence[str | Sequence[str]],
+        lengths: Sequence[int],
+        *,
+        seed: int = 0,
+        guidance: float | None = None,
+        steps: int | None = None,
+        sampler: str = "ddpm",
+        step_hook: Callable[..., torch.Tensor] | None = None,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> MotionBatch:
+        """One motion per prompt; a prompt may be a list (one per 40-frame chunk, DiP only)."""
+        from trustmotion.diffusion.samplers import make_sampler
+        from trustmotion.diffusion.schedule import cosine_schedule
+
+        if len(prompts) != len(lengths) or not prompts:
+            raise TrustmotionError(f"need one length per prompt, got {len(prompts)} prompts and {len(lengths)} lengths")
+        tok = self.encoder.tokenizer
+        clean: list[str | list[str]] = []
+        for p in prompts:
+            if isinstance(p, str):
+                clean.append(check_prompt(p, tok))
+            else:
+                if self.arch != "dip":
+                    raise TrustmotionError("per-chunk prompts need the DiP model (--model dip)")
+                if not p:
+                    raise TrustmotionError("an empty list of per-chunk prompts was given")
+                clean.append([check_prompt(q, tok) for q in p])
+        for n in lengths:
+            if int(n) < 1:
+                raise TrustmotionError(f"motion length must be positive, got {n} frames")
+            if int(n) > self.max_frames:
+                raise TrustmotionError(
+                    f"motion length {n} frames ({n / FPS:.1f} s) exceeds this model's limit of "
+                    f"{self.max_frames} frames ({self.max_frames / FPS:.1f} s)"
+                )
+        guidance = self.default_guidance if guidance is None else float(guidance)
+        steps = self.default_steps if steps is None else int(steps)
+        schedule = cosine_schedule(int(self.config["diffusion"]["num_steps"]))
+        kwargs: dict[str, Any] = {}
+        if step_hook is not None:
+            kwargs["step_hook"] = step_hook
+        sample = make_sampler(sampler, schedule, steps)
+        gen = torch.Generator().manual_seed(int(seed))
+        t0 = time.perf_counter()
+        with torch.inference_mode(step_hook is None):
+            if self.arch == "dip":
+                from trustmotion.models.dip import dip_generate
+
+                x = dip_generate(
+                    self.model, sample, clean, max(int(n) for n in lengths), encode=self.encoder.encode,
+                    rest_pose=self.rest_pose, guidance=guidance, generator=gen,
+                    autocast_dtype=self.autocast_dtype, chunk_callback=progress, **kwargs,
+                )
+            else:
+                from trustmotion.models.mdm import mdm_generate
+
+                pooled = self.encoder.encode(list(clean)).pooled
+                x = mdm_generate(self.model, sample, pooled, [int(n) for n in lengths], guidance=guidance,
+                                 generator=gen, autocast_dtype=self.autocast_dtype, **kwargs)
+        feats = self.denormalise(x.float()).detach().cpu().numpy()
+        elapsed = time.perf_counter() - t0
+        out = [feats[k, : int(n)].astype(np.float32) for k, n in enumerate(lengths)]
+        texts = [p if isinstance(p, str) else " / ".join(p) for p in clean]
+        per_chunk = [p for p in clean if not isinstance(p, str)]
+        return MotionBatch(texts, out, timings={"generate_s": elapsed},
+                           prompts=[p if isinstance(p, list) else [p] for p in clean] if per_chunk else None)
+
+
+_LOADED: dict[tuple[str, bool], Generator] = {}
+
+
+def load_generator(model: str = "dip", *, autocast_bf16: bool = False) -> Generator:
+    """The generator of a bundled name ("dip", "mdm") or a bundle path; cached per process."""
+    path = bundled_path(model)
+    key = (str(path.resolve()), autocast_bf16)
+    if key not in _LOADED:
+        _LOADED[key] = Generator(path, autocast_bf16=autocast_bf16)
+    return _LOADED[key]
+
+
+def seconds_to_frames(seconds: float) -> int:
+    if not isinstance(seconds, int | float) or not math.isfinite(seconds) or seconds <= 0:
+        raise TrustmotionError(f"--seconds must be a positive number, got {seconds}")
+    return max(1, round(seconds * FPS))
+
+
+def generate(
+    texts: str | Sequence[str | Sequence[str]],
+    seconds: float = 6.0,
+    model: str = "dip",
+    *,
+    seed: int = 0,
+    num_samples: int = 1,
+    guidance: float | None = None,
+    steps: int | None = None,
+) -> MotionBatch:
+    """Python API: ``trustmotion.generate("a person waves with both hands", seconds=6)``.
+
+    ``num_samples`` motions per prompt (different noise), returned prompt-major like MDM's samples.
+    """
+    if isinstance(texts, str):
+        texts = [texts]
+    if num_samples < 1:
+        raise TrustmotionError(f"num_samples must be at least 1, got {num_samples}")
+    gen = load_generator(model)
+    n = seconds_to_frames(seconds)
+    prompts = [t for t in texts for _ in range(num_samples)]
+    return gen.generate(prompts, [n] * len(prompts), seed=seed, guidance=guidance, steps=steps)

@@ -1,0 +1,151 @@
+"""The generation pipeline on tiny, randomly initialised bundles: shapes, seeding, files, errors, CLI.
+
+(The bundled default models are tested for what they generate in tests/test_generate_bundled.py.)
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from trustmotion.errors import TrustmotionError
+from trustmotion.models.build import build_model
+from trustmotion.pipeline import Generator, check_prompt, write_bundle
+
+TINY = {
+    "dip": {"arch": "dip", "feature_dim": 263, "text_dim": 384, "d_model": 32, "layers": 1, "heads": 2, "ff": 64,
+            "dropout": 0.0, "prefix_len": 20, "chunk_len": 40},
+    "mdm": {"arch": "mdm", "feature_dim": 263, "text_dim": 384, "d_model": 32, "layers": 1, "heads": 2, "ff": 64,
+            "dropout": 0.0, "max_frames": 196},
+}
+
+
+@pytest.fixture(scope="module")
+def bundles(tmp_path_factory) -> dict[str, Path]:
+    out = {}
+    rng = np.random.default_rng(0)
+    mean = rng.normal(size=263).astype(np.float32)
+    std = (0.5 + rng.random(263)).astype(np.float32)
+    for arch, model_cfg in TINY.items():
+        torch.manual_seed(0)
+        config = {"model": model_cfg, "diffusion": {"num_steps": 1000, "schedule": "cosine", "sampler": "ddpm",
+                                                    "sample_steps": 4, "guidance": 2.5, "cond_drop": 0.1}}
+        model = build_model(config)
+        path = tmp_path_factory.mktemp(arch) / f"{arch}.safetensors"
+        out[arch] = write_bundle(model.state_dict(), config, mean, std, np.zeros(263), path, step=7)
+    return out
+
+
+@pytest.fixture(scope="module")
+def dip(bundles) -> Generator:
+    return Generator(bundles["dip"])
+
+
+@pytest.fixture(scope="module")
+def mdm(bundles) -> Generator:
+    return Generator(bundles["mdm"])
+
+
+def test_bundle_round_trip_restores_weights_and_statistics(bundles, dip):
+    assert dip.arch == "dip" and dip.step == 7 and dip.default_steps == 4
+    assert dip.mean.shape == dip.std.shape == dip.rest_pose.shape == (263,)
+    again = Generator(bundles["dip"])
+    for (k, a), (_, b) in zip(dip.model.state_dict().items(), again.model.state_dict().items(), strict=True):
+        assert torch.equal(a, b), k
+
+
+@pytest.mark.parametrize("arch", ["dip", "mdm"])
+def test_generate_shapes_seeding_and_denormalisation(arch, request):
+    gen: Generator = request.getfixturevalue(arch)
+    a = gen.generate(["a person walks forward", "someone waves"], [50, 90], seed=1)
+    assert a.lengths == [50, 90] and all(f.shape[1] == 263 and np.isfinite(f).all() for f in a.features)
+    b = gen.generate(["a person walks forward", "someone waves"], [50, 90], seed=1)
+    c = gen.generate(["a person walks forward", "someone waves"], [50, 90], seed=2)
+    assert all(np.array_equal(x, y) for x, y in zip(a.features, b.features, strict=True))
+    assert not np.allclose(a.features[0], c.features[0])
+    # features come back in corpus units: the normalised output times std plus mean
+    x = (a.features[1] - gen.mean.numpy()) / gen.std.numpy()
+    assert np.abs(x).max() < 50 and abs(float(np.mean(x))) < 5
+
+
+def test_dip_per_chunk_prompts_and_long_rollout(dip):
+    batch = dip.generate([["walk forward", "wave with the right hand", "bow"]], [130], seed=0)
+    assert batch.lengths == [130] and batch.texts == ["walk forward / wave with the right hand / bow"]
+    assert batch.prompts == [["walk forward", "wave with the right hand", "bow"]]
+
+
+def test_bad_requests_get_one_line_errors(dip, mdm):
+    with pytest.raises(TrustmotionError, match="prompt is empty"):
+        dip.generate(["   "], [40])
+    with pytest.raises(TrustmotionError, match="too long"):
+        dip.generate([" ".join(["walk"] * 80)], [40])
+    with pytest.raises(TrustmotionError, match="must be positive"):
+        dip.generate(["walk"], [0])
+    with pytest.raises(TrustmotionError, match="exceeds this model's limit of 196"):
+        mdm.generate(["walk"], [197])
+    with pytest.raises(TrustmotionError, match="per-chunk prompts need the DiP"):
+        mdm.generate([["walk", "run"]], [80])
+    with pytest.raises(TrustmotionError, match="one length per prompt"):
+        dip.generate(["walk", "run"], [40])
+    assert check_prompt("  a  person\twalks ") == "a person walks"
+
+
+def test_foreign_and_broken_files_are_refused(tmp_path):
+    from safetensors.torch import save_file
+
+    foreign = tmp_path / "foreign.safetensors"
+    save_file({"w": torch.zeros(2)}, str(foreign))
+    with pytest.raises(TrustmotionError, match="not a trustmotion generator bundle"):
+        Generator(foreign)
+    broken = tmp_path / "broken.safetensors"
+    broken.write_bytes(b"\x00\x01 not a safetensors file")
+    with pytest.raises(TrustmotionError, match="not a readable safetensors file"):
+        Generator(broken)
+
+
+def test_save_writes_mdm_results_bvh_and_video_and_never_overwrites(dip, tmp_path):
+    from trustmotion.motion.bvh import read_bvh
+    from trustmotion.motion.results import load_results
+
+    batch = dip.generate(["a person walks forward", "someone waves"], [40, 60], seed=0)
+    paths = batch.save(tmp_path / "out", video="gif")
+    res = load_results(paths["results"])
+    assert res["motion"].shape == (2, 22, 3, 60) and list(res["lengths"]) == [40, 60]
+    assert res["text"] == ["a person walks forward", "someone waves"]
+    joints = np.load(paths["joints"])
+    assert joints.shape == (2, 60, 22, 3)
+    np.testing.assert_allclose(joints[0, :40], batch.joints()[0], atol=1e-6)
+    motion = read_bvh(paths["bvh"][1])
+    assert motion.positions.shape[0] == 60 and len(motion.joint_names) >= 22
+    assert all(Path(p).stat().st_size > 0 for p in paths["video"])
+    before = Path(paths["results"]).read_bytes()
+    with pytest.raises(TrustmotionError, match="exists; pass --overwrite"):
+        batch.save(tmp_path / "out", video="gif")
+    assert Path(paths["results"]).read_bytes() == before
+
+
+def test_cli_generate_json_and_errors(bundles, tmp_path, capsys):
+    from trustmotion.cli import main
+
+    out = tmp_path / "gen"
+    code = main(["generate", "a person waves", "--model", str(bundles["dip"]), "--seconds", "2.5", "--out", str(out),
+                 "--video", "none", "--json"])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["frames"] == 50 and Path(report["paths"]["results"]).is_file()
+    assert set(report["timings"]) == {"load_s", "generate_s", "save_s"}
+    cases = [
+        (["generate", "", "--model", str(bundles["dip"])], "prompt is empty"),
+        (["generate", "walk", "--model", str(bundles["dip"]), "--seconds", "-1"], "--seconds must be a positive"),
+        (["generate", "walk", "--model", str(tmp_path / "nope.safetensors")], "model not found"),
+        (["generate", "walk", "--model", str(bundles["mdm"]), "--seconds", "12"], "exceeds this model's limit"),
+        (["generate", "--model", str(bundles["dip"])], "no prompt given"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err and err.count("\n") == 1
