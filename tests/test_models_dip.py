@@ -12,7 +12,7 @@ from trustmotion.models.build import as_denoiser
 from trustmotion.models.dip import DiP, chunk_prompts, dip_generate
 from trustmotion.train.synthetic import HashTextEncoder
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)  # the CI machine is shared: 1 thread avoids OpenMP stalls
 
 
 def tiny(**kw):

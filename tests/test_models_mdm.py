@@ -12,7 +12,7 @@ from trustmotion.models.attention import set_record_attention
 from trustmotion.models.build import as_denoiser
 from trustmotion.models.mdm import MDM, mdm_generate
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)  # the CI machine is shared: 1 thread avoids OpenMP stalls
 
 
 def tiny(norm_first=False, **kw):
@@ -122,3 +122,13 @@ def test_analytic_flops_match_torch_counter():
         m(x, t, {"pooled": cond["pooled"]})
     counted = counter.get_total_flops()
     assert abs(m.forward_flops(60) - counted) / counted < 0.01, (m.forward_flops(60), counted)
+
+
+@torch.no_grad()
+def test_denoiser_runs_in_eval_mode_and_restores_the_mode():
+    m = tiny(dropout=0.5)
+    x, t, cond = inputs()
+    ref = m(x, t, cond)
+    m.train()
+    got = as_denoiser(m)(x, t, cond)
+    assert m.training and torch.allclose(got, ref)

@@ -21,7 +21,7 @@ from trustmotion.train.ema import EMA
 from trustmotion.train.loop import TrainConfig, diffusion_batch, train, validate
 from trustmotion.train.synthetic import HashTextEncoder, statistics, synthetic_samples
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)  # the CI machine is shared: 1 thread avoids OpenMP stalls
 
 MDM_TINY = {"arch": "mdm", "d_model": 32, "layers": 2, "heads": 2, "ff": 64, "dropout": 0.0, "max_frames": 32,
             "norm_first": True}

@@ -70,7 +70,7 @@ def count_parameters(model: nn.Module) -> int:
 
 
 class ModelDenoiser:
-    """``denoise(x_t, t, cond) -> x0_hat`` over a model in eval mode.
+    """``denoise(x_t, t, cond) -> x0_hat`` over a model, run in eval mode (the model's mode is restored).
 
     ``cache_text``: when the model has ``prepare`` (DiP), the text memory is computed once per ``cond``
     object (samplers pass the same dict every step) instead of once per step.
@@ -78,7 +78,7 @@ class ModelDenoiser:
     """
 
     def __init__(self, model: nn.Module, cache_text: bool = True, autocast_dtype: torch.dtype | None = None):
-        self.model = model.eval()
+        self.model = model
         self.cache_text = cache_text and hasattr(model, "prepare")
         self.autocast_dtype = autocast_dtype
         self._source: Any = None
@@ -90,12 +90,17 @@ class ModelDenoiser:
         return torch.autocast(device_type=x.device.type, dtype=self.autocast_dtype)
 
     def __call__(self, x: Tensor, t: Tensor, cond: dict[str, Any]) -> Tensor:
-        with self._autocast(x):
-            if self.cache_text:
-                if cond is not self._source:
-                    self._source, self._prepared = cond, self.model.prepare(cond)
-                cond = self._prepared
-            return self.model(x, t, cond).float()
+        was_training = self.model.training
+        self.model.eval()  # sampling never uses dropout; the caller's mode is restored after
+        try:
+            with self._autocast(x):
+                if self.cache_text:
+                    if cond is not self._source:
+                        self._source, self._prepared = cond, self.model.prepare(cond)
+                    cond = self._prepared
+                return self.model(x, t, cond).float()
+        finally:
+            self.model.train(was_training)
 
 
 def as_denoiser(model: nn.Module, *, cache_text: bool = True, autocast_dtype: torch.dtype | None = None):

@@ -227,7 +227,10 @@ def train(
                     dist.barrier()
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(loss=f"{loss_value:.4f}", **({"val": f"{last_val:.4f}"} if last_val else {}))
+                shown = {"loss": f"{loss_value:.4f}"}
+                if last_val is not None:
+                    shown["val"] = f"{last_val:.4f}"
+                bar.set_postfix(**shown)
             if on_step is not None:
                 on_step(done, loss_value)
             step = done
@@ -238,3 +241,70 @@ def train(
             bar.close()
     return {"run_dir": str(run_dir), "step": step, "loss": loss_value, "val_loss": last_val,
             "wall_s": time.time() - t0, "world_size": world, "model": model, "ema": ema.module}
+
+
+def build_corpus_datasets(
+    config: dict[str, Any], data_root: str | Path, encode: Callable[[list[str]], Any] | None = None
+) -> tuple[MotionWindows, MotionWindows | None]:
+    """Train/val windows of a HumanML3D-layout corpus for the config's architecture."""
+    from trustmotion.data.humanml3d import load_split, load_statistics
+    from trustmotion.train.dataset import TextBank
+
+    if encode is None:
+        from trustmotion.text.encoder import load_text_encoder
+
+        encode = load_text_encoder().encode
+    model = normalise_config(config)["model"]
+    mean, std = load_statistics(data_root)
+    bank = TextBank(encode)
+    kw: dict[str, Any] = {"mode": model["arch"], "text": bank}
+    if model["arch"] == "mdm":
+        kw["max_frames"] = int(model.get("max_frames", 196))
+    else:
+        kw["prefix_len"], kw["chunk_len"] = int(model.get("prefix_len", 20)), int(model.get("chunk_len", 40))
+    train_set = MotionWindows(load_split(data_root, "train"), mean, std, **kw)
+    try:
+        val_set: MotionWindows | None = MotionWindows(load_split(data_root, "val"), mean, std, **kw)
+    except (TrustmotionError, FileNotFoundError):
+        val_set = None
+    return train_set, val_set
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m trustmotion.train.loop --config dip_default --data DIR --out RUN`` (or under torchrun)."""
+    import argparse
+
+    from trustmotion.models.build import load_config
+
+    parser = argparse.ArgumentParser(prog="python -m trustmotion.train.loop", description=main.__doc__)
+    parser.add_argument("--config", required=True, help="model config name (configs/models) or YAML path")
+    parser.add_argument("--data", required=True, help="HumanML3D-layout corpus folder")
+    parser.add_argument("--out", required=True, help="run folder (resumed when it has checkpoints)")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="override training options, e.g. steps=2000 batch_size=32")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
+    parser.add_argument("--fresh", action="store_true", help="ignore existing checkpoints")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = load_config(args.config)
+    train_opts = dict(config["train"])
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise TrustmotionError(f"--set expects KEY=VALUE, got {item!r}")
+        import yaml
+
+        train_opts[key] = yaml.safe_load(value)
+    cfg = TrainConfig.from_dict(train_opts)
+    train_set, val_set = build_corpus_datasets(config, args.data)
+    summary = train(config, train_set, args.out, val_set=val_set, cfg=cfg, resume=not args.fresh)
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(json.dumps({k: v for k, v in summary.items() if k not in ("model", "ema")}))
+    if dist.is_initialized():
+        dist.destroy_process_group()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
