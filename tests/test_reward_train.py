@@ -56,11 +56,11 @@ def test_tiny_model_learns_to_retrieve(tmp_path):
     train, train_labels = class_data(8, seed=0)
     test, test_labels = class_data(4, seed=1)
     enc = HashTextEncoder()
-    summary = train_reward(config(150, ema_decay=0.9), train, tmp_path / "run", mean=np.zeros(263), std=np.ones(263),
+    summary = train_reward(config(80, ema_decay=0.9), train, tmp_path / "run", mean=np.zeros(263), std=np.ones(263),
                            encode=enc.encode, groups=train_labels)
     assert summary["bundle"] is not None
     model, cfg = load_reward_model(summary["bundle"])
-    assert cfg["train"]["steps"] == 150 and cfg["model"]["step_aware"] is True
+    assert cfg["train"]["steps"] == 80 and cfg["model"]["step_aware"] is True
     pairs = eval_pairs(test, np.zeros(263), np.ones(263), groups=test_labels, max_frames=64)
     table = retrieval_table(model, pairs, [0, 300], encode=enc.encode)
     clean = table["levels"][0]["whole_group"]
@@ -70,7 +70,7 @@ def test_tiny_model_learns_to_retrieve(tmp_path):
     assert table["levels"][300]["whole_group"]["t2m_R@1"] > 0.25
     assert "batch32" in table["levels"][0] and "T2M R@10" in format_table(table)
     log = (tmp_path / "run" / "log.jsonl").read_text().splitlines()
-    assert len(log) == 30 and '"contrastive"' in log[-1]
+    assert len(log) == 16 and '"contrastive"' in log[-1]
 
 
 def test_resume_is_exact_and_no_step_aware_sees_clean_motion(tmp_path):
@@ -105,3 +105,14 @@ def test_resume_is_exact_and_no_step_aware_sees_clean_motion(tmp_path):
     clean, noisy = embed_pairs(rm["ema"], pairs, 0, encode=enc.encode)[1], embed_pairs(rm["ema"], pairs, 900,
                                                                                        encode=enc.encode)[1]
     assert np.abs(clean - noisy).max() > 1e-3
+
+
+def test_time_budget_stops_with_checkpoint_and_bundle(tmp_path):
+    train, labels = class_data(1, seed=5)
+    enc = HashTextEncoder()
+    kw = {"mean": np.zeros(263), "std": np.ones(263), "encode": enc.encode}
+    out = train_reward(config(50, time_budget_s=0.0), train, tmp_path / "r", val_samples=train, **kw)
+    assert out["step"] == 1 and out["finished"] is False and out["bundle"] is not None
+    assert "val_t0_t2m_R@1" in out["val"]  # validated before stopping
+    again = train_reward(config(2), train, tmp_path / "r", **kw)  # resumes at step 1, finishes at 2
+    assert again["step"] == 2 and again["finished"] is True

@@ -106,7 +106,7 @@ def _train(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
     else:
-        done = "finished" if out["bundle"] else "stopped (resume with the same command)"
+        done = "finished" if out["finished"] else "stopped (resume with the same command)"
         print(f"reward model {done} at step {out['step']}/{out['steps']} in {out['wall_s']:.0f} s; "
               f"loss {out['losses'].get('loss', float('nan')):.4f}; {out['parameters'] / 1e6:.2f} M parameters"
               + (f"; bundle {out['bundle']}" if out["bundle"] else ""))

@@ -7,8 +7,9 @@ t ~ Uniform{t_min … t_max} of the generator's cosine schedule and x_t = √ᾱ
 t = 0 and the clean x). Without step awareness (the paper's "RM") there is no noise and no timestep token.
 
 Run folder: ``config.json``, ``log.jsonl`` (one record per ``log_every`` steps plus validation records),
-``checkpoints/`` (``train.checkpoint``: safetensors + JSON, atomic) and at the end ``reward.safetensors``,
-the EMA weights in fp16 with the full config (model, normalisation statistics, training recipe).
+``checkpoints/`` (``train.checkpoint``: safetensors + JSON, atomic) and, whenever a sitting ends (finished
+or ``time_budget_s`` spent), ``reward.safetensors``: the EMA weights in fp16 with the full config (model,
+normalisation statistics, training recipe) and the step in its metadata.
 """
 
 from __future__ import annotations
@@ -240,13 +241,13 @@ def train_reward(config: dict[str, Any], train_samples: Sequence[Any], run_dir: 
             if done % cfg.log_every == 0 or done == cfg.steps:
                 record = {"step": done, **parts, "lr": lr_at(cfg, step), "grad_norm": grad_norm,
                           "noisy_frac": float((batch["t"] > 0).float().mean()), "elapsed_s": round(time.time() - t0, 2)}
-            if val_samples and (done % cfg.val_every == 0 or done == cfg.steps):
+            out_of_time = cfg.time_budget_s is not None and time.time() - t0 >= cfg.time_budget_s
+            if val_samples and (done % cfg.val_every == 0 or done == cfg.steps or out_of_time):
                 last_val = validate(ema.module, val_samples, mean, std, cfg, encode)
                 record = {**record, "step": done, **last_val}
             if record:
                 with open(log_path, "a") as fh:
                     fh.write(json.dumps(record) + "\n")
-            out_of_time = cfg.time_budget_s is not None and time.time() - t0 >= cfg.time_budget_s
             if done % cfg.ckpt_every == 0 or done == cfg.steps or out_of_time:
                 save_checkpoint(run_dir, done, model, ema, optimizer, full_config,
                                 extra={"loss": parts["loss"], **last_val}, keep=cfg.keep_checkpoints)
@@ -261,11 +262,10 @@ def train_reward(config: dict[str, Any], train_samples: Sequence[Any], run_dir: 
     finally:
         if bar is not None:
             bar.close()
-    bundle = None
-    if step >= cfg.steps:
-        final = latest_checkpoint(run_dir)
-        if final is not None:
-            bundle = export_model(final, run_dir / BUNDLE_NAME, use_ema=True, dtype=torch.float16)
-    return {"run_dir": str(run_dir), "step": step, "steps": cfg.steps, "losses": parts, "val": last_val,
+    # the bundle is (re)written whenever a sitting ends cleanly, finished or out of time (its metadata has the step)
+    final = latest_checkpoint(run_dir)
+    bundle = export_model(final, run_dir / BUNDLE_NAME, use_ema=True, dtype=torch.float16) if final else None
+    return {"run_dir": str(run_dir), "step": step, "steps": cfg.steps, "finished": step >= cfg.steps,
+            "losses": parts, "val": last_val,
             "wall_s": time.time() - t0, "bundle": str(bundle) if bundle else None,
             "parameters": model.parameter_count(), "model": model, "ema": ema.module}
