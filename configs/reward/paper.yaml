@@ -1,5 +1,6 @@
 # The paper's reward model size (ReAlign: SkipTransformer, 9 layers, 4 heads, latent 256; AdamW 1e-4,
-# batch 512). Needs an accelerator: about 30 M parameters, every frame a token.
+# batch 512). Needs an accelerator: 25.2 M parameters (about 50 MB as fp16, over the 20 MB bundle
+# budget), every frame a token.
 model:
   latent_dim: 256
   layers: 9
