@@ -50,6 +50,9 @@ def test_text_padding_is_masked_and_cache_is_exact():
     assert torch.allclose(y, m(x, t, {**cond, "tokens": tok}), atol=1e-5)
     prepared = m.prepare(cond)
     assert torch.allclose(y, m(x, t, prepared), atol=1e-6)
+    for precision in ("bf16", "bf16-autocast"):
+        got = as_denoiser(m, precision=precision)(x, t, cond)
+        assert float((got - y).abs().max()) < 0.1 * float(y.abs().max())
     # the cached denoiser computes the text memory once per cond object
     den = as_denoiser(m, cache_text=True)
     calls = []

@@ -104,13 +104,17 @@ def test_length_limit_and_generate():
 
 
 @torch.no_grad()
-def test_bf16_autocast_denoiser_is_close():
+@pytest.mark.parametrize("precision", ["bf16-autocast", "bf16"])
+def test_bf16_denoisers_are_close(precision):
     m = tiny()
     x, t, cond = inputs()
     ref = m(x, t, cond)
-    got = as_denoiser(m, autocast_dtype=torch.bfloat16)(x, t, cond)
+    got = as_denoiser(m, precision=precision)(x, t, cond)
     assert got.dtype == torch.float32
     assert float((got - ref).abs().max()) < 0.1 * float(ref.abs().max())
+    assert next(m.parameters()).dtype == torch.float32  # the bf16 variant works on a copy
+    with pytest.raises(TrustmotionError):
+        as_denoiser(m, precision="fp8")
 
 
 def test_analytic_flops_match_torch_counter():

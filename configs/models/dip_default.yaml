@@ -26,6 +26,6 @@ train:
   warmup_steps: 200
   grad_clip: 1.0
   ema_decay: 0.999
-  steps: 4000
+  steps: 5000
   val_every: 250
   ckpt_every: 250

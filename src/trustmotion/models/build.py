@@ -9,6 +9,7 @@ rebuilds the network.
 from __future__ import annotations
 
 import contextlib
+import copy
 from pathlib import Path
 from typing import Any
 
@@ -69,40 +70,64 @@ def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
 
 
+PRECISIONS = ("fp32", "bf16-autocast", "bf16")
+
+
+def resolve_precision(precision: str | None, autocast_dtype: torch.dtype | None = None) -> str:
+    """``precision`` or, for callers of the older ``autocast_dtype`` argument, ``bf16-autocast``."""
+    if precision is not None:
+        return precision
+    return "bf16-autocast" if autocast_dtype is not None else "fp32"
+
+
+def _cast_cond(cond: dict[str, Any], dtype: torch.dtype) -> dict[str, Any]:
+    return {k: (v.to(dtype) if isinstance(v, Tensor) and v.is_floating_point() else v) for k, v in cond.items()}
+
+
 class ModelDenoiser:
-    """``denoise(x_t, t, cond) -> x0_hat`` over a model, run in eval mode (the model's mode is restored).
+    """``denoise(x_t, t, cond) -> x0_hat`` (float32) over a model, run in eval mode (its mode is restored).
 
     ``cache_text``: when the model has ``prepare`` (DiP), the text memory is computed once per ``cond``
     object (samplers pass the same dict every step) instead of once per step.
-    ``autocast_dtype``: e.g. torch.bfloat16 runs the forward under CPU/GPU autocast; output is float32.
+    ``precision``: ``fp32``; ``bf16-autocast`` (weights stay fp32, matmuls run in bf16 under autocast);
+    ``bf16`` (a bf16 *copy* of the model, inputs cast to bf16: fastest on CPUs with AMX/AVX512-BF16, but
+    later changes to the original model are not seen by this denoiser).
     """
 
-    def __init__(self, model: nn.Module, cache_text: bool = True, autocast_dtype: torch.dtype | None = None):
-        self.model = model
+    def __init__(self, model: nn.Module, cache_text: bool = True, precision: str = "fp32"):
+        if precision not in PRECISIONS:
+            raise TrustmotionError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+        self.precision = precision
+        self.dtype = torch.bfloat16 if precision == "bf16" else None
+        self.model = copy.deepcopy(model).to(self.dtype) if self.dtype is not None else model
         self.cache_text = cache_text and hasattr(model, "prepare")
-        self.autocast_dtype = autocast_dtype
         self._source: Any = None
         self._prepared: Any = None
 
-    def _autocast(self, x: Tensor):  # noqa: ANN202
-        if self.autocast_dtype is None:
-            return contextlib.nullcontext()
-        return torch.autocast(device_type=x.device.type, dtype=self.autocast_dtype)
+    def _context(self, x: Tensor):  # noqa: ANN202
+        if self.precision == "bf16-autocast":
+            return torch.autocast(device_type=x.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
 
     def __call__(self, x: Tensor, t: Tensor, cond: dict[str, Any]) -> Tensor:
         was_training = self.model.training
-        self.model.eval()  # sampling never uses dropout; the caller's mode is restored after
+        self.model.eval()  # sampling never uses dropout
         try:
-            with self._autocast(x):
+            with self._context(x):
                 if self.cache_text:
                     if cond is not self._source:
-                        self._source, self._prepared = cond, self.model.prepare(cond)
+                        src = cond if self.dtype is None else _cast_cond(cond, self.dtype)
+                        self._source, self._prepared = cond, self.model.prepare(src)
                     cond = self._prepared
+                elif self.dtype is not None:
+                    cond = _cast_cond(cond, self.dtype)
+                if self.dtype is not None:
+                    x = x.to(self.dtype)
                 return self.model(x, t, cond).float()
         finally:
             self.model.train(was_training)
 
 
-def as_denoiser(model: nn.Module, *, cache_text: bool = True, autocast_dtype: torch.dtype | None = None):
+def as_denoiser(model: nn.Module, *, cache_text: bool = True, precision: str = "fp32") -> ModelDenoiser:
     """The sampler-facing callable of a model (see ModelDenoiser)."""
-    return ModelDenoiser(model, cache_text=cache_text, autocast_dtype=autocast_dtype)
+    return ModelDenoiser(model, cache_text=cache_text, precision=precision)

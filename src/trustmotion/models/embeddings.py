@@ -42,4 +42,4 @@ class TimestepEmbedding(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(d_model, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
 
     def forward(self, t: Tensor) -> Tensor:
-        return self.mlp(sinusoidal(t, self.d_model))
+        return self.mlp(sinusoidal(t, self.d_model).to(self.mlp[0].weight.dtype))
