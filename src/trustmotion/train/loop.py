@@ -47,6 +47,7 @@ class TrainConfig:
     keep_checkpoints: int = 2
     time_budget_s: float | None = None  # stop (with a checkpoint) after this long: one "sitting"
     autocast_bf16: bool = False
+    device: str = "auto"  # auto: cuda:LOCAL_RANK when a GPU is present, else cpu
     progress: bool = True
 
     @classmethod
@@ -65,8 +66,20 @@ def lr_at(cfg: TrainConfig, step: int) -> float:
     return cfg.lr * min(1.0, (step + 1) / cfg.warmup_steps)
 
 
+def _to(value: Any, device: torch.device) -> Any:
+    if isinstance(value, Tensor):
+        return value.to(device, non_blocking=True)
+    if isinstance(value, dict):
+        return {k: _to(v, device) for k, v in value.items()}
+    return value
+
+
 def diffusion_batch(
-    dataset: MotionWindows, plan: list[tuple[int, np.random.Generator]], schedule: Schedule, cond_drop: float
+    dataset: MotionWindows,
+    plan: list[tuple[int, np.random.Generator]],
+    schedule: Schedule,
+    cond_drop: float,
+    device: torch.device | None = None,
 ) -> dict[str, Any]:
     """A collated batch plus the step index, noise and condition dropout drawn from each item's generator."""
     items = [dataset.item(i, rng) for i, rng in plan]
@@ -78,19 +91,27 @@ def diffusion_batch(
                                        for _, rng in plan]))
     batch["t"], batch["noise"] = steps, noise
     batch["cond"] = {**batch["cond"], "uncond": drop}
-    return batch
+    return batch if device is None or device.type == "cpu" else _to(batch, device)
 
 
 def batch_loss(model: nn.Module, schedule: Schedule, batch: dict[str, Any], per_sample: bool = False) -> Tensor:
     """Masked x0 loss of one batch (the per-sample losses with ``per_sample``)."""
     x_t = q_sample(schedule, batch["x0"], batch["t"], batch["noise"])
-    pred = model(x_t, schedule.timesteps[batch["t"]], batch["cond"]).float()
+    pred = model(x_t, schedule.timesteps.to(x_t.device)[batch["t"]], batch["cond"]).float()
     if not per_sample:
         return masked_l2(pred, batch["x0"], batch["mask"])
     return torch.stack([
         masked_l2(pred[k : k + 1], batch["x0"][k : k + 1], None if batch["mask"] is None else batch["mask"][k : k + 1])
         for k in range(pred.shape[0])
     ])
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        if torch.cuda.is_available():
+            return torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        return torch.device("cpu")
+    return torch.device(name)
 
 
 def _dist_info() -> tuple[int, int]:
@@ -114,12 +135,13 @@ def validate(
     """Mean per-sample loss over ``val_batches`` fixed batches (same items, steps and noise every time)."""
     was_training = model.training
     model.eval()
-    total = torch.zeros(2)
+    device = next(model.parameters()).device
+    total = torch.zeros(2, device=device)
     for vb in range(cfg.val_batches):
         plan = plan_batch(cfg.seed, VAL_STREAM, vb, len(dataset), cfg.batch_size, rank, world)
-        batch = diffusion_batch(dataset, plan, schedule, cond_drop=0.0)
+        batch = diffusion_batch(dataset, plan, schedule, cond_drop=0.0, device=device)
         losses = batch_loss(model, schedule, batch, per_sample=True)
-        total += torch.tensor([float(losses.sum()), float(len(losses))])
+        total += torch.stack([losses.sum(), torch.tensor(float(len(losses)), device=device)])
     if world > 1:
         dist.all_reduce(total)
     model.train(was_training)
@@ -153,15 +175,18 @@ def train(
     cfg = cfg or TrainConfig.from_dict(config["train"])
     run_dir = Path(run_dir)
     rank, world = _dist_info()
+    device = pick_device(cfg.device)
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
     if world > 1 and not dist.is_initialized():
-        dist.init_process_group(backend="nccl" if torch.cuda.is_available() else "gloo")
+        dist.init_process_group(backend="nccl" if device.type == "cuda" else "gloo")
     is_main = rank == 0
     if is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
     full_config = {**config, "train": asdict(cfg)}
 
     torch.manual_seed(cfg.seed)  # same initial weights on every rank (DDP broadcasts them too)
-    model = build_model(config)
+    model = build_model(config).to(device)
     schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     ema = EMA(model, cfg.ema_decay)
@@ -180,7 +205,7 @@ def train(
         torch.manual_seed(cfg.seed + 1000003 * start + rank)
     net: nn.Module = model
     if world > 1:
-        net = nn.parallel.DistributedDataParallel(model)
+        net = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     model.train()
     bar = None
     if is_main and cfg.progress:
@@ -189,13 +214,13 @@ def train(
         bar = tqdm(total=cfg.steps, initial=start, desc=f"train {config['model']['arch']}", unit="step",
                    dynamic_ncols=True)
     t0, last_val, loss_value, step = time.time(), None, float("nan"), start
-    autocast = torch.autocast("cpu", dtype=torch.bfloat16) if cfg.autocast_bf16 else None
+    autocast = torch.autocast(device.type, dtype=torch.bfloat16) if cfg.autocast_bf16 else None
     try:
         for step in range(start, cfg.steps):
             for group in optimizer.param_groups:
                 group["lr"] = lr_at(cfg, step)
             plan = plan_batch(cfg.seed, TRAIN_STREAM, step, len(train_set), cfg.batch_size, rank, world)
-            batch = diffusion_batch(train_set, plan, schedule, cfg.cond_drop)
+            batch = diffusion_batch(train_set, plan, schedule, cfg.cond_drop, device)
             if autocast is not None:
                 with autocast:
                     loss = batch_loss(net, schedule, batch)
