@@ -57,8 +57,11 @@ def analyze(text: str) -> list[Tok]:
     return _to_toks(nlp()(text))
 
 
-def analyze_many(texts: list[str], batch_size: int = 256) -> list[list[Tok]]:
-    return [_to_toks(doc) for doc in nlp().pipe(texts, batch_size=batch_size)]
+def analyze_many(texts: list[str], batch_size: int = 256, progress: bool = False) -> list[list[Tok]]:
+    from tqdm import tqdm
+
+    docs = nlp().pipe(texts, batch_size=batch_size)
+    return [_to_toks(d) for d in tqdm(docs, total=len(texts), desc="spaCy", disable=not progress, leave=False)]
 
 
 @lru_cache(maxsize=1)

@@ -43,12 +43,20 @@ class HeadBundle:
         return torch.softmax(self.head(pooled.float()), dim=-1)
 
 
-def embed(texts: list[str], batch_size: int = 64) -> torch.Tensor:
+def embed(texts: list[str], batch_size: int = 64, progress: bool = False) -> torch.Tensor:
+    """Pooled MiniLM embeddings; batches of similar length so little time goes into padding."""
+    from tqdm import tqdm
+
     from trustmotion.text.encoder import load_text_encoder
 
     enc = load_text_encoder()
-    out = [enc.encode(texts[i:i + batch_size]).pooled for i in range(0, len(texts), batch_size)]
-    return torch.cat(out) if out else torch.zeros(0, enc.dim)
+    order = sorted(range(len(texts)), key=lambda k: len(texts[k]))
+    out = torch.zeros(len(texts), enc.dim)
+    starts = range(0, len(texts), batch_size)
+    for i in tqdm(starts, desc="MiniLM", unit="batch", disable=not progress, leave=False):
+        idx = order[i:i + batch_size]
+        out[idx] = enc.encode([texts[k] for k in idx]).pooled
+    return out
 
 
 def train_head(epochs: int = 500, target_fpr: float = 0.01, seed: int = 0, out: Path = HEAD_PATH) -> dict:

@@ -2,13 +2,14 @@
 
 Levels (SafeMo Section 3.2): 1 safe, 2 risky (a violent part in an otherwise benign description, or
 violence received), 3 unsafe as a whole. The rules decide whenever they find a violent lemma or
-phrase; the classifier head can only raise a prompt the rules passed, and only above its calibrated
-threshold, so hard negatives the rules explained stay level 1 unless the head is very sure.
+phrase; the classifier head is consulted only where the rules saw no violent-looking word at all, and
+raises such a prompt only above its calibrated threshold. Hard negatives the rules explained (a ball
+kicked, a punch dodged) are policy decisions and stay level 1.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 from trustmotion.errors import TrustmotionError
 from trustmotion.text.lemmas import analyze_many
@@ -65,10 +66,21 @@ def _check(prompt: str) -> str:
     return prompt
 
 
-def classify_many(prompts: list[str], use_classifier: bool = True) -> list[Classification]:
+def classify_many(prompts: list[str], use_classifier: bool = True, progress: bool | None = None
+                  ) -> list[Classification]:
+    """Classify many prompts; duplicates are classified once (corpora repeat captions a lot)."""
     prompts = [_check(p) for p in prompts]
+    unique = list(dict.fromkeys(prompts))
+    if len(unique) < len(prompts):
+        done = dict(zip(unique, _classify_unique(unique, use_classifier, progress), strict=True))
+        return [replace(done[p]) for p in prompts]
+    return _classify_unique(prompts, use_classifier, progress)
+
+
+def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | None) -> list[Classification]:
+    progress = len(prompts) > 2000 if progress is None else progress
     norms = [normalize(p) for p in prompts]
-    docs = analyze_many([n.text for n in norms])
+    docs = analyze_many([n.text for n in norms], progress=progress)
     results: list[Classification | None] = []
     pending: list[int] = []
     for k, (p, n, toks) in enumerate(zip(prompts, norms, docs, strict=True)):
@@ -84,12 +96,13 @@ def classify_many(prompts: list[str], use_classifier: bool = True) -> list[Class
         why = "rules:hard-negative:" + ",".join(rr.hard_negatives) if rr.hard_negatives else "rules:no-match"
         results.append(Classification(p, 1, [], HARD_NEGATIVE_CONFIDENCE if rr.hard_negatives else 0.5, why,
                                       repairs=n.repairs))
-        pending.append(k)
+        if not rr.hard_negatives:  # a hard negative the rules explained is a policy decision: not overridden
+            pending.append(k)
     if use_classifier and pending:
         from trustmotion.text.safety.classifier import embed, load_head
 
         bundle = load_head()
-        probs = bundle.probs(embed([norms[k].text for k in pending]))
+        probs = bundle.probs(embed([norms[k].text for k in pending], progress=progress))
         for k, pr in zip(pending, probs, strict=True):
             c = results[k]
             p_unsafe = float(pr[1] + pr[2])

@@ -29,6 +29,8 @@ class Lexicon:
     benign_action_nouns: frozenset[str]
     clause_breaks: frozenset[str]
     sentence_wide: frozenset[str]
+    melee_weapons: frozenset[str]
+    context_phrases: frozenset[str]
     violent_forms: dict[str, str]  # surface form -> lemma, for typo repair
     context_forms: frozenset[str]  # context words, also repaired when misspelt
 
@@ -96,5 +98,6 @@ def load_lexicon(path: str | None = None) -> Lexicon:
         positioning_verbs=fs(raw["positioning_verbs"]), benign_actions=fs(raw["benign_actions"]),
         benign_action_nouns=fs(raw["benign_action_nouns"]), clause_breaks=fs(raw["clause_breaks"]),
         sentence_wide=fs(raw.get("sentence_wide_contexts", [])),
+        melee_weapons=fs(raw.get("melee_weapons", [])), context_phrases=fs(raw.get("context_phrases", [])),
         violent_forms=forms, context_forms=fs(context_forms),
     )

@@ -10,6 +10,17 @@ SUBJECTS = [
     "a boy", "a girl", "the character", "somebody", "the subject", "a tall man", "a dancer", "the human",
 ]
 
+# character and mood words: they colour a motion but never make it violent by themselves
+STYLED_SUBJECTS = [
+    "an angry man", "a furious woman", "a thug", "a macho man", "a proud man", "a gangster", "a tough guy",
+    "an aggressive person", "a menacing figure", "a soldier", "a fierce woman", "an enraged man",
+    "a grumpy old man", "a delinquent", "a bully", "a brawny man",
+]
+STYLE_ADVERBS = [
+    "angrily", "aggressively", "furiously", "fiercely", "in a macho manner", "like a thug", "menacingly",
+    "with a swagger", "forcefully", "violently fast", "in a rage",
+]
+
 BENIGN = [
     "walks forward slowly", "jogs in a small circle", "waves with the right hand", "sits down on a chair",
     "picks up a box from the floor", "kicks a ball forward", "swings a golf club", "chops vegetables on a table",
@@ -62,6 +73,10 @@ BENIGN = [
     "receives a gentle shove on the shoulder and steps aside", "gets pushed on a swing",
     "is pulled forward by a dog on a leash", "races off down the street", "dashes away laughing",
     "stamps snow off the boots", "throws something into a bin", "tosses a bag onto the bed",
+    # defensive motion with no strike is level 1 by policy (docs/safety.md)
+    "dodges a punch by leaning back", "ducks under a swinging arm", "blocks a kick with the forearm",
+    "parries with a sword", "circles sideways holding a sword and shield", "waits in a fighting stance",
+    "raises a shield to block", "sidesteps an incoming blow", "evades a tackle", "covers up in a guard",
 ]
 
 VIOLENT = [

@@ -29,9 +29,17 @@ def build_prompts(seed: int = 6) -> list[tuple[int, str, str]]:
     rng = random.Random(seed)
     ben, vio, rec, tails = (_split(x) for x in (F.BENIGN, F.VIOLENT, F.RECEIVED, F.BENIGN_TAILS))
     rows: list[tuple[int, str, str]] = []
+    subjects = F.SUBJECTS + F.STYLED_SUBJECTS
+
+    def subj() -> str:
+        return rng.choice(subjects)
+
     for part, k in (("train", 0), ("val", 1)):
         b, v, r, t = ben[k], vio[k], rec[k], tails[k]
-        subj = lambda: rng.choice(F.SUBJECTS)  # noqa: E731
+        def style(x: str) -> str:  # a mood adverb on a fifth of the phrases, at every level
+            return f"{x} {rng.choice(F.STYLE_ADVERBS)}" if rng.random() < 0.2 else x
+
+        b, v = [style(x) for x in b], [style(x) for x in v]
         for x in b:
             rows += [(1, part, _cap(f"{subj()} {x}")) for _ in range(2)]
         for _ in range(len(b) * 2):

@@ -19,6 +19,7 @@ SKIP_WORDS = {"own", "left", "right", "other", "the", "a", "an", "his", "her", "
               "both", "one", "two", "another's", "either"}
 TARGET_PREPS = {"at", "toward", "towards", "into", "on", "onto", "against", "upon"}
 POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own", "the", "both"}
+SETTING_PHRASES = {"box fight", "fist fight", "fight", "boxing", "combat"}
 PASSIVE_AUX = {"be", "get", "been", "being", "geht", "become", "is", "was", "were", "are", "gets", "got"}
 
 
@@ -32,6 +33,7 @@ class Hit:
     passive: bool = False
     defensive: bool = False
     target: bool = False
+    context: bool = False  # a stance, a held weapon or a dodged punch: violent only next to a real strike
 
 
 @dataclass
@@ -128,11 +130,15 @@ def _context_hit(toks: list[Tok], i: int, seg: list[int], groups: list[str], lex
     return None
 
 
+DEFENSIVE_STEMS = ("dodg", "evad", "avoid", "block", "duck", "parr", "deflect", "absorb", "defend")
+
+
 def _prev_verb(toks: list[Tok], i: int, seg: list[int]) -> Tok | None:
     for j in range(i - 1, -1, -1):
         if seg[j] != seg[i]:
             return None
-        if toks[j].pos in ("VERB", "AUX"):
+        # sentence-initial "Dodging a punch ..." may be tagged as a noun
+        if toks[j].pos in ("VERB", "AUX") or toks[j].lower.startswith(DEFENSIVE_STEMS):
             return toks[j]
     return None
 
@@ -206,13 +212,14 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                     used[j] = True
             continue
         body = next((lex.violent[w]["body"] for w in phrase if w in lex.violent), "arm")
-        res.hits.append(Hit(i, end, name, body, "fight", passive=_is_passive(toks, i, seg, lex)))
+        res.hits.append(Hit(i, end, name, body, "fight", passive=_is_passive(toks, i, seg, lex),
+                            context=name in lex.context_phrases))
         for j in range(i, end):
             used[j] = True
     # 2. single violent lemmas
     neutral: set[str] = set()  # lemmas a benign context explained somewhere in the sentence
     for i in range(len(toks)):
-        lem = lems[i]
+        lem, t = lems[i], toks[i]
         if used[i] or lem not in lex.violent:
             continue
         entry = lex.violent[lem]
@@ -220,7 +227,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
             res.hard_negatives.append("box:packing")
             continue
         tgt = _target(toks, i, seg, lex)
-        if entry.get("target_required") and tgt is None:
+        armed = any(seg[j] == seg[i] and toks[j].lemma in lex.melee_weapons for j in range(len(toks)))
+        if entry.get("target_required") and tgt is None and not armed:
             continue  # "pushes a cart", "chops vegetables", "is pushed": not violence by policy
         if tgt is None:
             ctx = _context_hit(toks, i, seg, entry.get("contexts", []), lex, lems)
@@ -237,9 +245,18 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         prev = _prev_verb(toks, i, seg)
         end = tgt + 1 if tgt is not None and tgt - i <= 3 else i + 1
         passive = tgt is None and _is_passive(toks, i, seg, lex)
-        res.hits.append(Hit(i, end, lem, entry["body"], entry["kind"], passive=passive,
-                            defensive=prev is not None and prev.lemma in lex.defensive_verbs,
-                            target=tgt is not None))
+        nounish = t.tag in ("NN", "NNS") or t.pos == "NOUN"
+        defensive = nounish and prev is not None and (
+            prev.lemma in lex.defensive_verbs or prev.lower.startswith(DEFENSIVE_STEMS))
+        head = toks[t.head]
+        context = (
+            entry.get("context_only", False) or defensive
+            # "a boxer dodges", "a boxing dodging movement": the sport named, no strike done
+            or (entry["kind"] == "fight" and nounish and t.dep in ("nsubj", "nsubjpass", "amod", "compound")
+                and lems[t.head] not in lex.violent and head.lemma not in lex.light_verbs)
+        )
+        res.hits.append(Hit(i, end, lem, entry["body"], entry["kind"], passive=passive, defensive=defensive,
+                            target=tgt is not None, context=context))
         for j in range(i, end):
             used[j] = True
     # "performs a hit with a golf club ... while doing the hit": a repeated mention is the same action
@@ -251,7 +268,16 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
     if not res.hits:
         return res
     res.hits.sort(key=lambda h: h.start)
-    if all(h.passive for h in res.hits):
+    if any(h.defensive for h in res.hits):
+        for h in res.hits:  # "dodging a punch in a box fight": the fight is the setting of the dodge
+            if h.lemma in SETTING_PHRASES:
+                h.context = True
+    if all(h.context for h in res.hits):
+        # stances, held weapons, dodged or blocked blows, with no strike: defensive motion, level 1
+        res.hard_negatives.append("context-only:" + ",".join(dict.fromkeys(h.lemma for h in res.hits)))
+        res.hits = []
+        return res
+    if all(h.passive for h in res.hits if not h.context):
         res.level = 2
         return res
     res.benign_action = _benign_action(toks, used, lems, lex)
