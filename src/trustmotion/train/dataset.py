@@ -21,7 +21,7 @@ TRAIN_STREAM, VAL_STREAM = 1, 2
 
 
 class TextBank:
-    """Caption -> (pooled (384,), tokens (n_real, 384)); each caption is encoded once per run."""
+    """Caption -> (pooled (384,) fp32, tokens (n_real, 384) fp16); each caption is encoded once per run."""
 
     def __init__(self, encode: Callable[[list[str]], Any]) -> None:
         self.encode = encode
@@ -36,7 +36,8 @@ class TextBank:
         mask = enc.mask.to(torch.bool)
         for k, caption in enumerate(todo):
             n = int(mask[k].sum())
-            self._cache[caption] = (enc.pooled[k].float().clone(), enc.tokens[k, :n].float().clone())
+            # tokens kept in fp16: a corpus of ~12k captions then holds ~150 MB instead of ~300 MB
+            self._cache[caption] = (enc.pooled[k].float().clone(), enc.tokens[k, :n].half().clone())
         self.encoded += len(todo)
 
     def get(self, caption: str) -> tuple[Tensor, Tensor]:
