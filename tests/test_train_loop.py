@@ -50,7 +50,14 @@ def test_windows_normalisation_and_text_cache():
     start = next(s for s in range(11) if np.allclose(it["frames"][0], (samples[0].features[s] - mean) / std))
     assert np.allclose(it["frames"], (samples[0].features[start : start + 60] - mean) / std, atol=1e-5)
     assert MotionWindows(samples, mean, std, mode="dip", text=bank, chunk_len=40, prefix_len=20).skipped == 0
-    assert MotionWindows(samples, mean, std, mode="dip", text=bank, chunk_len=45).skipped == 1
+    # shorter than prefix + chunk but at least one chunk: a still prefix of the first frame is prepended
+    padded = MotionWindows(samples, mean, std, mode="dip", text=bank, chunk_len=45)
+    assert padded.skipped == 0
+    win = padded.item(3, np.random.default_rng(0))["frames"]
+    first = (short.features[0] - mean) / std
+    assert win.shape == (65, 263) and np.allclose(win[:6], first, atol=1e-5)
+    assert np.allclose(win[5:], (short.features - mean) / std, atol=1e-5)
+    assert MotionWindows(samples, mean, std, mode="dip", text=bank, chunk_len=61).skipped == 1
     mdm62 = MotionWindows(samples, mean, std, mode="mdm", text=bank, max_frames=62)
     b = mdm62.collate([mdm62.item(i, rng) for i in (0, 3)])
     assert b["x0"].shape == (2, 62, 263) and b["mask"].sum(1).tolist() == [62, 60]

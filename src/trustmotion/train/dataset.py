@@ -59,7 +59,8 @@ def plan_batch(
 
 class MotionWindows:
     """Normalised windows of samples: whole clips cropped to ``max_frames`` (MDM) or
-    ``prefix_len + chunk_len`` frames at random offsets (DiP; shorter samples are left out).
+    ``prefix_len + chunk_len`` frames at random offsets (DiP; samples shorter than that but at least one chunk
+    long get a still prefix of their first frame, shorter ones are left out).
 
     ``samples`` follow the corpus contract: ``.id``, ``.features`` (T, 263) un-normalised, ``.captions``.
     """
@@ -80,7 +81,9 @@ class MotionWindows:
             raise TrustmotionError(f"dataset mode must be 'mdm' or 'dip', got {mode!r}")
         self.mode, self.text = mode, text
         self.max_frames, self.prefix_len, self.chunk_len = max_frames, prefix_len, chunk_len
-        need = prefix_len + chunk_len if mode == "dip" else 1
+        # DiP needs prefix + chunk frames; a shorter clip (>= one chunk) gets its prefix padded with copies
+        # of its first frame, a still start like the standing-pose prefix generation begins from
+        need = chunk_len if mode == "dip" else 1
         mean = np.asarray(mean, dtype=np.float32)
         std = np.asarray(std, dtype=np.float32)
         self.items: list[tuple[str, np.ndarray, list[str]]] = []
@@ -92,6 +95,9 @@ class MotionWindows:
             if feats.shape[0] < need or not s.captions:
                 self.skipped += 1
                 continue
+            if mode == "dip" and feats.shape[0] < prefix_len + chunk_len:
+                pad = prefix_len + chunk_len - feats.shape[0]
+                feats = np.concatenate([np.repeat(feats[:1], pad, axis=0), feats])
             self.items.append((s.id, (feats - mean) / std, list(s.captions)))
         if not self.items:
             raise TrustmotionError(f"no usable samples for {mode} (need >= {need} frames and a caption)")
