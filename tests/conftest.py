@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
-import pytest
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # see trustmotion/cli.py; set before torch loads
 
-from trustmotion.paths import default_data_dir
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from trustmotion.paths import default_data_dir  # noqa: E402
 
 
 @pytest.fixture(scope="session")

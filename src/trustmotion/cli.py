@@ -11,11 +11,16 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 from collections.abc import Sequence
 
-from trustmotion import __version__
-from trustmotion.errors import TrustmotionError
+# Idle OpenMP threads sleep instead of spinning: on a busy 2-core machine spinning threads made a
+# generation 14x slower (96 s vs 7 s). Set before torch is first imported.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from trustmotion import __version__  # noqa: E402
+from trustmotion.errors import TrustmotionError  # noqa: E402
 
 COMMAND_MODULES = [
     "trustmotion.data.commands",

@@ -22,7 +22,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--guidance", type=float, default=None, help="classifier-free guidance scale (model default)")
     p.add_argument("--steps", type=int, default=None, help="sampling steps (model default: DiP 10, MDM 50)")
     p.add_argument("--sampler", choices=["ddpm", "ddim"], default="ddpm")
-    p.add_argument("--bf16", action="store_true", help="bf16 autocast (faster on CPUs with bf16 support)")
+    p.add_argument("--precision", choices=["fp32", "bf16-autocast", "bf16"], default="fp32",
+                   help="bf16 runs a bf16 copy of the network (about 2x faster on CPUs with bf16 support)")
     p.add_argument("--out", type=Path, default=Path("generated"), help="output folder (default ./generated)")
     p.add_argument("--video", choices=["mp4", "gif", "none"], default="mp4")
     p.add_argument("--overwrite", action="store_true", help="replace files already in --out")
@@ -47,7 +48,7 @@ def _generate(args: argparse.Namespace) -> int:
         raise TrustmotionError(f"--steps must be positive, got {args.steps}")
     n_frames = seconds_to_frames(args.seconds)
     t0 = time.perf_counter()
-    gen = load_generator(args.model, autocast_bf16=args.bf16)
+    gen = load_generator(args.model, precision=args.precision)
     prompt = list(args.prompts) if args.prompts else args.text
     gen.encoder  # noqa: B018 - load the text encoder now so its time counts as loading
     load_s = time.perf_counter() - t0

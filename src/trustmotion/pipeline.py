@@ -173,7 +173,7 @@ def check_prompt(text: str, tokenizer: Callable[[str], Any] | None = None) -> st
 class Generator:
     """A loaded bundle: ``generate(prompts, lengths, seed=...) -> MotionBatch``."""
 
-    def __init__(self, path: str | Path, *, autocast_bf16: bool = False) -> None:
+    def __init__(self, path: str | Path, *, precision: str = "fp32") -> None:
         from safetensors import safe_open
 
         from trustmotion.models.build import build_model
@@ -202,7 +202,11 @@ class Generator:
         self.model.eval()
         self.mean, self.std, self.rest_pose = stats["mean"], stats["std"], stats["rest_pose"]
         self.arch = self.config["model"]["arch"]
-        self.autocast_dtype = torch.bfloat16 if autocast_bf16 else None
+        from trustmotion.models.build import PRECISIONS
+
+        if precision not in PRECISIONS:
+            raise TrustmotionError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+        self.precision = precision
         self._encoder = None
 
     @property
@@ -281,14 +285,14 @@ class Generator:
                 x = dip_generate(
                     self.model, sample, clean, max(int(n) for n in lengths), encode=self.encoder.encode,
                     rest_pose=self.rest_pose, guidance=guidance, generator=gen,
-                    autocast_dtype=self.autocast_dtype, chunk_callback=progress, **kwargs,
+                    precision=self.precision, chunk_callback=progress, **kwargs,
                 )
             else:
                 from trustmotion.models.mdm import mdm_generate
 
                 pooled = self.encoder.encode(list(clean)).pooled
                 x = mdm_generate(self.model, sample, pooled, [int(n) for n in lengths], guidance=guidance,
-                                 generator=gen, autocast_dtype=self.autocast_dtype, **kwargs)
+                                 generator=gen, precision=self.precision, **kwargs)
         feats = self.denormalise(x.float()).detach().cpu().numpy()
         elapsed = time.perf_counter() - t0
         out = [feats[k, : int(n)].astype(np.float32) for k, n in enumerate(lengths)]
@@ -298,15 +302,15 @@ class Generator:
                            prompts=[p if isinstance(p, list) else [p] for p in clean] if per_chunk else None)
 
 
-_LOADED: dict[tuple[str, bool], Generator] = {}
+_LOADED: dict[tuple[str, str], Generator] = {}
 
 
-def load_generator(model: str = "dip", *, autocast_bf16: bool = False) -> Generator:
+def load_generator(model: str = "dip", *, precision: str = "fp32") -> Generator:
     """The generator of a bundled name ("dip", "mdm") or a bundle path; cached per process."""
     path = bundled_path(model)
-    key = (str(path.resolve()), autocast_bf16)
+    key = (str(path.resolve()), precision)
     if key not in _LOADED:
-        _LOADED[key] = Generator(path, autocast_bf16=autocast_bf16)
+        _LOADED[key] = Generator(path, precision=precision)
     return _LOADED[key]
 
 

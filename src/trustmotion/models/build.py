@@ -73,13 +73,6 @@ def count_parameters(model: nn.Module) -> int:
 PRECISIONS = ("fp32", "bf16-autocast", "bf16")
 
 
-def resolve_precision(precision: str | None, autocast_dtype: torch.dtype | None = None) -> str:
-    """``precision`` or, for callers of the older ``autocast_dtype`` argument, ``bf16-autocast``."""
-    if precision is not None:
-        return precision
-    return "bf16-autocast" if autocast_dtype is not None else "fp32"
-
-
 def _cast_cond(cond: dict[str, Any], dtype: torch.dtype) -> dict[str, Any]:
     return {k: (v.to(dtype) if isinstance(v, Tensor) and v.is_floating_point() else v) for k, v in cond.items()}
 

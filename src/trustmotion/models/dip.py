@@ -128,8 +128,7 @@ def dip_generate(
     guidance: float = 7.5,
     generator: torch.Generator | None = None,
     cache_text: bool = True,
-    precision: str | None = None,
-    autocast_dtype: torch.dtype | None = None,
+    precision: str = "fp32",
     chunk_callback: Callable[[int, int], None] | None = None,
     **sampler_kwargs: Any,
 ) -> Tensor:
@@ -142,7 +141,7 @@ def dip_generate(
     Takes ceil(n_frames / C) sampler calls; each new prefix is the last P frames generated.
     """
     from trustmotion.diffusion.guidance import cfg_denoiser
-    from trustmotion.models.build import as_denoiser, resolve_precision
+    from trustmotion.models.build import as_denoiser
 
     if n_frames < 1:
         raise TrustmotionError(f"dip_generate: n_frames must be positive, got {n_frames}")
@@ -158,7 +157,6 @@ def dip_generate(
         prefix = pose.expand(b, p, d).clone()
     elif prefix.shape != (b, p, d):
         raise TrustmotionError(f"dip_generate: prefix must have shape ({b}, {p}, {d}), got {tuple(prefix.shape)}")
-    precision = resolve_precision(precision, autocast_dtype)
     denoise = cfg_denoiser(as_denoiser(model, cache_text=cache_text, precision=precision), guidance)
     encodings: dict[tuple[str, ...], Any] = {}
     chunks = []

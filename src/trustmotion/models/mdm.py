@@ -94,13 +94,12 @@ def mdm_generate(
     *,
     guidance: float = 2.5,
     generator: torch.Generator | None = None,
-    precision: str | None = None,
-    autocast_dtype: torch.dtype | None = None,
+    precision: str = "fp32",
     **sampler_kwargs: Any,
 ) -> Tensor:
     """Sample (B, max(lengths), 263) normalised features; frames past each length are zero."""
     from trustmotion.diffusion.guidance import cfg_denoiser
-    from trustmotion.models.build import as_denoiser, resolve_precision
+    from trustmotion.models.build import as_denoiser
 
     if not lengths or min(lengths) < 1:
         raise TrustmotionError("mdm_generate: lengths must be positive")
@@ -108,7 +107,7 @@ def mdm_generate(
         raise TrustmotionError(f"mdm_generate: length {max(lengths)} exceeds the model's {model.max_frames}")
     n = max(lengths)
     mask = torch.arange(n)[None, :] < torch.tensor(lengths)[:, None]
-    denoise = cfg_denoiser(as_denoiser(model, precision=resolve_precision(precision, autocast_dtype)), guidance)
+    denoise = cfg_denoiser(as_denoiser(model, precision=precision), guidance)
     cond = {"pooled": pooled, "mask": mask}
     return sampler(denoise, (len(lengths), n, model.feature_dim), cond, mask=mask, generator=generator,
                    **sampler_kwargs)
