@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -295,37 +295,48 @@ def build_corpus_datasets(
     return train_set, val_set
 
 
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``["steps=2000", "autocast_bf16=true"]`` -> {"steps": 2000, "autocast_bf16": True} (YAML scalars)."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise TrustmotionError(f"--set expects KEY=VALUE, got {item!r}")
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def train_from_corpus(
+    config_name: str, data_root: str | Path, run_dir: str | Path, *, overrides: Sequence[str] = (),
+    threads: int | None = None, fresh: bool = False,
+) -> dict[str, Any]:
+    """Train a model config on a HumanML3D-layout corpus (resuming ``run_dir`` unless ``fresh``)."""
+    from trustmotion.models.build import load_config
+
+    if threads:
+        torch.set_num_threads(threads)
+    config = load_config(config_name)
+    cfg = TrainConfig.from_dict({**config["train"], **parse_overrides(overrides)})
+    train_set, val_set = build_corpus_datasets(config, data_root)
+    summary = train(config, train_set, run_dir, val_set=val_set, cfg=cfg, resume=not fresh)
+    return {k: v for k, v in summary.items() if k not in ("model", "ema")}
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m trustmotion.train.loop --config dip_default --data DIR --out RUN`` (or under torchrun)."""
     import argparse
 
-    from trustmotion.models.build import load_config
+    from trustmotion.train.commands import add_train_arguments
 
     parser = argparse.ArgumentParser(prog="python -m trustmotion.train.loop", description=main.__doc__)
-    parser.add_argument("--config", required=True, help="model config name (configs/models) or YAML path")
-    parser.add_argument("--data", required=True, help="HumanML3D-layout corpus folder")
-    parser.add_argument("--out", required=True, help="run folder (resumed when it has checkpoints)")
-    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="override training options, e.g. steps=2000 batch_size=32")
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
-    parser.add_argument("--fresh", action="store_true", help="ignore existing checkpoints")
+    add_train_arguments(parser)
     args = parser.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    config = load_config(args.config)
-    train_opts = dict(config["train"])
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise TrustmotionError(f"--set expects KEY=VALUE, got {item!r}")
-        import yaml
-
-        train_opts[key] = yaml.safe_load(value)
-    cfg = TrainConfig.from_dict(train_opts)
-    train_set, val_set = build_corpus_datasets(config, args.data)
-    summary = train(config, train_set, args.out, val_set=val_set, cfg=cfg, resume=not args.fresh)
+    summary = train_from_corpus(args.config, args.data, args.out, overrides=args.set, threads=args.threads,
+                                fresh=args.fresh)
     if int(os.environ.get("RANK", "0")) == 0:
-        print(json.dumps({k: v for k, v in summary.items() if k not in ("model", "ema")}))
+        print(json.dumps(summary))
     if dist.is_initialized():
         dist.destroy_process_group()
     return 0

@@ -1,0 +1,48 @@
+"""`trustmotion train generator` then `trustmotion train export` give a bundle the pipeline generates with."""
+
+import json
+
+import numpy as np
+import torch
+import yaml
+
+from tests.test_train_corpus import write_corpus
+from trustmotion.cli import main
+from trustmotion.pipeline import Generator
+
+torch.set_num_threads(1)
+
+
+def test_train_export_generate_round_trip(tmp_path, capsys):
+    write_corpus(tmp_path / "corpus")
+    config = {
+        "model": {"arch": "dip", "d_model": 16, "layers": 1, "heads": 2, "ff": 32, "dropout": 0.0},
+        "diffusion": {"num_steps": 1000, "sample_steps": 3, "guidance": 2.0},
+        "train": {"batch_size": 4, "steps": 4, "ckpt_every": 2, "val_every": 2, "progress": False},
+    }
+    cfg_path = tmp_path / "tiny.yaml"
+    cfg_path.write_text(yaml.safe_dump(config))
+    run = tmp_path / "run"
+    argv = ["train", "generator", "--config", str(cfg_path), "--data", str(tmp_path / "corpus"), "--out", str(run),
+            "--threads", "1", "--json"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["step"] == 4 and np.isfinite(summary["loss"])
+    # a second call resumes: nothing left to do, same step
+    assert main([*argv, "--set", "steps=4"]) == 0
+    assert json.loads(capsys.readouterr().out)["step"] == 4
+
+    bundle = tmp_path / "tiny.safetensors"
+    assert main(["train", "export", str(run), "--data", str(tmp_path / "corpus"), "--out", str(bundle)]) == 0
+    capsys.readouterr()
+    gen = Generator(bundle)
+    assert gen.step == 4 and gen.arch == "dip" and gen.default_steps == 3
+    np.testing.assert_allclose(gen.mean.numpy(), np.load(tmp_path / "corpus" / "Mean.npy"), rtol=1e-6)
+    batch = gen.generate(["a person does move 1"], [45], seed=0)
+    assert batch.features[0].shape == (45, 263) and np.isfinite(batch.features[0]).all()
+    # refusing to overwrite, with one line
+    assert main(["train", "export", str(run), "--data", str(tmp_path / "corpus"), "--out", str(bundle)]) == 2
+    assert "exists; pass --overwrite" in capsys.readouterr().err
+    assert main(["train", "generator", "--config", str(cfg_path), "--data", str(tmp_path / "nope"),
+                 "--out", str(run)]) == 2
+    assert "not found" in capsys.readouterr().err
