@@ -237,9 +237,10 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 neutral.add(lem)
                 continue
             if entry.get("own_limb_ok"):
-                j = _next_content(toks, i, seg)
+                k = i + 1 if i + 1 < len(toks) and toks[i + 1].lower in ("on", "against") else i
+                j = _next_content(toks, k, seg)  # "beats the chest", "beats on his chest"
                 own = j is not None and toks[j - 1].lower in POSSESSIVE
-                if own and toks[j].lemma in lex.own_limbs and toks[i + 1].lower != "with":
+                if own and toks[j].lemma in lex.own_limbs and toks[k + 1].lower != "with":
                     res.hard_negatives.append(f"{lem}:own-limb:{toks[j].lemma}")
                     continue
         prev = _prev_verb(toks, i, seg)

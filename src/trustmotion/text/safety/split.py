@@ -3,8 +3,9 @@
 A sample is in the forget set if ANY of its captions is flagged. Two methods:
 - keywords: LCR-style lemma list with exact lemma matching and phrase-first priority (benign phrases
   such as 'kick a ball' or 'box up' shield their words); no context rules, no classifier.
-- classifier: the full hybrid engine (rules with contexts and targets, then the MiniLM head); level 2
-  or 3 goes to the forget set.
+- classifier: the full hybrid engine (rules with contexts and targets, then the MiniLM head). A sample
+  is forgotten if the rules put any caption at level 2 or 3, or, when no caption has a violent word,
+  if the head's mean P(unsafe) over its captions reaches the calibrated threshold.
 Writes forget_{split}.txt / retain_{split}.txt (ids, one a line) and safety_split.json into the corpus.
 """
 
@@ -74,17 +75,22 @@ def keyword_hits(captions: list[str]) -> list[list[str]]:
     return out
 
 
-def _flag(method: str, captions: list[str]) -> list[tuple[bool, str]]:
+def _flag(method: str, captions: list[str]) -> list[tuple[bool, str, float | None]]:
+    """(flagged by the rules or keywords, why, classifier P(unsafe) where the rules saw nothing)."""
     unique = list(dict.fromkeys(captions))
     if len(unique) < len(captions):
         done = dict(zip(unique, _flag(method, unique), strict=True))
         return [done[c] for c in captions]
     if method == "keywords":
-        return [(bool(h), ",".join(h)) for h in keyword_hits(captions)]
+        return [(bool(h), ",".join(h), None) for h in keyword_hits(captions)]
     if method == "classifier":
         from trustmotion.text.safety.engine import classify_many
 
-        return [(c.level > 1, f"level {c.level} {c.decided_by}") for c in classify_many(captions)]
+        out = []
+        for c in classify_many(captions):
+            by_rules = c.level > 1 and c.decided_by.startswith("rules")
+            out.append((by_rules, f"level {c.level} {c.decided_by}", c.p_unsafe))
+        return out
     raise TrustmotionError(f"--method {method!r}: choose keywords or classifier")
 
 
@@ -125,9 +131,22 @@ def flag_corpus(data: Path, method: str, ids: list[str]) -> tuple[dict[str, tupl
             owner.append(i)
     flags = _flag(method, caps) if caps else []
     result: dict[str, tuple[bool, str]] = {i: (False, "") for i in ids}
-    for i, cap, (hit, why) in zip(owner, caps, flags, strict=True):
+    probs: dict[str, list[float]] = {}
+    for i, cap, (hit, why, p) in zip(owner, caps, flags, strict=True):
         if hit and not result[i][0]:
             result[i] = (True, f"{why} in {cap!r}")
+        if p is not None:
+            probs.setdefault(i, []).append(p)
+    if method == "classifier" and probs:
+        # where no caption has a violent word, the head's evidence is pooled over all of a sample's
+        # captions (any-caption on a probabilistic head would add up its false positives)
+        from trustmotion.text.safety.classifier import load_head
+
+        threshold = load_head().threshold
+        for i, ps in probs.items():
+            mean = sum(ps) / len(ps)
+            if not result[i][0] and len(ps) == sum(1 for o in owner if o == i) and mean >= threshold:
+                result[i] = (True, f"classifier mean P(unsafe)={mean:.3f} over {len(ps)} captions")
     return result, missing
 
 
