@@ -64,6 +64,7 @@ def write_bundle(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     _atomic_save_tensors(tensors, out, metadata=meta)
+    out.chmod(0o644)  # a shipped file, readable by everyone (the temporary file was private)
     return out
 
 

@@ -44,7 +44,9 @@ class TextEncoder(torch.nn.Module):
     def __init__(self, trainable: bool = False, device: str | torch.device = "cpu", max_length: int = 64):
         super().__init__()
         from transformers import AutoModel, AutoTokenizer
+        from transformers.utils import logging as hf_logging
 
+        hf_logging.disable_progress_bar()  # no "Loading weights" bar on every CLI call
         path = model_path()
         self.tokenizer = AutoTokenizer.from_pretrained(path)
         # eager attention so attention maps can be returned on request
