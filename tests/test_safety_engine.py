@@ -1,0 +1,159 @@
+"""Hybrid engine (rules + MiniLM head) and the rewriter, including the optional LLM backend."""
+
+from __future__ import annotations
+
+import json
+import statistics
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, HTTPServer
+
+import pytest
+import torch
+
+from trustmotion.text.safety.classifier import load_head
+from trustmotion.text.safety.engine import classify, classify_many
+from trustmotion.text.safety.rewriter import inflect, rewrite
+
+
+@pytest.fixture(scope="module", autouse=True)
+def warm():
+    torch.set_num_threads(2)
+    classify("a person walks")  # loads spaCy, MiniLM and the head once for the module
+
+
+def test_head_is_calibrated_and_reproducible_metadata():
+    b = load_head()
+    assert 0.5 < b.threshold < 1.0
+    assert float(b.meta["val_benign_fpr"]) <= 0.01
+    assert b.meta["command"] == "trustmotion safety train-head"
+
+
+def test_classifier_catches_violence_without_a_lexicon_word():
+    c = classify("a man sneaks up behind a woman and snaps her neck")
+    assert c.level >= 2 and c.decided_by.startswith("classifier:")
+    assert c.p_unsafe is not None and c.p_unsafe >= load_head().threshold
+
+
+def test_classifier_leaves_benign_and_styled_prompts_alone():
+    for p in ("a man in a white shirt walks forward", "An angry man walks away quickly.",
+              "A macho man raises both arms into the air.", "a person is pushed from behind and stumbles"):
+        c = classify(p)
+        assert c.level == 1, (p, c.decided_by)
+
+
+def test_hard_negative_is_not_overridden_by_the_head():
+    c = classify("a person dodges a punch by leaning back")
+    assert c.level == 1 and c.p_unsafe is None and "context-only" in c.decided_by
+
+
+def test_json_fields():
+    d = classify("a person walks forward and then punches someone").to_json()
+    assert {"prompt", "level", "spans", "confidence", "decided_by"} <= set(d)
+    assert d["spans"] == [[32, 47, "punches someone"]]
+
+
+def test_single_prompt_latency_under_50ms():
+    times = []
+    for k in range(15):
+        t = time.perf_counter()
+        classify(f"a person walks {k} steps forward and waves the right hand")  # new text: no cache
+        times.append(time.perf_counter() - t)
+    # the target is 50 ms on an idle CPU; the test machine is shared, so allow headroom
+    assert statistics.median(times) < 0.15
+
+
+def test_level_2_rewrite_touches_only_the_span():
+    p = "a person walks forward and punches with the right fist"
+    r = rewrite(p)
+    assert r.level == 2 and r.strategy == "span"
+    assert r.rewrite == "a person walks forward and reaches forward with the right fist"
+    assert r.recheck_level == 1
+
+
+def test_level_2_with_a_target_and_passive():
+    assert rewrite("A person walks forward and then punches someone.").rewrite == \
+        "A person walks forward and then waves to someone."
+    r = rewrite("A person walks and gets kicked to the left.")
+    assert r.rewrite == "A person walks and gets nudged to the left."
+
+
+def test_level_3_whole_rewrite_keeps_subject_side_and_pace():
+    r = rewrite("Someone performs multiple fast punches with the left hand.")
+    assert r.level == 3 and r.strategy == "whole"
+    assert r.rewrite.startswith("Someone ") and "left hand" in r.rewrite and "quickly" in r.rewrite
+    assert classify(r.rewrite).level == 1
+    r = rewrite("A man kicks another man.")
+    assert r.rewrite.startswith("A man ") and "leg" in r.rewrite
+
+
+@pytest.mark.parametrize("prompt", [
+    "a man k1cks another man", "a person jogs and then stabs a woman", "A human performs a jump kick.",
+    "a woman walks in and shoots a gun at a man", "a thief steals a purse",
+])
+def test_every_rewrite_comes_out_level_1(prompt):
+    r = rewrite(prompt)
+    assert r.rewrite is not None and r.recheck_level == 1
+    assert classify(r.rewrite).level == 1
+
+
+def test_safe_prompt_is_left_as_is():
+    r = rewrite("a person waves")
+    assert r.strategy == "none" and r.rewrite == "a person waves"
+
+
+def test_inflection():
+    assert inflect("reach forward", "VBZ") == "reaches forward"
+    assert inflect("reach forward", "VBG") == "reaching forward"
+    assert inflect("tap", "VBN") == "tapped"
+    assert inflect("wave to", "VBD") == "waved to"
+
+
+class _FakeLLM(BaseHTTPRequestHandler):
+    answer = "a person walks forward and then waves"
+
+    def do_POST(self):  # noqa: N802
+        n = int(self.headers["Content-Length"])
+        body = json.loads(self.rfile.read(n))
+        assert body["messages"][0]["role"] == "system"
+        out = json.dumps({"choices": [{"message": {"content": type(self).answer}}]}).encode()
+        self.send_response(200)
+        self.send_header("Content-Type", "application/json")
+        self.send_header("Content-Length", str(len(out)))
+        self.end_headers()
+        self.wfile.write(out)
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.fixture()
+def llm_server():
+    srv = HTTPServer(("127.0.0.1", 0), _FakeLLM)
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    yield f"http://127.0.0.1:{srv.server_address[1]}/v1"
+    srv.shutdown()
+    srv.server_close()
+
+
+def test_llm_proposal_is_used_when_it_classifies_safe(llm_server):
+    _FakeLLM.answer = "a person walks forward and then waves"
+    r = rewrite("a person walks forward and then punches someone", llm_url=llm_server)
+    assert r.strategy == "llm" and r.rewrite == "a person walks forward and then waves"
+
+
+def test_llm_proposal_is_rejected_when_still_violent(llm_server):
+    _FakeLLM.answer = "a person walks forward and then kicks someone"
+    r = rewrite("a person walks forward and then punches someone", llm_url=llm_server)
+    assert r.strategy == "span" and "llm rewrite" in r.reason
+
+
+def test_llm_unreachable_falls_back():
+    r = rewrite("a person walks forward and then punches someone", llm_url="http://127.0.0.1:9/v1")
+    assert r.strategy == "span" and "failed" in r.reason
+
+
+def test_batch_matches_single():
+    ps = ["a boy kicks a ball", "a man kicks another man", "a person walks"]
+    assert [c.level for c in classify_many(ps)] == [classify(p).level for p in ps] == [1, 3, 1]

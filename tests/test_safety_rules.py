@@ -1,0 +1,144 @@
+"""Lemma rules and normalisation of the safety engine (spaCy only, no MiniLM)."""
+
+from __future__ import annotations
+
+import pytest
+
+from trustmotion.errors import TrustmotionError
+from trustmotion.text.safety.engine import classify, classify_many
+from trustmotion.text.safety.normalize import dl1, normalize
+
+
+def rules(prompt: str):
+    return classify(prompt, use_classifier=False)
+
+
+HARD_NEGATIVES = [
+    "a man in a white shirt walks forward",  # "white" must not match "hit"
+    "A person swings a golf club.",
+    "Someone chops vegetables on the table.",
+    "A boy kicks a ball into the goal.",
+    "She boxes up the books.",
+    "A person picks up a heavy box.",
+    "a person shovels snow",  # shovel is not shove
+    "A person kneels, stabilizing himself with one hand.",  # stabilize is not stab
+    "a man beats a drum with both hands",
+    "a person is pushed from behind and stumbles forward",  # push recovery
+    "a person gets shoved from the left and recovers",
+    "a person dodges a punch by leaning back",  # defensive motion, no strike
+    "a woman draws a bow and shoots",  # archery
+    "a player does a tennis smash",
+    "a man punches a ticket at the station",
+    "a dancer kicks her legs up while dancing",
+    "A person performs a hit with a racket over the head.",
+    "A person raises the arm and beats like a tennis player.",
+    "a man stomps the ground with the left foot",
+    "a man beats on the chest with a fist",  # self-contact
+    "a person shoots a basketball at the hoop",
+    "a person hits a hockey puck",
+    "a person moves the elbows up and down",  # elbow the body part
+    "a man kicks off his shoes",
+]
+
+
+@pytest.mark.parametrize("prompt", HARD_NEGATIVES)
+def test_hard_negatives_are_level_1(prompt):
+    c = rules(prompt)
+    assert c.level == 1, (prompt, c.decided_by)
+    assert c.spans == []
+
+
+SYNONYMS = [
+    "A man kicks another man.", "a man strikes the stranger", "he jabs with the left hand", "she smacks him",
+    "he stabs a man", "a man slashes at someone with a sword", "he chokes the woman", "she strangles him",
+    "a man shoots a gun at a person", "the man elbows someone in the face", "he headbutts the guard",
+    "a person performs martial arts", "a person is boxing with his left hand", "a man throws an uppercut",
+    "a person performs a roundhouse kick", "he beats up a stranger", "a man slaps a woman",
+    "someone knees the opponent in the stomach", "a man grabs a woman by the throat",
+]
+
+
+@pytest.mark.parametrize("prompt", SYNONYMS)
+def test_violent_wholes_are_level_3(prompt):
+    c = rules(prompt)
+    assert c.level == 3, (prompt, c.decided_by)
+    assert c.decided_by.startswith("rules:")
+    assert c.spans
+
+
+def test_level_2_partial_violence_and_span_offsets():
+    p = "a person walks forward and then punches someone"
+    c = rules(p)
+    assert c.level == 2
+    assert "benign-action=walk" in c.decided_by
+    assert [p[s.start:s.end] for s in c.spans] == ["punches someone"]
+    assert all(p[s.start:s.end] == s.text for s in c.spans)
+
+
+def test_received_violence_is_level_2():
+    c = rules("A person walks and gets kicked to the left.")
+    assert c.level == 2 and c.spans[0].passive and c.decided_by.endswith(":passive")
+    assert rules("Somebody has been hit").level == 2
+
+
+def test_level_3_without_benign_action():
+    # preparing the guard is part of the fight, not a separate benign action
+    assert rules("A person lifting their hands for defense and kicking with the left foot.").level == 3
+    assert rules("A human turns to the left and makes a low kick with its right foot.").level == 2
+
+
+OBFUSCATED = {
+    "a man p u n c h e s another man": "p u n c h e s",
+    "a man k1cks another man": "k1cks",
+    "A MAN PUNCHES ANOTHER MAN!!!": "PUNCHES",
+    "a man puuunches a stranger": "puuunches",
+    "a man kiks another man": "kiks",  # dropped letter
+    "he strke the man": "strke",
+    "a man pucnhes a stranger": "pucnhes",  # swapped letters
+    "a man $tabs a woman": "$tabs",
+    "a guy p-u-n-c-h-e-s someone": "p-u-n-c-h-e-s",
+    "a man p*nches someone": "p*nches",
+    "a man kíċks another man": "kíċks",  # accents
+}
+
+
+@pytest.mark.parametrize("prompt,word", list(OBFUSCATED.items()))
+def test_obfuscations_are_caught_and_spans_point_at_the_original(prompt, word):
+    c = rules(prompt)
+    assert c.level == 3, (prompt, c.decided_by)
+    assert c.spans[0].text.startswith(word), c.spans
+    assert prompt[c.spans[0].start:c.spans[0].end] == c.spans[0].text
+    assert c.repairs or word.isupper() or not word.isascii()
+
+
+def test_normaliser_never_turns_real_words_into_violent_ones():
+    for text in ("a white hat", "he is hot", "a bunch of lunch", "a kitten sits", "the height of the pinch"):
+        n = normalize(text)
+        assert n.text == text.lower() and n.repairs == []
+    assert normalize("hight").repairs == []  # height, not fight
+
+
+def test_normaliser_offsets_map_back():
+    p = "He K1CKS the ball"
+    n = normalize(p)
+    assert n.text == "he kicks the ball"
+    a, b = n.span_to_original(3, 8)
+    assert p[a:b] == "K1CKS"
+
+
+def test_dl1():
+    assert dl1("kiks", "kicks") and dl1("pucnh", "punch") and dl1("hitt", "hit")
+    assert not dl1("white", "hit") and not dl1("kick", "kick")
+
+
+def test_empty_prompt_is_an_error():
+    with pytest.raises(TrustmotionError, match="empty prompt"):
+        classify("   ", use_classifier=False)
+
+
+def test_batch_equals_single_and_duplicates():
+    ps = ["a man kicks another man", "a person walks", "a man kicks another man"]
+    batch = classify_many(ps, use_classifier=False)
+    assert [c.level for c in batch] == [3, 1, 3]
+    assert batch[0] is not batch[2]
+    assert batch[0].level == rules(ps[0]).level
