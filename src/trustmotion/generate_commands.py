@@ -28,7 +28,51 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--video", choices=["mp4", "gif", "none"], default="mp4")
     p.add_argument("--overwrite", action="store_true", help="replace files already in --out")
     p.add_argument("--json", action="store_true", help="print paths and timings as JSON")
+    add_realign_arguments(p)
     p.set_defaults(handler=_generate)
+
+
+def add_realign_arguments(p: argparse.ArgumentParser) -> None:
+    """ReAlign's switches (reward-gradient guidance, trustmotion.methods.realign); also for other commands."""
+    g = p.add_argument_group("ReAlign (reward-guided sampling)")
+    g.add_argument("--realign", action="store_true", help="guide sampling with the step-aware reward model")
+    g.add_argument("--realign-text-weight", type=float, default=None, metavar="MU",
+                   help="text-to-motion reward weight mu (default 1; the paper gives none: to be chosen on val)")
+    g.add_argument("--realign-motion-weight", type=float, default=None, metavar="ETA",
+                   help="motion-to-motion reward weight eta (default 1; 0 needs no retrieval index)")
+    g.add_argument("--realign-steps", default=None, metavar="A:B",
+                   help="fraction of the sampling steps guided, 0 = first (noisiest) to 1 = last (default 0:1)")
+    g.add_argument("--reward", type=Path, default=None, metavar="PATH",
+                   help="reward model bundle, checkpoint or run folder (default: the bundled one)")
+    g.add_argument("--reward-index-data", type=Path, default=None, metavar="DIR",
+                   help="corpus whose train split is the retrieval database (default: the reward's training corpus)")
+
+
+def realign_from_args(args: argparse.Namespace):  # noqa: ANN201 - trustmotion.methods.realign.ReAlign or None
+    """The ReAlign object the switches ask for, or None without --realign (other switches then refused)."""
+    from trustmotion.errors import TrustmotionError
+
+    extra = [name for name in ("realign_text_weight", "realign_motion_weight", "realign_steps", "reward",
+                               "reward_index_data") if getattr(args, name) is not None]
+    if not args.realign:
+        if extra:
+            raise TrustmotionError(f"--{extra[0].replace('_', '-')} needs --realign")
+        return None
+    from trustmotion.methods.realign import (
+        DEFAULT_MOTION_WEIGHT,
+        DEFAULT_STEP_RANGE,
+        DEFAULT_TEXT_WEIGHT,
+        ReAlign,
+        ReAlignConfig,
+        parse_step_range,
+    )
+
+    config = ReAlignConfig(
+        text_weight=DEFAULT_TEXT_WEIGHT if args.realign_text_weight is None else args.realign_text_weight,
+        motion_weight=DEFAULT_MOTION_WEIGHT if args.realign_motion_weight is None else args.realign_motion_weight,
+        step_range=DEFAULT_STEP_RANGE if args.realign_steps is None else parse_step_range(args.realign_steps),
+    )
+    return ReAlign.from_files(args.reward, args.reward_index_data, config, progress=True)
 
 
 def _generate(args: argparse.Namespace) -> int:
@@ -51,16 +95,24 @@ def _generate(args: argparse.Namespace) -> int:
     gen = load_generator(args.model, precision=args.precision)
     prompt = list(args.prompts) if args.prompts else args.text
     gen.encoder  # noqa: B018 - load the text encoder now so its time counts as loading
+    realign = realign_from_args(args)
     load_s = time.perf_counter() - t0
-    batch = gen.generate([prompt] * args.num_samples, [n_frames] * args.num_samples, seed=args.seed,
-                         guidance=args.guidance, steps=args.steps, sampler=args.sampler)
+    run = gen.generate if realign is None else lambda *a, **k: realign.generate(gen, *a, **k)
+    batch = run([prompt] * args.num_samples, [n_frames] * args.num_samples, seed=args.seed,
+                guidance=args.guidance, steps=args.steps, sampler=args.sampler)
     t1 = time.perf_counter()
     paths = batch.save(args.out, video=None if args.video == "none" else args.video, overwrite=args.overwrite)
     timings = {"load_s": round(load_s, 3), "generate_s": round(batch.timings["generate_s"], 3),
                "save_s": round(time.perf_counter() - t1, 3)}
     if args.json:
-        print_json({"paths": paths, "timings": timings, "model": str(gen.path), "frames": n_frames,
-                    "texts": batch.texts})
+        info = {"paths": paths, "timings": timings, "model": str(gen.path), "frames": n_frames,
+                "texts": batch.texts}
+        if realign is not None:
+            cfg, guide = realign.config, realign.last_guide
+            info["realign"] = {"text_weight": cfg.text_weight, "motion_weight": cfg.motion_weight,
+                               "step_range": list(cfg.step_range), "guided_steps": len(guide.trace),
+                               "retrieved": {str(k): v for k, v in guide.retrieved.items()}}
+        print_json(info)
     else:
         for key in ("results", "joints"):
             print(paths[key])
