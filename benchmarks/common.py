@@ -1,0 +1,171 @@
+"""Shared benchmark helpers: machine description, measured matmul ceilings, mean ± 95% CI, tables.
+
+Import this module (or set OMP_WAIT_POLICY yourself) before torch: idle OpenMP threads must sleep, not
+spin, on a shared 2-core machine, and the policy is read once when torch's OpenMP runtime starts.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+CPU_FLAGS_OF_INTEREST = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
+
+
+# ------------------------------------------------------------------------------------------ the machine
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def cpu_flags() -> list[str]:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                have = set(line.split(":", 1)[1].split())
+                return [f for f in CPU_FLAGS_OF_INTEREST if f in have]
+    except OSError:
+        pass
+    return []
+
+
+def machine_info() -> dict[str, Any]:
+    """What a timing depends on: CPU, core count, torch build, threads and the OpenMP wait policy."""
+    import torch
+
+    return {
+        "cpu": cpu_model(),
+        "cpu_flags": " ".join(cpu_flags()) or "unknown",
+        "logical_cpus": os.cpu_count(),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "(unset)"),
+        "python": platform.python_version(),
+        "load_average": " ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a",
+        "date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    }
+
+
+# ------------------------------------------------------------------------------------- matmul ceilings
+def matmul_ceiling(dtype: str = "fp32", n: int = 2048, min_seconds: float = 1.0, min_runs: int = 3) -> dict[str, Any]:
+    """Best achieved GFLOP/s of an (n × n) @ (n × n) matmul in ``dtype`` ("fp32" or "bf16").
+
+    The best run, not the mean, is the ceiling: it is what the matmul kernel can do on this machine when
+    nothing interferes. One untimed run first primes the kernel (oneDNN picks AMX/AVX-512 code then).
+    """
+    import torch
+
+    dt = {"fp32": torch.float32, "bf16": torch.bfloat16}[dtype]
+    g = torch.Generator().manual_seed(0)
+    a = torch.randn(n, n, generator=g).to(dt)
+    b = torch.randn(n, n, generator=g).to(dt)
+    out = torch.empty(n, n, dtype=dt)
+    torch.mm(a, b, out=out)
+    flops = 2 * n**3
+    times: list[float] = []
+    start = time.perf_counter()
+    while len(times) < min_runs or time.perf_counter() - start < min_seconds:
+        t0 = time.perf_counter()
+        torch.mm(a, b, out=out)
+        times.append(time.perf_counter() - t0)
+    return {"dtype": dtype, "n": n, "runs": len(times), "gflops": flops / min(times) / 1e9,
+            "mean_gflops": flops / statistics.fmean(times) / 1e9}
+
+
+def matmul_ceilings(sizes: Sequence[int] = (1024, 2048, 4096), min_seconds: float = 1.0) -> dict[str, dict[str, Any]]:
+    """fp32 and bf16 ceilings: for each dtype the size with the best GFLOP/s (all sizes kept in ``by_size``)."""
+    out: dict[str, dict[str, Any]] = {}
+    for dtype in ("fp32", "bf16"):
+        runs = [matmul_ceiling(dtype, n, min_seconds) for n in sizes]
+        best = max(runs, key=lambda r: r["gflops"])
+        out[dtype] = {**best, "by_size": {r["n"]: round(r["gflops"], 1) for r in runs}}
+    return out
+
+
+# -------------------------------------------------------------------------------------------- statistics
+# two-sided 97.5% quantiles of Student's t for 1..30 degrees of freedom (scipy.stats.t.ppf(0.975, df))
+_T975 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
+         2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+         2.045, 2.042]
+
+
+def mean_ci(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and the half-width of its 95% confidence interval (Student's t); NaN half-width for one value."""
+    if not values:
+        raise ValueError("mean_ci: no values")
+    m = statistics.fmean(values)
+    n = len(values)
+    if n < 2:
+        return m, math.nan
+    t = _T975[n - 2] if n - 1 <= len(_T975) else 1.960
+    return m, t * statistics.stdev(values) / math.sqrt(n)
+
+
+def fmt_ci(mean: float, half: float, digits: int = 3) -> str:
+    """``mean ± half`` with ``digits`` significant digits for the mean (the half-width at the same decimals)."""
+    if mean == 0 or not math.isfinite(mean):
+        decimals = digits
+    else:
+        decimals = max(0, digits - 1 - int(math.floor(math.log10(abs(mean)))))
+    if math.isnan(half):
+        return f"{mean:.{decimals}f} (1 run)"
+    return f"{mean:.{decimals}f} ± {half:.{decimals}f}"
+
+
+def time_calls(fn: Callable[[], Any], repeats: int) -> list[float]:
+    """Wall seconds of ``repeats`` calls of ``fn``."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+# ------------------------------------------------------------------------------------------------ output
+def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A GitHub-flavoured Markdown table; numbers right-aligned."""
+    def cell(v: Any) -> str:
+        return str(v).replace("|", "\\|")
+
+    numeric = [all(isinstance(r[i], int | float) for r in rows) if rows else False for i in range(len(headers))]
+    lines = ["| " + " | ".join(headers) + " |",
+             "|" + "|".join("---:" if num else "---" for num in numeric) + "|"]
+    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def replace_section(path: str | Path, heading: str, body: str) -> Path:
+    """Write ``## heading`` + ``body`` into a Markdown file, replacing only that section (up to the next
+    ``## `` heading) and keeping everything else; the section is appended when absent."""
+    path = Path(path)
+    title = f"## {heading}"
+    text = path.read_text(encoding="utf-8") if path.is_file() else "# Benchmark results\n"
+    lines = text.splitlines()
+    start = next((i for i, ln in enumerate(lines) if ln.strip() == title), None)
+    new = [title, "", *body.strip("\n").splitlines(), ""]
+    if start is None:
+        while lines and not lines[-1].strip():
+            lines.pop()
+        lines += ["", *new]
+    else:
+        end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+        lines[start:end] = new
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text("\n".join(lines).rstrip("\n") + "\n", encoding="utf-8")
+    tmp.replace(path)
+    return path

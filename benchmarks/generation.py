@@ -1,0 +1,439 @@
+"""Generation speed of DiP and MDM on this machine (issue 3 §6): seconds per motion, frames/s, FLOPs, GFLOP/s.
+
+    python benchmarks/generation.py                 # the full table, written to benchmarks/RESULTS.md
+    python benchmarks/generation.py --quick         # 1 repeat on a few configurations (smoke test)
+
+Text embeddings are computed before the timed region (as FACTS.md's reference numbers are); the MiniLM
+encoder's own time is reported separately. Each timed call is one full generation through the project's
+code (``dip_generate`` / ``mdm_generate`` with classifier-free guidance, the configs' sampler and steps),
+so per-call costs that generation pays (e.g. the bf16 weight copy) are inside the time. The bundled
+default models are used when their files exist; otherwise random weights of the same config (FLOPs and
+timings do not depend on weight values). FLOPs are counted analytically (2 per multiply-add, matmuls and
+attention products: ``forward_flops`` of each model), per motion, including both guidance halves.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads: idle OpenMP threads must sleep
+
+import argparse  # noqa: E402
+import copy  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import shlex  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
+from dataclasses import asdict, dataclass, replace  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+if __package__ in (None, ""):  # run as a script: make `benchmarks.common` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.common import (  # noqa: E402
+    fmt_ci,
+    machine_info,
+    markdown_table,
+    matmul_ceilings,
+    mean_ci,
+    replace_section,
+    time_calls,
+)
+
+RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
+SECTION = "Generation speed"
+MODELS = ("dip_default", "dip_paper", "mdm_default", "mdm_paper")
+FPS = 20
+# 32 prompts covering the corpus' kinds of motion; batch b uses the first b (padded to the longest)
+PROMPTS = [
+    "a person walks forward and waves with the right hand", "a man jumps up and down twice",
+    "someone runs in a circle", "a person sits down on a chair and stands up again",
+    "a person kicks with the left leg", "the person turns around slowly", "a woman dances happily",
+    "a person walks backwards carefully", "someone throws a ball with the right arm",
+    "a person crouches and then jumps forward", "a man walks like a zombie", "a person bows politely",
+    "someone stretches both arms above the head", "a person climbs up stairs", "a tired person walks slowly",
+    "a person punches forward with both fists", "someone spins around on one foot",
+    "a person picks something up from the floor", "the man walks in a proud manner",
+    "a person hops on the right foot", "someone claps hands above the head", "a person skips forward",
+    "a person lies down on the ground", "an old man walks with a limp", "a person jogs in place",
+    "someone waves both hands in the air", "a person steps to the left and then to the right",
+    "a person walks forward and stops suddenly", "a person raises the left hand to the face",
+    "someone does a cartwheel", "a person walks angrily", "a child runs and jumps",
+]
+
+
+# ------------------------------------------------------------------------------------------ configurations
+@dataclass(frozen=True)
+class Case:
+    """One timed configuration. ``sdpa`` False = explicit softmax(QKᵀ)V (the attention-weights path)."""
+
+    model: str
+    batch: int
+    frames: int = 196
+    precision: str = "fp32"
+    cache_text: bool = True
+    sdpa: bool = True
+    compile: bool = False
+
+    @property
+    def arch(self) -> str:
+        return self.model.split("_")[0]
+
+    def switches(self) -> str:
+        parts = [self.precision]
+        if self.arch == "dip":
+            parts.append("K/V cache" if self.cache_text else "no K/V cache")
+        parts.append("SDPA" if self.sdpa else "explicit attention")
+        if self.compile:
+            parts.append("compiled")
+        return ", ".join(parts)
+
+    def label(self) -> str:
+        return f"{self.model} {self.frames}f b{self.batch} {self.switches()}"
+
+
+def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: str = "bf16",
+         models: Sequence[str] = MODELS, batches: Sequence[int] = (1, 32)) -> list[tuple[str, Case, Case | None]]:
+    """(table, case, base case) triples. ``main``: every model × batch in fp32 and bf16 (batch-32 fp32 at paper
+    size only with ``full``: minutes each); ``switches``: one switch changed from the ``base`` precision."""
+    if quick:
+        rows: list[tuple[str, Case, Case | None]] = []
+        for m in [m for m in ("dip_default", "mdm_default") if m in models]:
+            fp32 = Case(m, 1, 120 if m.startswith("dip") else 196)
+            rows.append(("main", fp32, None))
+            rows.append(("main", replace(fp32, precision="bf16"), fp32))
+            if m.startswith("dip"):
+                rows.append(("switches", replace(fp32, cache_text=False), fp32))
+        return rows
+    rows = []
+    shapes = [(m, f) for m in models for f in ((196, 120) if m == "dip_default" else (196,))]
+    for m, f in shapes:
+        for b in batches:
+            fp32 = Case(m, b, f)
+            with_fp32 = full or b == 1 or not m.endswith("paper")
+            if with_fp32:
+                rows.append(("main", fp32, None))
+            rows.append(("main", replace(fp32, precision="bf16"), fp32 if with_fp32 else None))
+    # switches at batch 1 (where per-step overheads matter most) on the 6-second default DiP and both
+    # paper models (issue 7's targets; the default MDM too with ``full``), plus batch 32 for the default DiP
+    targets = [Case(m, 1, 120 if m == "dip_default" else 196) for m in models
+               if 1 in batches and (m != "mdm_default" or full)]
+    if "dip_default" in models and 32 in batches:
+        targets.append(Case("dip_default", 32, 196))
+    for t in targets:
+        b = replace(t, precision=base)
+        other = "bf16-autocast" if base != "bf16-autocast" else "bf16"
+        rows.append(("switches", replace(b, precision=other), b))
+        if t.arch == "dip":
+            rows.append(("switches", replace(b, cache_text=False), b))
+        rows.append(("switches", replace(b, sdpa=False), b))
+        if compile_ and t.batch == 1 and (full or t.model == "dip_default"):  # ~30-60 s of compiling each
+            rows.append(("switches", replace(b, compile=True), b))
+    return rows
+
+
+# ------------------------------------------------------------------------------------------------- models
+@dataclass
+class Loaded:
+    name: str
+    model: Any
+    config: dict[str, Any]
+    weights: str  # "bundled <file>" or "random"
+    rest_pose: Any = None
+
+
+def load_model(name: str, seed: int = 0) -> Loaded:
+    """The bundled model for ``<arch>_default`` when its file exists, else random weights of the config."""
+    import torch
+
+    from trustmotion.models.build import build_model, load_config
+    from trustmotion.pipeline import BUNDLED, CHECKPOINT_DIR, Generator
+
+    arch, size = name.split("_", 1)
+    bundle = CHECKPOINT_DIR / BUNDLED[arch] if size == "default" and arch in BUNDLED else None
+    if bundle is not None and bundle.is_file():
+        gen = Generator(bundle)
+        return Loaded(name, gen.model.eval(), gen.config, f"bundled {bundle.name}", gen.rest_pose)
+    config = load_config(name)
+    torch.manual_seed(seed)
+    return Loaded(name, build_model(config).eval(), config, "random")
+
+
+def motion_flops(model: Any, frames: int, steps: int, *, n_tokens: int = 0, guided: bool = True,
+                 cache_text: bool = True) -> int:
+    """Counted FLOPs of generating one motion of ``frames`` frames (guidance doubles every forward).
+
+    MDM: ``steps`` forwards over all frames. DiP: ceil(frames / chunk) autoregressive chunks of ``steps``
+    forwards each; with the text K/V cache the text projection and K/V run once per chunk, not per step.
+    """
+    g = 2 if guided else 1
+    if model.arch == "mdm":
+        return steps * model.forward_flops(frames, batch=g)
+    chunks = math.ceil(frames / model.chunk_len)
+    cached = model.forward_flops(n_tokens, batch=g, cached_text=True)
+    if cache_text:
+        text = model.forward_flops(n_tokens, batch=g) - cached
+        return chunks * (steps * cached + text)
+    return chunks * steps * model.forward_flops(n_tokens, batch=g)
+
+
+def case_model(loaded: Loaded, case: Case) -> Any:
+    """The module handed to the generation function: a copy when a switch changes it."""
+    import torch
+
+    from trustmotion.models.attention import set_record_attention
+
+    model = loaded.model
+    if not case.sdpa or case.compile:
+        model = copy.deepcopy(model)
+        set_record_attention(model, not case.sdpa)
+    if case.compile:
+        if case.precision == "bf16":
+            model = model.to(torch.bfloat16)  # compile the bf16 copy the denoiser will run
+        model = torch.compile(model)
+    return model
+
+
+def make_runner(loaded: Loaded, case: Case, enc: Any, *, steps: int | None = None, seed: int = 0,
+                model: Any = None) -> Callable[[], Any]:
+    """A zero-argument call that generates ``case.batch`` motions of ``case.frames`` frames.
+
+    ``enc`` is the precomputed text encoding of the batch's prompts (``tokens``, ``mask``, ``pooled``).
+    ``steps`` overrides the config's sampling steps (used for warm-up runs with the same shapes).
+    """
+    import torch
+
+    from trustmotion.diffusion.samplers import make_sampler
+    from trustmotion.diffusion.schedule import cosine_schedule
+
+    diff = loaded.config["diffusion"]
+    sampler = make_sampler(diff["sampler"], cosine_schedule(int(diff["num_steps"])),
+                           int(steps or diff["sample_steps"]))
+    guidance = float(diff["guidance"])
+    model = case_model(loaded, case) if model is None else model
+    prompts = PROMPTS[: case.batch] if case.batch <= len(PROMPTS) else [PROMPTS[0]] * case.batch
+
+    if case.arch == "dip":
+        from trustmotion.models.dip import dip_generate
+
+        def run() -> Any:
+            with torch.inference_mode():
+                return dip_generate(model, sampler, prompts, case.frames, encode=lambda texts: enc,
+                                    rest_pose=loaded.rest_pose, guidance=guidance,
+                                    generator=torch.Generator().manual_seed(seed), cache_text=case.cache_text,
+                                    precision=case.precision)
+    else:
+        from trustmotion.models.mdm import mdm_generate
+
+        def run() -> Any:
+            with torch.inference_mode():
+                return mdm_generate(model, sampler, enc.pooled, [case.frames] * case.batch, guidance=guidance,
+                                    generator=torch.Generator().manual_seed(seed), precision=case.precision)
+    return run
+
+
+def encode_batch(encoder: Any, batch: int) -> Any:
+    prompts = PROMPTS[:batch] if batch <= len(PROMPTS) else [PROMPTS[0]] * batch
+    return encoder.encode(prompts)
+
+
+# ------------------------------------------------------------------------------------------------- timing
+def bench_case(loaded: Loaded, case: Case, enc: Any, ceilings: dict[str, float], repeats: int = 5,
+               min_repeats: int = 2, case_seconds: float = 8.0) -> dict[str, Any]:
+    """Time one case after a 1-step warm-up with the same shapes: as many repeats as fit in about
+    ``case_seconds`` (judged from the first), at least ``min_repeats`` and at most ``repeats``."""
+    import torch
+
+    steps = int(loaded.config["diffusion"]["sample_steps"])
+    model = case_model(loaded, case)
+    t0 = time.perf_counter()
+    make_runner(loaded, case, enc, steps=1, model=model)()  # primes kernels (and compiles, when asked)
+    warmup = time.perf_counter() - t0
+    run = make_runner(loaded, case, enc, model=model)
+    out: list[Any] = []
+    times = time_calls(lambda: out.append(run()), 1)
+    wanted = min(repeats, max(min_repeats, math.ceil(case_seconds / max(times[0], 1e-9))))
+    times += time_calls(lambda: out.append(run()), wanted - 1)
+    repeats = len(times)
+    per_motion = [t / case.batch for t in times]
+    mean, half = mean_ci(per_motion)
+    flops = motion_flops(loaded.model, case.frames, steps, n_tokens=int(enc.tokens.shape[1]),
+                         cache_text=case.cache_text)
+    gflops = flops / mean / 1e9
+    ceiling = ceilings["fp32" if case.precision == "fp32" else "bf16"]
+    return {
+        "case": asdict(case), "label": case.label(), "weights": loaded.weights, "repeats": repeats,
+        "steps": steps, "text_tokens": int(enc.tokens.shape[1]), "seconds_per_batch": times,
+        "s_per_motion": mean, "s_per_motion_ci95": half, "frames_per_s": case.frames / mean,
+        "gflop_per_motion": flops / 1e9, "gflops": gflops, "pct_of_ceiling": 100.0 * gflops / ceiling,
+        "warmup_s": warmup, "finite": bool(torch.isfinite(out[-1]).all()),
+    }
+
+
+def bench_text_encoder(repeats: int) -> dict[str, Any]:
+    """MiniLM load time and encoding time for 1 and 32 prompts (per-caption cache cleared every time)."""
+    t0 = time.perf_counter()
+    from trustmotion.text.encoder import TextEncoder
+
+    encoder = TextEncoder()
+    load = time.perf_counter() - t0
+    rows = {}
+    for b in (1, 32):
+        encode_batch(encoder, b)  # warm-up
+        def once(b: int = b) -> None:
+            encoder.clear_cache()
+            encode_batch(encoder, b)
+        rows[b] = mean_ci(time_calls(once, repeats))
+    encoder.clear_cache()
+    return {"encoder": encoder, "load_s": load, "encode_s": rows}
+
+
+def bf16_copy_seconds(loaded: Loaded, repeats: int = 3) -> float:
+    """Seconds ``as_denoiser(model, precision="bf16")`` spends copying the weights (paid once per call)."""
+    from trustmotion.models.build import as_denoiser
+
+    return min(time_calls(lambda: as_denoiser(loaded.model, precision="bf16"), repeats))
+
+
+# ------------------------------------------------------------------------------------------------- report
+HEADERS = ["configuration", "weights", "runs", "s / motion (95% CI)", "frames/s", "GFLOP / motion", "GFLOP/s",
+           "% of ceiling", "× vs base"]
+
+
+def row_cells(r: dict[str, Any], by_label: dict[str, dict[str, Any]], base: Case | None) -> list[Any]:
+    speedup = ""
+    if base is not None and base.label() in by_label:
+        speedup = f"{by_label[base.label()]['s_per_motion'] / r['s_per_motion']:.2f}"
+    c = r["case"]
+    name = f"{c['model']}, {c['frames']} frames, batch {c['batch']}: {Case(**c).switches()}"
+    if not r["finite"]:
+        name += " (non-finite output!)"
+    return [name, r["weights"], r["repeats"], fmt_ci(r["s_per_motion"], r["s_per_motion_ci95"]),
+            round(r["frames_per_s"], 1), round(r["gflop_per_motion"], 1), round(r["gflops"], 1),
+            round(r["pct_of_ceiling"], 1), speedup]
+
+
+def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[str, Any]],
+                  rows: list[tuple[str, Case, Case | None, dict[str, Any]]], text: dict[str, Any] | None,
+                  copies: dict[str, float], wall_s: float) -> str:
+    """The Markdown section: how it was produced, the ceilings, the tables and what the columns mean."""
+    by_label = {r["label"]: r for _, _, _, r in rows}
+    out = [f"Produced by `{command}` ({wall_s / 60:.1f} min) on {info['date_utc']}.", "",
+           f"- CPU: {info['cpu']} ({info['logical_cpus']} logical CPUs; flags: {info['cpu_flags']}); "
+           f"load average at the start: {info['load_average']}",
+           f"- torch {info['torch']}, {info['threads']} threads, OMP_WAIT_POLICY={info['OMP_WAIT_POLICY']}, "
+           f"Python {info['python']}",
+           "- Matmul ceilings measured in this run (square n × n matmuls, best run of the best size): "
+           + "; ".join(f"{k} {v['gflops']:.0f} GFLOP/s (n = {v['n']}; by size: "
+                       + ", ".join(f"{n} → {g:.0f}" for n, g in v.get("by_size", {}).items()) + ")"
+                       for k, v in ceilings.items()), ""]
+    for table, title in (("main", "Main table"), ("switches", "Switches (one changed from its base row)")):
+        selected = [(c, b, r) for t, c, b, r in rows if t == table]
+        if selected:
+            out += [f"### {title}", "", markdown_table(HEADERS, [row_cells(r, by_label, b) for c, b, r in selected]),
+                    ""]
+    compiled = [(c, r) for _, c, _, r in rows if c.compile]
+    if compiled:
+        out += ["torch.compile time (the 1-step warm-up call that compiles, outside the timed runs): "
+                + "; ".join(f"{c.model} b{c.batch} {c.precision}: {r['warmup_s']:.1f} s" for c, r in compiled), ""]
+    if text is not None:
+        (m1, h1), (m32, h32) = text["encode_s"][1], text["encode_s"][32]
+        out += [f"Text encoder (MiniLM, not in the times above): load {text['load_s']:.1f} s; encoding 1 prompt "
+                f"{fmt_ci(m1 * 1e3, h1 * 1e3)} ms, 32 prompts {fmt_ci(m32 * 1e3, h32 * 1e3)} ms.", ""]
+    if copies:
+        out += ["bf16 weight copy made by `as_denoiser(precision=\"bf16\")` on every generation call (inside the "
+                "bf16 times): " + "; ".join(f"{k} {v * 1e3:.0f} ms" for k, v in copies.items()) + ".", ""]
+    steps = sorted({(r["case"]["model"], r["steps"]) for _, _, _, r in rows})
+    out += ["Notes: s / motion = wall time of one generation call / batch size, mean ± 95% CI (Student's t) over "
+            "the repeats, after a 1-step warm-up with the same shapes; frames/s = requested frames / s per motion "
+            "(DiP generates whole 40-frame chunks: 200 for 196, 120 for 120); FLOPs counted analytically per motion "
+            "(2 per multiply-add, both guidance halves, `forward_flops`); % of ceiling uses the fp32 ceiling for "
+            "fp32 rows and the bf16 ceiling for bf16 and bf16-autocast rows; × vs base = base time / this time. "
+            "Sampling steps: " + ", ".join(f"{m} {s}" for m, s in steps) + ". Text embeddings are precomputed; "
+            "'explicit attention' is the softmax(QKᵀ)V path the models use when recording attention weights, "
+            "the alternative to `F.scaled_dot_product_attention`."]
+    return "\n".join(out) + "\n"
+
+
+# --------------------------------------------------------------------------------------------------- main
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="1 repeat on a few small configurations; writes nothing "
+                   "unless --results is given")
+    p.add_argument("--full", action="store_true", help="also time the paper sizes at batch 32 in fp32 (minutes each)")
+    p.add_argument("--compile", action="store_true", help="add torch.compile rows (batch 1; compile time reported)")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--repeats", type=int, default=5, help="most timed repeats per configuration (default 5)")
+    p.add_argument("--min-repeats", type=int, default=2, help="fewest timed repeats (default 2; a 95%% CI needs 2)")
+    p.add_argument("--case-seconds", type=float, default=8.0,
+                   help="repeats per configuration: as many as fit in about this many seconds (default 8)")
+    p.add_argument("--models", nargs="+", choices=MODELS, default=list(MODELS))
+    p.add_argument("--batches", nargs="+", type=int, default=[1, 32])
+    p.add_argument("--switch-base", choices=["fp32", "bf16"], default="bf16",
+                   help="precision the switches table changes one thing from (default bf16)")
+    p.add_argument("--results", type=Path, default=None, help=f"Markdown file to update (default {RESULTS})")
+    p.add_argument("--no-write", action="store_true", help="print only")
+    p.add_argument("--json", type=Path, default=None, help="also write the raw results as JSON here")
+    args = p.parse_args(argv)
+    for name in ("threads", "repeats", "min_repeats"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be at least 1")
+    if any(b < 1 for b in args.batches):
+        p.error("--batches must be positive")
+    if args.min_repeats > args.repeats:
+        p.error("--min-repeats must not exceed --repeats")
+    if args.quick:
+        args.repeats = args.min_repeats = 1
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    import torch
+    from tqdm import tqdm
+
+    torch.set_num_threads(args.threads)
+    command = "OMP_WAIT_POLICY={} python benchmarks/generation.py {}".format(
+        os.environ.get("OMP_WAIT_POLICY", ""), shlex.join(sys.argv[1:] if argv is None else list(argv))).strip()
+    start = time.perf_counter()
+    info = machine_info()
+    ceilings = matmul_ceilings((1024,) if args.quick else (1024, 2048, 4096), 0.3 if args.quick else 1.0)
+    text = bench_text_encoder(1 if args.quick else 5)
+    encoder = text.pop("encoder")
+    rows_plan = plan(args.quick, args.full, args.compile, args.switch_base, args.models, args.batches)
+    loaded: dict[str, Loaded] = {}
+    encodings: dict[int, Any] = {}
+    results: list[tuple[str, Case, Case | None, dict[str, Any]]] = []
+    ceiling_values = {k: v["gflops"] for k, v in ceilings.items()}
+    for table, case, base in tqdm(rows_plan, desc="generation benchmark", file=sys.stderr):
+        if case.model not in loaded:
+            loaded[case.model] = load_model(case.model)
+        if case.batch not in encodings:
+            encodings[case.batch] = encode_batch(encoder, case.batch)
+        r = bench_case(loaded[case.model], case, encodings[case.batch], ceiling_values, args.repeats,
+                       args.min_repeats, args.case_seconds)
+        results.append((table, case, base, r))
+        tqdm.write(f"{r['label']}: {fmt_ci(r['s_per_motion'], r['s_per_motion_ci95'])} s/motion, "
+                   f"{r['gflops']:.0f} GFLOP/s", file=sys.stderr)
+    copies = {name: bf16_copy_seconds(m) for name, m in loaded.items()
+              if any(c.model == name and c.precision == "bf16" for _, c, _, _ in results)}
+    report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start)
+    print(f"## {SECTION}\n\n{report}")
+    target = args.results if args.results is not None else (None if args.quick or args.no_write else RESULTS)
+    if target is not None and not args.no_write:
+        replace_section(target, SECTION, report)
+        print(f"wrote the '{SECTION}' section of {target}", file=sys.stderr)
+    if args.json is not None:
+        args.json.write_text(json.dumps({"machine": info, "command": command, "ceilings": ceilings,
+                                         "text_encoder": text, "bf16_copy_s": copies,
+                                         "rows": [{"table": t, "base": b.label() if b else None, **r}
+                                                  for t, _, b, r in results]}, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

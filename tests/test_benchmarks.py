@@ -1,0 +1,178 @@
+"""benchmarks/generation.py: FLOP accounting against torch's counter, statistics, tables, a --quick run.
+
+Timings are not asserted (the machine is shared); what is checked is the arithmetic the table rests on.
+"""
+
+import json
+import math
+import sys
+
+import pytest
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from trustmotion.paths import REPO_ROOT
+from trustmotion.train.synthetic import HashTextEncoder
+
+sys.path.insert(0, str(REPO_ROOT))
+from benchmarks import common, generation  # noqa: E402
+from benchmarks.generation import Case, Loaded  # noqa: E402
+
+torch.set_num_threads(1)  # the CI machine is shared
+DIFFUSION = {"num_steps": 20, "schedule": "cosine", "sampler": "ddpm", "sample_steps": 3, "guidance": 2.5}
+
+
+def tiny(arch: str) -> Loaded:
+    from trustmotion.models.build import build_model
+
+    size = {"d_model": 32, "layers": 2, "heads": 4, "ff": 64}
+    model = {"arch": "dip", **size, "prefix_len": 4, "chunk_len": 8} if arch == "dip" else \
+        {"arch": "mdm", **size, "max_frames": 24}
+    config = {"model": model, "diffusion": DIFFUSION}
+    torch.manual_seed(0)
+    return Loaded(f"{arch}_tiny", build_model(config).eval(), config, "random")
+
+
+def encoding(batch: int):
+    return HashTextEncoder().encode(generation.PROMPTS[:batch])
+
+
+def counted_flops(loaded: Loaded, case: Case, enc) -> int:
+    run = generation.make_runner(loaded, case, enc)
+    counter = FlopCounterMode(display=False)
+    with counter:
+        out = run()
+    assert out.shape == (case.batch, case.frames, 263) and torch.isfinite(out).all()
+    return counter.get_total_flops()
+
+
+@pytest.mark.parametrize("cache_text", [True, False])
+@pytest.mark.parametrize("frames", [8, 21])  # one whole chunk; three chunks, the last one cut
+def test_dip_motion_flops_match_the_counted_generation(cache_text, frames):
+    loaded, batch = tiny("dip"), 2
+    enc = encoding(batch)
+    # explicit attention: torch's counter misses the CPU SDPA kernel, and FLOPs are the same either way
+    case = Case("dip_tiny", batch, frames, cache_text=cache_text, sdpa=False)
+    counted = counted_flops(loaded, case, enc)
+    expected = batch * generation.motion_flops(loaded.model, frames, 3, n_tokens=enc.tokens.shape[1],
+                                               cache_text=cache_text)
+    assert abs(expected - counted) / counted < 0.01, (expected, counted)
+
+
+def test_text_cache_saves_exactly_the_per_step_text_work():
+    m = tiny("dip").model
+    with_cache = generation.motion_flops(m, 40, 10, n_tokens=12, cache_text=True)
+    without = generation.motion_flops(m, 40, 10, n_tokens=12, cache_text=False)
+    text_per_forward = m.forward_flops(12, batch=2) - m.forward_flops(12, batch=2, cached_text=True)
+    assert without - with_cache == 5 * 9 * text_per_forward  # 5 chunks, 9 of the 10 steps saved each
+
+
+def test_mdm_motion_flops_match_the_counted_generation():
+    loaded, batch = tiny("mdm"), 3
+    case = Case("mdm_tiny", batch, 20, sdpa=False)
+    counted = counted_flops(loaded, case, encoding(batch))
+    expected = batch * generation.motion_flops(loaded.model, 20, 3)
+    assert abs(expected - counted) / counted < 0.01, (expected, counted)
+    assert generation.motion_flops(loaded.model, 20, 3, guided=False) * 2 == generation.motion_flops(
+        loaded.model, 20, 3)
+
+
+def test_paper_mdm_flops_agree_with_the_reference_figure():
+    # FACTS.md: about 730 GFLOP per 196-frame motion for MDM 8 x 512, 50 steps, guidance
+    loaded = generation.load_model("mdm_paper")
+    assert 700e9 < generation.motion_flops(loaded.model, 196, 50) < 760e9
+
+
+def test_mean_ci_is_students_t_interval():
+    from scipy import stats
+
+    values = [1.0, 2.0, 3.0, 4.0, 6.0]
+    mean, half = common.mean_ci(values)
+    sd = stats.tstd(values)
+    assert mean == pytest.approx(3.2)
+    assert half == pytest.approx(stats.t.ppf(0.975, 4) * sd / math.sqrt(5), rel=1e-3)
+    for n in range(2, 32):
+        assert common._T975[n - 2] == pytest.approx(stats.t.ppf(0.975, n - 1), abs=1e-3)
+    m1, h1 = common.mean_ci([0.5])
+    assert m1 == 0.5 and math.isnan(h1)
+    assert common.fmt_ci(1.2345, 0.0512) == "1.23 ± 0.05"
+    assert common.fmt_ci(0.5, math.nan) == "0.500 (1 run)"
+
+
+def test_markdown_table_and_section_replacement(tmp_path):
+    table = common.markdown_table(["name", "x"], [["a|b", 1.5], ["c", 2]]).splitlines()
+    assert table == ["| name | x |", "|---|---:|", "| a\\|b | 1.5 |", "| c | 2 |"]
+    path = tmp_path / "RESULTS.md"
+    path.write_text("# Results\n\n## Other\n\nkeep me\n\n## Generation speed\n\nold\n\n## Last\n\nkeep too\n")
+    common.replace_section(path, "Generation speed", "new body")
+    common.replace_section(path, "Generation speed", "newer body")
+    text = path.read_text()
+    assert "keep me" in text and "keep too" in text and "old" not in text and "new body" not in text
+    assert text.count("## Generation speed") == 1 and "newer body" in text
+    assert text.index("## Other") < text.index("newer body") < text.index("## Last")
+    fresh = tmp_path / "fresh.md"
+    common.replace_section(fresh, "Generation speed", "body")
+    assert fresh.read_text().endswith("## Generation speed\n\nbody\n")
+
+
+def test_plan_covers_the_table_and_switches_change_one_thing():
+    rows = generation.plan()
+    main = {(c.model, c.batch, c.frames, c.precision) for t, c, _ in rows if t == "main"}
+    for m in generation.MODELS:
+        for b in (1, 32):
+            assert (m, b, 196, "bf16") in main and (m, 1, 196, "fp32") in main
+    assert ("dip_default", 1, 120, "fp32") in main and ("dip_default", 32, 120, "bf16") in main
+    assert ("mdm_paper", 32, 196, "fp32") not in main
+    assert ("mdm_paper", 32, 196, "fp32") in {(c.model, c.batch, c.frames, c.precision)
+                                               for t, c, _ in generation.plan(full=True)}
+    for table, case, base in rows:
+        if table == "switches":
+            diff = [k for k in ("precision", "cache_text", "sdpa", "compile") if getattr(case, k) != getattr(base, k)]
+            assert len(diff) == 1 and (case.model, case.batch, case.frames) == (base.model, base.batch, base.frames)
+    assert any(c.compile for _, c, _ in generation.plan(compile_=True))
+    assert not any(c.compile for _, c, _ in rows)
+
+
+def test_report_of_one_repetition_on_a_tiny_model():
+    loaded = tiny("dip")
+    enc = encoding(1)
+    ceilings = common.matmul_ceilings((128,), min_seconds=0.01)
+    assert ceilings["fp32"]["gflops"] > 0 and ceilings["bf16"]["gflops"] > 0
+    values = {k: v["gflops"] for k, v in ceilings.items()}
+    base = Case("dip_tiny", 1, 16)
+    rows = []
+    for case, b in ((base, None), (Case("dip_tiny", 1, 16, precision="bf16"), base)):
+        r = generation.bench_case(loaded, case, enc, values, repeats=1, min_repeats=1)
+        assert r["repeats"] == 1 and r["finite"]
+        flops = generation.motion_flops(loaded.model, 16, 3, n_tokens=enc.tokens.shape[1])
+        assert r["gflop_per_motion"] == pytest.approx(flops / 1e9)
+        assert r["gflops"] == pytest.approx(flops / r["s_per_motion"] / 1e9)
+        assert r["frames_per_s"] == pytest.approx(16 / r["s_per_motion"])
+        ceiling = values["fp32" if case.precision == "fp32" else "bf16"]
+        assert r["pct_of_ceiling"] == pytest.approx(100 * r["gflops"] / ceiling)
+        rows.append(("main", case, b, r))
+    info = common.machine_info()
+    report = generation.format_report(info, "python benchmarks/generation.py --x", ceilings, rows, None, {}, 1.0)
+    assert "`python benchmarks/generation.py --x`" in report and info["cpu"] in report
+    assert f"OMP_WAIT_POLICY={info['OMP_WAIT_POLICY']}" in report and "threads" in report
+    lines = [ln for ln in report.splitlines() if ln.startswith("| dip_tiny")]
+    assert len(lines) == 2 and "(1 run)" in lines[0]
+    speedup = float(lines[1].rstrip(" |").rsplit("|", 1)[1])
+    assert speedup == pytest.approx(rows[0][3]["s_per_motion"] / rows[1][3]["s_per_motion"], abs=0.01)
+
+
+def test_quick_run_end_to_end(tmp_path, capsys):
+    results, raw = tmp_path / "RESULTS.md", tmp_path / "raw.json"
+    assert generation.main(["--quick", "--threads", "1", "--models", "dip_default",
+                            "--results", str(results), "--json", str(raw)]) == 0
+    printed = capsys.readouterr().out
+    assert "## Generation speed" in printed and "fp32 " in printed and "bf16 " in printed
+    assert "## Generation speed" in results.read_text()
+    data = json.loads(raw.read_text())
+    assert {r["table"] for r in data["rows"]} == {"main", "switches"}
+    loaded = generation.load_model("dip_default")
+    for r in data["rows"]:
+        assert r["finite"] and r["repeats"] == 1 and r["case"]["frames"] == 120
+        assert r["gflop_per_motion"] * 1e9 == pytest.approx(generation.motion_flops(
+            loaded.model, 120, r["steps"], n_tokens=r["text_tokens"], cache_text=r["case"]["cache_text"]))
+    assert torch.get_num_threads() == 1
