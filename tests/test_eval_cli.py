@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
-import types
 
 import numpy as np
 import pytest
@@ -58,16 +56,19 @@ def test_bare_eval_group_prints_help(capsys):
     assert "train-evaluator" in capsys.readouterr().out
 
 
-def test_evaluate_without_a_pipeline_says_so(checkpoint, corpus, monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "trustmotion.pipeline", None)  # import fails as if absent
-    rc = main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "1"])
-    assert rc == 2 and "no generator available yet" in capsys.readouterr().err
+def test_evaluate_with_a_missing_generator_says_so(checkpoint, corpus, tmp_path, capsys):
+    rc = main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "1",
+               "--model", str(tmp_path / "nope.safetensors")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "model not found" in err and err.count("\n") == 1
 
 
 def test_evaluate_with_a_plugged_generator(checkpoint, corpus, monkeypatch, tmp_path, capsys):
+    import trustmotion.generator_options as options
+
     calls = {}
 
-    def load_generator(args):
+    def evaluation_generator(args):
         calls["guidance"] = args.guidance
         calls["model"] = args.model
 
@@ -78,17 +79,12 @@ def test_evaluate_with_a_plugged_generator(checkpoint, corpus, monkeypatch, tmp_
         generate.description = "noise"
         return generate
 
-    def add_generator_arguments(parser):
-        parser.add_argument("--guidance", type=float, default=2.5)
-
-    fake = types.ModuleType("trustmotion.pipeline")
-    fake.load_generator, fake.add_generator_arguments = load_generator, add_generator_arguments
-    monkeypatch.setitem(sys.modules, "trustmotion.pipeline", fake)
+    monkeypatch.setattr(options, "evaluation_generator", evaluation_generator)
     out = tmp_path / "res.json"
     rc = main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "2",
                "--where", "unsafe=true", "--mm-texts", "3", "--mm-generations", "10", "--guidance", "4",
                "--json", str(out)])  # fmt: skip
-    assert rc == 0 and calls == {"guidance": 4.0, "model": None}
+    assert rc == 0 and calls == {"guidance": 4.0, "model": "dip"}
     printed = capsys.readouterr().out
     assert "Generated" in printed and "Real" in printed
     res = json.loads(out.read_text())

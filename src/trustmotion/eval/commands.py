@@ -1,10 +1,10 @@
 """`trustmotion eval train-evaluator ...` and `trustmotion evaluate ...`.
 
-The generator evaluated by `trustmotion evaluate` comes from ``trustmotion.pipeline.load_generator(args)``
-(a callable ``generate(texts, lengths, seed) -> list[(T_i, 263) un-normalised features]``); generator
-options (guidance, steps, ReAlign, LoRA scale...) are added to the parser by
-``trustmotion.pipeline.add_generator_arguments(parser)`` when that function exists, so method issues only
-add flags there.
+The generator evaluated by `trustmotion evaluate` comes from
+``trustmotion.generator_options.evaluation_generator(args)`` (a callable
+``generate(texts, lengths, seed) -> list[(T_i, 263) un-normalised features]``); its switches (model, guidance,
+steps, precision, ReAlign, ...) come from ``add_generator_arguments``, shared with `trustmotion generate`, so
+method issues only add flags there.
 """
 
 from __future__ import annotations
@@ -50,7 +50,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Evaluate a generator on a corpus split over N repetitions with the evaluator; prints the "
         "paper-style table (mean ± 95% interval) and optionally writes the JSON result.",
     )  # fmt: skip
-    ev.add_argument("--model", type=Path, help="generator checkpoint (default: the bundled generator)")
     ev.add_argument("--data", type=Path, required=True, help="corpus folder (HumanML3D layout)")
     ev.add_argument("--split", default="test", help="split to evaluate (default test)")
     ev.add_argument("--reps", type=int, default=20, help="repetitions (default 20)")
@@ -67,13 +66,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--no-train-fid", action="store_true", help="skip FID(real train, real test)")
     ev.add_argument("--json", type=Path, metavar="OUT", help="write the JSON result to OUT")
     ev.set_defaults(handler=_evaluate)
-    try:  # generator flags live with the generators; a missing pipeline must not break this parser
-        from trustmotion.pipeline import add_generator_arguments
-    except ImportError as exc:
-        if exc.name != "trustmotion.pipeline":
-            raise
-    else:
-        add_generator_arguments(ev)
+    from trustmotion.generator_options import add_generator_arguments
+
+    add_generator_arguments(ev)
 
 
 def _load_yaml(path: Path | None) -> dict:
@@ -165,12 +160,6 @@ def _read_subset(value: str) -> list[str]:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    try:
-        from trustmotion.pipeline import load_generator
-    except ImportError as exc:
-        if exc.name != "trustmotion.pipeline":
-            raise  # the pipeline exists but something it needs is missing: show the real cause
-        raise TrustmotionError("no generator available yet: trustmotion.pipeline.load_generator is missing") from exc
     import torch
 
     from trustmotion.data.humanml3d import load_labels, load_split
@@ -185,17 +174,19 @@ def _evaluate(args: argparse.Namespace) -> int:
         raise TrustmotionError(f"evaluator checkpoint not found: {evaluator_path} (train one with "
                                "`trustmotion eval train-evaluator` and pass --evaluator)")  # fmt: skip
     evaluator = load_evaluator(evaluator_path)
+    from trustmotion.generator_options import evaluation_generator
+
+    generate = evaluation_generator(args)  # before the corpus loads: a bad --model fails fast
     samples = load_split(args.data, args.split, progress=True)
     labels = load_labels(args.data)
     ids = _read_subset(args.subset) if args.subset else None
     samples = select_samples(samples, ids=ids, where=args.where, labels=labels)
     train = None if args.no_train_fid or args.split == "train" else load_split(args.data, "train")
-    generate = load_generator(args)
     cfg = ProtocolConfig(reps=args.reps, seed=args.seed, mm_texts=args.mm_texts,
                          mm_generations=args.mm_generations, multimodality=not args.no_multimodality,
                          generate_batch=args.batch)  # fmt: skip
     info = {"split": args.split, "data": str(args.data), "subset": args.subset, "where": args.where,
-            "evaluator": str(evaluator_path), "model": str(args.model) if args.model else "bundled default",
+            "evaluator": str(evaluator_path), "model": str(args.model),
             "generator": getattr(generate, "description", None)}  # fmt: skip
     result = run_protocol(evaluator, samples, generate, cfg, train_samples=train, info=info)
     print(format_table(result))
