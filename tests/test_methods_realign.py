@@ -284,3 +284,13 @@ def test_cli_generate_with_realign(gens, corpus, tmp_path, capsys, monkeypatch):
         assert msg in err and err.startswith("error: ") and err.count("\n") == 1
     assert main(base + ["--out", str(tmp_path / "c"), "--realign-text-weight", "2"]) == 2
     assert "--realign-text-weight needs --realign" in capsys.readouterr().err
+
+
+def test_from_files_finds_the_reward_models_training_corpus(corpus, tmp_path):
+    bare = save_reward_model(tiny_reward(), tmp_path / "bare.safetensors")
+    with pytest.raises(TrustmotionError, match="pass --reward-index-data DIR"):
+        ReAlign.from_files(bare, cache=tmp_path)
+    assert ReAlign.from_files(bare, config=ReAlignConfig(motion_weight=0.0), cache=tmp_path).index is None
+    trained = save_reward_model(tiny_reward(), tmp_path / "trained.safetensors", {"data": {"root": str(corpus)}})
+    ra = ReAlign.from_files(trained, cache=tmp_path / "cache")
+    assert len(ra.index) == 20 and len(list((tmp_path / "cache").glob("*.json"))) == 1
