@@ -108,30 +108,51 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
             if m.startswith("dip"):
                 rows.append(("switches", replace(fp32, cache_text=False), fp32))
         return rows
-    rows = []
+    main: list[tuple[str, Case, Case | None]] = []
     shapes = [(m, f) for m in models for f in ((196, 120) if m == "dip_default" else (196,))]
     for m, f in shapes:
         for b in batches:
             fp32 = Case(m, b, f)
-            with_fp32 = full or b == 1 or not m.endswith("paper")
+            with_fp32 = full or b == 1 or m == "dip_default"  # batched fp32 elsewhere: minutes per row
             if with_fp32:
-                rows.append(("main", fp32, None))
-            rows.append(("main", replace(fp32, precision="bf16"), fp32 if with_fp32 else None))
+                main.append(("main", fp32, None))
+            main.append(("main", replace(fp32, precision="bf16"), fp32 if with_fp32 else None))
     # switches at batch 1 (where per-step overheads matter most) on the 6-second default DiP and both
     # paper models (issue 7's targets; the default MDM too with ``full``), plus batch 32 for the default DiP
     targets = [Case(m, 1, 120 if m == "dip_default" else 196) for m in models
                if 1 in batches and (m != "mdm_default" or full)]
     if "dip_default" in models and 32 in batches:
         targets.append(Case("dip_default", 32, 196))
+    switches: list[tuple[str, Case, Case | None]] = []
     for t in targets:
         b = replace(t, precision=base)
         other = "bf16-autocast" if base != "bf16-autocast" else "bf16"
-        rows.append(("switches", replace(b, precision=other), b))
+        switches.append(("switches", replace(b, precision=other), b))
         if t.arch == "dip":
-            rows.append(("switches", replace(b, cache_text=False), b))
-        rows.append(("switches", replace(b, sdpa=False), b))
+            switches.append(("switches", replace(b, cache_text=False), b))
+        switches.append(("switches", replace(b, sdpa=False), b))
         if compile_ and t.batch == 1 and (full or t.model == "dip_default"):  # ~30-60 s of compiling each
-            rows.append(("switches", replace(b, compile=True), b))
+            switches.append(("switches", replace(b, compile=True), b))
+    # cheap rows first: a run cut short still leaves every batch-1 number
+    return [r for r in main + switches if r[1].batch == 1] + [r for r in main + switches if r[1].batch != 1]
+
+
+def compare_plan(compile_: bool = False, full: bool = False) -> list[tuple[str, Case, Case | None]]:
+    """Issue 7's ``--compare`` ladder: per target, from fp32 with explicit attention and no text K/V cache,
+    each row adds one means to the row above (SDPA, K/V cache, bf16 autocast, bf16 weights, compile)."""
+    targets = [Case("dip_default", 1, 120), Case("dip_paper", 1), Case("mdm_paper", 1), Case("dip_default", 32)]
+    if full:
+        targets += [Case("dip_paper", 32), Case("mdm_paper", 32)]
+    rows: list[tuple[str, Case, Case | None]] = []
+    for t in targets:
+        rung = replace(t, cache_text=False, sdpa=False)
+        ladder = [rung, replace(rung, sdpa=True)]
+        if t.arch == "dip":
+            ladder.append(replace(ladder[-1], cache_text=True))
+        ladder += [replace(ladder[-1], precision="bf16-autocast"), replace(ladder[-1], precision="bf16")]
+        if compile_ and (t.batch == 1 or full):
+            ladder.append(replace(ladder[-1], compile=True))
+        rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
     return rows
 
 
@@ -316,12 +337,36 @@ def row_cells(r: dict[str, Any], by_label: dict[str, dict[str, Any]], base: Case
             round(r["pct_of_ceiling"], 1), speedup]
 
 
+def ladder_summary(selected: list[tuple[Case, Case | None, dict[str, Any]]]) -> list[str]:
+    """One line per compare target: first rung -> last rung, total speed-up."""
+    lines, start = [], None
+    for k, (c, b, r) in enumerate(selected):
+        if b is None:
+            start = (c, r)
+        last = k + 1 == len(selected) or selected[k + 1][1] is None
+        if last and start is not None:
+            s0 = start[1]["s_per_motion"]
+            lines.append(f"- {c.model}, {c.frames} frames, batch {c.batch}: {s0:.3g} s → {r['s_per_motion']:.3g} s "
+                         f"per motion ({s0 / r['s_per_motion']:.2f}×; {start[0].switches()} → {c.switches()})")
+    return [*lines, ""] if lines else []
+
+
+def row_order(c: Case) -> tuple:
+    model = MODELS.index(c.model) if c.model in MODELS else len(MODELS)
+    precision = ("fp32", "bf16-autocast", "bf16").index(c.precision)
+    return (model, -c.frames, c.batch, precision, not c.cache_text, not c.sdpa, c.compile)
+
+
 def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[str, Any]],
                   rows: list[tuple[str, Case, Case | None, dict[str, Any]]], text: dict[str, Any] | None,
-                  copies: dict[str, float], wall_s: float) -> str:
+                  copies: dict[str, float], wall_s: float, planned: int | None = None) -> str:
     """The Markdown section: how it was produced, the ceilings, the tables and what the columns mean."""
     by_label = {r["label"]: r for _, _, _, r in rows}
-    out = [f"Produced by `{command}` ({wall_s / 60:.1f} min) on {info['date_utc']}.", "",
+    out = [f"Produced by `{command}` ({wall_s / 60:.1f} min) on {info['date_utc']}.", ""]
+    if planned is not None and planned > len(rows):
+        out += [f"**Incomplete: {len(rows)} of {planned} configurations timed so far (the run was still going or "
+                "was stopped).**", ""]
+    out += [
            f"- CPU: {info['cpu']} ({info['logical_cpus']} logical CPUs; flags: {info['cpu_flags']}); "
            f"load average at the start: {info['load_average']}",
            f"- torch {info['torch']}, {info['threads']} threads, OMP_WAIT_POLICY={info['OMP_WAIT_POLICY']}, "
@@ -330,11 +375,16 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
            + "; ".join(f"{k} {v['gflops']:.0f} GFLOP/s (n = {v['n']}; by size: "
                        + ", ".join(f"{n} → {g:.0f}" for n, g in v.get("by_size", {}).items()) + ")"
                        for k, v in ceilings.items()), ""]
-    for table, title in (("main", "Main table"), ("switches", "Switches (one changed from its base row)")):
+    for table, title in (("main", "Main table"), ("switches", "Switches (one changed from its base row)"),
+                         ("compare", "Compare (each row adds one means to the row above; × vs base = vs that row)")):
         selected = [(c, b, r) for t, c, b, r in rows if t == table]
+        if table != "compare":  # the compare ladder keeps its order
+            selected.sort(key=lambda cbr: row_order(cbr[0]))
         if selected:
             out += [f"### {title}", "", markdown_table(HEADERS, [row_cells(r, by_label, b) for c, b, r in selected]),
                     ""]
+        if table == "compare":
+            out += ladder_summary(selected)
     compiled = [(c, r) for _, c, _, r in rows if c.compile]
     if compiled:
         out += ["torch.compile time (the 1-step warm-up call that compiles, outside the timed runs): "
@@ -365,6 +415,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="1 repeat on a few small configurations; writes nothing "
                    "unless --results is given")
     p.add_argument("--full", action="store_true", help="also time the paper sizes at batch 32 in fp32 (minutes each)")
+    p.add_argument("--compare", action="store_true", help="issue 7's table instead: per target, one means added "
+                   f"per row; written to the '{SECTION} (compare)' section")
     p.add_argument("--compile", action="store_true", help="add torch.compile rows (batch 1; compile time reported)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--repeats", type=int, default=5, help="most timed repeats per configuration (default 5)")
@@ -404,29 +456,40 @@ def main(argv: Sequence[str] | None = None) -> int:
     ceilings = matmul_ceilings((1024,) if args.quick else (1024, 2048, 4096), 0.3 if args.quick else 1.0)
     text = bench_text_encoder(1 if args.quick else 5)
     encoder = text.pop("encoder")
-    rows_plan = plan(args.quick, args.full, args.compile, args.switch_base, args.models, args.batches)
+    if args.compare:
+        rows_plan = [r for r in compare_plan(args.compile, args.full) if r[1].model in args.models]
+        if args.quick:
+            rows_plan = [r for r in rows_plan if r[1].model == "dip_default" and r[1].batch == 1]
+    else:
+        rows_plan = plan(args.quick, args.full, args.compile, args.switch_base, args.models, args.batches)
+    section = f"{SECTION} (compare)" if args.compare else SECTION
     loaded: dict[str, Loaded] = {}
     encodings: dict[int, Any] = {}
     results: list[tuple[str, Case, Case | None, dict[str, Any]]] = []
     ceiling_values = {k: v["gflops"] for k, v in ceilings.items()}
+    target = None if args.no_write else args.results if args.results is not None else (
+        None if args.quick else RESULTS)
+    copies: dict[str, float] = {}
     for table, case, base in tqdm(rows_plan, desc="generation benchmark", file=sys.stderr):
         if case.model not in loaded:
             loaded[case.model] = load_model(case.model)
         if case.batch not in encodings:
             encodings[case.batch] = encode_batch(encoder, case.batch)
+        if case.precision == "bf16" and case.model not in copies:
+            copies[case.model] = bf16_copy_seconds(loaded[case.model])
         r = bench_case(loaded[case.model], case, encodings[case.batch], ceiling_values, args.repeats,
                        args.min_repeats, args.case_seconds)
         results.append((table, case, base, r))
         tqdm.write(f"{r['label']}: {fmt_ci(r['s_per_motion'], r['s_per_motion_ci95'])} s/motion, "
                    f"{r['gflops']:.0f} GFLOP/s", file=sys.stderr)
-    copies = {name: bf16_copy_seconds(m) for name, m in loaded.items()
-              if any(c.model == name and c.precision == "bf16" for _, c, _, _ in results)}
+        if target is not None:  # after every row, so a run that is stopped still leaves what it measured
+            replace_section(target, section, format_report(info, command, ceilings, results, text, copies,
+                                                           time.perf_counter() - start, len(rows_plan)))
     report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start)
-    print(f"## {SECTION}\n\n{report}")
-    target = args.results if args.results is not None else (None if args.quick or args.no_write else RESULTS)
-    if target is not None and not args.no_write:
-        replace_section(target, SECTION, report)
-        print(f"wrote the '{SECTION}' section of {target}", file=sys.stderr)
+    print(f"## {section}\n\n{report}")
+    if target is not None:
+        replace_section(target, section, report)
+        print(f"wrote the '{section}' section of {target}", file=sys.stderr)
     if args.json is not None:
         args.json.write_text(json.dumps({"machine": info, "command": command, "ceilings": ceilings,
                                          "text_encoder": text, "bf16_copy_s": copies,

@@ -129,8 +129,26 @@ def test_plan_covers_the_table_and_switches_change_one_thing():
         if table == "switches":
             diff = [k for k in ("precision", "cache_text", "sdpa", "compile") if getattr(case, k) != getattr(base, k)]
             assert len(diff) == 1 and (case.model, case.batch, case.frames) == (base.model, base.batch, base.frames)
+    assert ("mdm_default", 32, 196, "fp32") not in main and ("dip_default", 32, 196, "fp32") in main
     assert any(c.compile for _, c, _ in generation.plan(compile_=True))
     assert not any(c.compile for _, c, _ in rows)
+    batch_sizes = [c.batch for _, c, _ in rows]
+    assert batch_sizes == sorted(batch_sizes, key=lambda b: b != 1)  # batch-1 rows first
+
+
+def test_compare_ladder_adds_one_means_per_row():
+    rows = generation.compare_plan(compile_=True)
+    starts = [c for _, c, b in rows if b is None]
+    assert {(c.model, c.batch) for c in starts} == {("dip_default", 1), ("dip_paper", 1), ("mdm_paper", 1),
+                                                     ("dip_default", 32)}
+    for c in starts:
+        assert c.precision == "fp32" and not c.sdpa and not c.cache_text
+    for _, case, prev in rows:
+        if prev is not None:
+            diff = [k for k in ("precision", "cache_text", "sdpa", "compile") if getattr(case, k) != getattr(prev, k)]
+            assert len(diff) == 1, (case, prev)
+    ends = [c for k, (_, c, _) in enumerate(rows) if k + 1 == len(rows) or rows[k + 1][2] is None]
+    assert all(c.precision == "bf16" and c.sdpa and (c.cache_text or c.arch == "mdm") for c in ends)
 
 
 def test_report_of_one_repetition_on_a_tiny_model():
@@ -159,6 +177,12 @@ def test_report_of_one_repetition_on_a_tiny_model():
     assert len(lines) == 2 and "(1 run)" in lines[0]
     speedup = float(lines[1].rstrip(" |").rsplit("|", 1)[1])
     assert speedup == pytest.approx(rows[0][3]["s_per_motion"] / rows[1][3]["s_per_motion"], abs=0.01)
+    assert "Incomplete" not in report
+    partial = generation.format_report(info, "cmd", ceilings, rows, None, {}, 1.0, planned=5)
+    assert "Incomplete: 2 of 5 configurations" in partial
+    ladder = generation.format_report(info, "cmd", ceilings, [("compare", c, b, r) for _, c, b, r in rows], None,
+                                      {}, 1.0)
+    assert "### Compare" in ladder and f"({speedup:.2f}×;" in ladder  # the ladder's total speed-up line
 
 
 def test_quick_run_end_to_end(tmp_path, capsys):
