@@ -159,10 +159,15 @@ def test_guidance_raises_the_final_reward_and_zero_weights_are_unguided(gens, ar
         assert x.shape[0] == 45 and np.isfinite(x).all()
 
 
-def test_step_range_limits_the_guided_steps(gens):
-    ra = ReAlign(tiny_reward(), ReAlignConfig(text_weight=5.0, motion_weight=0.0, step_range=(0.5, 1.0)))
-    ra.generate(gens["mdm"], PROMPTS, [40, 40], seed=0)
-    assert [r["i"] for r in ra.last_guide.trace] == [1, 0]  # steps k = 2, 3 of 4
+def test_step_range_limits_the_guided_steps_also_with_ddim(gens):
+    gen, reward = gens["mdm"], tiny_reward()
+    ra = ReAlign(reward, ReAlignConfig(text_weight=3000.0, motion_weight=0.0, step_range=(0.5, 1.0)))
+    guided = ra.generate(gen, PROMPTS, [40, 40], seed=0, sampler="ddim", steps=6)
+    assert [r["i"] for r in ra.last_guide.trace] == [2, 1, 0]  # steps k = 3, 4, 5 of 6
+    assert [r["t"] for r in ra.last_guide.trace] == [200, 0, 0]  # the post-step level: timesteps[i - 1], 0 at the end
+    plain = gen.generate(PROMPTS, [40, 40], seed=0, sampler="ddim", steps=6)
+    before, after = final_text_reward(reward, gen, plain.features), final_text_reward(reward, gen, guided.features)
+    assert np.all(after > before + 0.03), (before, after)
 
 
 def test_dip_hook_sees_the_prefix_dip_conditions_on(gens):
