@@ -429,6 +429,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="precision the switches table changes one thing from (default bf16)")
     p.add_argument("--results", type=Path, default=None, help=f"Markdown file to update (default {RESULTS})")
     p.add_argument("--no-write", action="store_true", help="print only")
+    p.add_argument("--list", action="store_true", help="print the configurations that would be timed, and exit")
     p.add_argument("--json", type=Path, default=None, help="also write the raw results as JSON here")
     args = p.parse_args(argv)
     for name in ("threads", "repeats", "min_repeats"):
@@ -445,17 +446,17 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.compile and "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
+        # an empty inductor cache, so the reported compile time is a first run's (read when compiling)
+        import tempfile
+
+        os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="trustmotion-inductor-")
     import torch
     from tqdm import tqdm
 
     torch.set_num_threads(args.threads)
     command = "OMP_WAIT_POLICY={} python benchmarks/generation.py {}".format(
         os.environ.get("OMP_WAIT_POLICY", ""), shlex.join(sys.argv[1:] if argv is None else list(argv))).strip()
-    start = time.perf_counter()
-    info = machine_info()
-    ceilings = matmul_ceilings((1024,) if args.quick else (1024, 2048, 4096), 0.3 if args.quick else 1.0)
-    text = bench_text_encoder(1 if args.quick else 5)
-    encoder = text.pop("encoder")
     if args.compare:
         rows_plan = [r for r in compare_plan(args.compile, args.full) if r[1].model in args.models]
         if args.quick:
@@ -463,6 +464,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         rows_plan = plan(args.quick, args.full, args.compile, args.switch_base, args.models, args.batches)
     section = f"{SECTION} (compare)" if args.compare else SECTION
+    if args.list:
+        for table, case, base in rows_plan:
+            print(f"{table:9s} {case.label()}" + (f"   (base: {base.label()})" if base else ""))
+        return 0
+    start = time.perf_counter()
+    info = machine_info()
+    ceilings = matmul_ceilings((1024,) if args.quick else (1024, 2048, 4096), 0.3 if args.quick else 1.0)
+    text = bench_text_encoder(1 if args.quick else 5)
+    encoder = text.pop("encoder")
     loaded: dict[str, Loaded] = {}
     encodings: dict[int, Any] = {}
     results: list[tuple[str, Case, Case | None, dict[str, Any]]] = []

@@ -200,3 +200,9 @@ def test_quick_run_end_to_end(tmp_path, capsys):
         assert r["gflop_per_motion"] * 1e9 == pytest.approx(generation.motion_flops(
             loaded.model, 120, r["steps"], n_tokens=r["text_tokens"], cache_text=r["case"]["cache_text"]))
     assert torch.get_num_threads() == 1
+
+
+def test_list_prints_the_plan_without_timing(capsys):
+    assert generation.main(["--list", "--compare"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(generation.compare_plan()) and all(ln.startswith("compare") for ln in lines)
