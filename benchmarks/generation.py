@@ -312,6 +312,72 @@ def bench_text_encoder(repeats: int) -> dict[str, Any]:
     return {"encoder": encoder, "load_s": load, "encode_s": rows}
 
 
+# a fresh interpreter: imports, bundle load, MiniLM load, one 6-second motion; stage times as JSON
+COLD_SCRIPT = """
+import json, os, sys, time
+t0 = time.perf_counter()
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+import torch
+torch.set_num_threads(int(sys.argv[2]))
+from trustmotion.pipeline import Generator
+t1 = time.perf_counter()
+gen = Generator(sys.argv[1], precision=sys.argv[4])
+t2 = time.perf_counter()
+gen.encoder
+t3 = time.perf_counter()
+motion = gen.generate([sys.argv[5]], [int(sys.argv[3])], seed=0)
+t4 = time.perf_counter()
+print(json.dumps({"imports_s": t1 - t0, "bundle_s": t2 - t1, "text_encoder_s": t3 - t2, "generate_s": t4 - t3,
+                  "frames": motion.lengths[0]}))
+"""
+
+
+def cold_bundle(model: str, folder: Path) -> tuple[Path, str]:
+    """The bundled file of ``model`` ("dip"/"mdm"), or a random-weight bundle of its default config."""
+    import numpy as np
+    import torch
+
+    from trustmotion.models.build import build_model, load_config
+    from trustmotion.pipeline import BUNDLED, CHECKPOINT_DIR, write_bundle
+
+    path = CHECKPOINT_DIR / BUNDLED[model]
+    if path.is_file():
+        return path, f"bundled {path.name}"
+    config = load_config(f"{model}_default")
+    torch.manual_seed(0)
+    d = int(config["model"].get("feature_dim", 263))
+    out = write_bundle(build_model(config).state_dict(), config, np.zeros(d), np.ones(d), np.zeros(d),
+                       folder / f"{model}_random.safetensors")
+    return out, "random (same config and file format as the bundle)"
+
+
+def bench_cold_start(model: str = "dip", frames: int = 120, threads: int = 2, precision: str = "fp32",
+                     repeats: int = 3) -> dict[str, Any]:
+    """Wall time from starting a Python process to its first motion (``frames`` frames), with stage times.
+
+    Files are in the OS page cache after the first run, so this is a cold *process*, not a cold disk.
+    """
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="trustmotion-cold-") as tmp:
+        path, weights = cold_bundle(model, Path(tmp))
+        env = {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
+        argv = [sys.executable, "-c", COLD_SCRIPT, str(path), str(threads), str(frames), precision, PROMPTS[0]]
+        runs = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            done = subprocess.run(argv, env=env, capture_output=True, text=True, check=False)
+            wall = time.perf_counter() - t0
+            if done.returncode != 0:
+                raise RuntimeError(f"cold-start run failed: {done.stderr.strip().splitlines()[-1:]}")
+            runs.append({"wall_s": wall, **json.loads(done.stdout.strip().splitlines()[-1])})
+    mean, half = mean_ci([r["wall_s"] for r in runs])
+    stages = {k: mean_ci([r[k] for r in runs])[0] for k in ("imports_s", "bundle_s", "text_encoder_s", "generate_s")}
+    return {"model": model, "frames": frames, "precision": precision, "weights": weights, "runs": runs,
+            "wall_s": mean, "wall_s_ci95": half, "stages": stages}
+
+
 def bf16_copy_seconds(loaded: Loaded, repeats: int = 3) -> float:
     """Seconds ``as_denoiser(model, precision="bf16")`` spends copying the weights (paid once per call)."""
     from trustmotion.models.build import as_denoiser
@@ -359,7 +425,8 @@ def row_order(c: Case) -> tuple:
 
 def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[str, Any]],
                   rows: list[tuple[str, Case, Case | None, dict[str, Any]]], text: dict[str, Any] | None,
-                  copies: dict[str, float], wall_s: float, planned: int | None = None) -> str:
+                  copies: dict[str, float], wall_s: float, planned: int | None = None,
+                  cold: list[dict[str, Any]] | None = None) -> str:
     """The Markdown section: how it was produced, the ceilings, the tables and what the columns mean."""
     by_label = {r["label"]: r for _, _, _, r in rows}
     out = [f"Produced by `{command}` ({wall_s / 60:.1f} min) on {info['date_utc']}.", ""]
@@ -393,6 +460,13 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
         (m1, h1), (m32, h32) = text["encode_s"][1], text["encode_s"][32]
         out += [f"Text encoder (MiniLM, not in the times above): load {text['load_s']:.1f} s; encoding 1 prompt "
                 f"{fmt_ci(m1 * 1e3, h1 * 1e3)} ms, 32 prompts {fmt_ci(m32 * 1e3, h32 * 1e3)} ms.", ""]
+    for c in cold or []:
+        st = c["stages"]
+        out += [f"Cold start ({c['model']}, {c['precision']}, {c['weights']}): a new Python process to its first "
+                f"{c['frames']}-frame motion in {fmt_ci(c['wall_s'], c['wall_s_ci95'])} s over {len(c['runs'])} runs "
+                f"(imports {st['imports_s']:.2f} s, bundle load {st['bundle_s']:.2f} s, text encoder load "
+                f"{st['text_encoder_s']:.2f} s, encoding + generation {st['generate_s']:.2f} s; interpreter start-up "
+                "is the rest; files already in the OS page cache).", ""]
     if copies:
         out += ["bf16 weight copy made by `as_denoiser(precision=\"bf16\")` on every generation call (inside the "
                 "bf16 times): " + "; ".join(f"{k} {v * 1e3:.0f} ms" for k, v in copies.items()) + ".", ""]
@@ -417,6 +491,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--full", action="store_true", help="also time the paper sizes at batch 32 in fp32 (minutes each)")
     p.add_argument("--compare", action="store_true", help="issue 7's table instead: per target, one means added "
                    f"per row; written to the '{SECTION} (compare)' section")
+    p.add_argument("--cold", action="store_true", help="also time a fresh process's first motion (default DiP, "
+                   "6 s; on with --compare)")
     p.add_argument("--compile", action="store_true", help="add torch.compile rows (batch 1; compile time reported)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--repeats", type=int, default=5, help="most timed repeats per configuration (default 5)")
@@ -495,14 +571,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         if target is not None:  # after every row, so a run that is stopped still leaves what it measured
             replace_section(target, section, format_report(info, command, ceilings, results, text, copies,
                                                            time.perf_counter() - start, len(rows_plan)))
-    report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start)
+    cold = []
+    if args.cold or args.compare:
+        precisions = ["fp32"] if args.quick else ["fp32", "bf16"]
+        cold = [bench_cold_start("dip", 120, args.threads, p, 1 if args.quick else 3) for p in precisions]
+    report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start, cold=cold)
     print(f"## {section}\n\n{report}")
     if target is not None:
         replace_section(target, section, report)
         print(f"wrote the '{section}' section of {target}", file=sys.stderr)
     if args.json is not None:
         args.json.write_text(json.dumps({"machine": info, "command": command, "ceilings": ceilings,
-                                         "text_encoder": text, "bf16_copy_s": copies,
+                                         "text_encoder": text, "bf16_copy_s": copies, "cold_start": cold,
                                          "rows": [{"table": t, "base": b.label() if b else None, **r}
                                                   for t, _, b, r in results]}, indent=1, default=str))
     return 0

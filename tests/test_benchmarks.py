@@ -206,3 +206,14 @@ def test_list_prints_the_plan_without_timing(capsys):
     assert generation.main(["--list", "--compare"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == len(generation.compare_plan()) and all(ln.startswith("compare") for ln in lines)
+
+
+def test_cold_start_runs_a_fresh_process_to_its_first_motion():
+    r = generation.bench_cold_start("dip", frames=40, threads=1, repeats=1)
+    run = r["runs"][0]
+    assert run["frames"] == 40 and r["weights"]
+    stages = sum(r["stages"].values())
+    assert all(v > 0 for v in r["stages"].values()) and run["wall_s"] > stages
+    text = generation.format_report(common.machine_info(), "cmd", common.matmul_ceilings((64,), 0.01), [], None,
+                                    {}, 1.0, cold=[r])
+    assert "Cold start (dip, fp32" in text and "40-frame motion" in text
