@@ -87,7 +87,7 @@ class TextEncoder(torch.nn.Module):
                 return self._forward(list(texts), attentions)
         missing = list(dict.fromkeys(t for t in texts if t not in self._cache))
         if missing:
-            with torch.no_grad():
+            with torch.inference_mode():
                 enc = self._forward(missing, False)
             for i, t in enumerate(missing):
                 n = int(enc.mask[i].sum())

@@ -202,6 +202,10 @@ def normalize(text: str) -> NormText:
             k = end
             continue
         word = "".join(cs)
+        # "WALKS!!": shouting punctuation carries no motion; inside a word ("k!ck") it is leetspeak
+        core = word.rstrip("!?")
+        if core != word and core.isalpha():
+            cs, ids, word = cs[: len(core)], ids[: len(core)], core
         fixed = repair_word(word)
         if fixed is not None:
             repairs.append((word, fixed))
@@ -227,6 +231,7 @@ def _join_pieces(runs, k: int, lex) -> tuple[int, str, list[int]] | None:
         pieces.append(runs[j + 1])
         j += 2
     best = None
+    run = next((m for m, p in enumerate(pieces) if len(p[1]) != 1), len(pieces))  # leading single letters
     for n in range(len(pieces), 1, -1):
         parts = ["".join(p[1]) for p in pieces[:n]]
         single = sum(len(p) == 1 for p in parts)
@@ -240,6 +245,8 @@ def _join_pieces(runs, k: int, lex) -> tuple[int, str, list[int]] | None:
         if word is None and single == n:
             fixed = repair_word(cand)
             word = fixed if fixed in lex.violent_forms else None
+            if word is None and n >= 4 and n == run and is_word(cand):
+                word = cand  # "w a l k s": join any spaced-out English word of four letters or more
         if word is not None:
             ids = [i for p in pieces[:n] for i in p[2]]
             best = (k + 2 * n - 1, word, ids)
