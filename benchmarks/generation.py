@@ -2,6 +2,8 @@
 
     python benchmarks/generation.py                 # the full table, written to benchmarks/RESULTS.md
     python benchmarks/generation.py --quick         # 1 repeat on a few configurations (smoke test)
+    python benchmarks/generation.py --compare       # issue 7: one means added per row, plus the cold start
+    python benchmarks/generation.py --list          # what would be timed
 
 Text embeddings are computed before the timed region (as FACTS.md's reference numbers are); the MiniLM
 encoder's own time is reported separately. Each timed call is one full generation through the project's
@@ -488,7 +490,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="1 repeat on a few small configurations; writes nothing "
                    "unless --results is given")
-    p.add_argument("--full", action="store_true", help="also time the paper sizes at batch 32 in fp32 (minutes each)")
+    p.add_argument("--full", action="store_true", help="also batched fp32 beyond the default DiP (minutes each), the "
+                   "default MDM's switches and compile rows for every batch-1 target")
     p.add_argument("--compare", action="store_true", help="issue 7's table instead: per target, one means added "
                    f"per row; written to the '{SECTION} (compare)' section")
     p.add_argument("--cold", action="store_true", help="also time a fresh process's first motion (default DiP, "
