@@ -525,11 +525,24 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
-    if args.compile and "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
+    fresh_cache = None
+    if args.compile and not args.list and "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
         # an empty inductor cache, so the reported compile time is a first run's (read when compiling)
         import tempfile
 
-        os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="trustmotion-inductor-")
+        fresh_cache = tempfile.mkdtemp(prefix="trustmotion-inductor-")
+        os.environ["TORCHINDUCTOR_CACHE_DIR"] = fresh_cache
+    try:
+        return _run(args, argv)
+    finally:
+        if fresh_cache is not None:
+            import shutil
+
+            shutil.rmtree(fresh_cache, ignore_errors=True)
+            del os.environ["TORCHINDUCTOR_CACHE_DIR"]
+
+
+def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import torch
     from tqdm import tqdm
 
