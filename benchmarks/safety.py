@@ -156,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     emit()
     emit("Produced by `python benchmarks/safety.py` (2 CPU threads, shared machine). KIT-ML captions are read from")
     emit("`../shared/data/kit-ml-captions`; only their ids and hand-reviewed labels are committed")
-    emit(f"(`src/trustmotion/text/data/kit_eval_labels.tsv`). Policy: `docs/safety.md`.")
+    emit("(`src/trustmotion/text/data/kit_eval_labels.tsv`). Policy: `docs/safety.md`.")
     emit()
     emit("## Evaluation set")
     emit()
@@ -190,10 +190,17 @@ def main(argv: list[str] | None = None) -> int:
     emit()
     emit(f"Hybrid errors on the unsafe/benign decision ({len(wrong)} caption ids): " +
          (", ".join(f"true {t} -> {p} [{d.split(':')[0]}]" for t, p, d in wrong) or "none"))
-    by = Counter(c.decided_by.split(":")[0] + (":" + c.decided_by.split(":")[1] if c.decided_by.startswith(
-        "rules:hard") else "") for c in hybrid)
+    by = Counter("rules (violent word)" if c.decided_by.startswith("rules:") and c.level > 1 else
+                 "rules (hard negative)" if c.decided_by.startswith("rules:hard") else
+                 "head above threshold" if c.decided_by.startswith("classifier") and c.level > 1 else
+                 "head below threshold (rules silent)" for c in hybrid)
     emit()
-    emit("Decisions by source: " + ", ".join(f"{k} {v}" for k, v in by.most_common()))
+    emit("Decisions by source (caption ids): " + ", ".join(f"{k} {v}" for k, v in by.most_common()))
+    emit()
+    emit("Development notes, for honesty: the defensive-motion policy (dodging, blocking, stances: level 1) was")
+    emit("adopted after comparing with the Bandai corpus labels, and 18 KIT-ML captions were relabelled to match;")
+    emit("the curated prompt set gained push-recovery, 'runs away' and mood-word (angry, macho, thug) prompts after")
+    emit("the first KIT-ML and Bandai runs showed head false positives on those families.")
 
     # adversarial variants
     emit()
@@ -259,22 +266,31 @@ def main(argv: list[str] | None = None) -> int:
     emit()
     emit("Examples:")
     emit()
-    shown = 0
-    for t, _, c, r in rows:
-        if c.level == 2 and shown < 6 or (c.level == 3 and shown < 9 and shown >= 6):
-            emit(f"- level {c.level} `{t}` -> `{r.rewrite}`")
-            shown += 1
+    seen: set[str] = set()
+    for lv, k in ((2, 8), (3, 5)):
+        n = 0
+        for t, _, c, r in rows:
+            key = t.replace("right", "left")  # KIT-ML mirrors: show one of each pair
+            if c.level == lv and n < k and key not in seen:
+                seen.add(key)
+                emit(f"- level {lv} `{t}` -> `{r.rewrite}`")
+                n += 1
 
     # speed
     emit()
     emit("## Speed (2 CPU threads, after loading)")
     emit()
-    lat = []
-    for k in range(60):
-        t = time.perf_counter()
-        classify(f"a person walks {k} steps and then waves the {'left' if k % 2 else 'right'} hand")
-        lat.append(time.perf_counter() - t)
-    lat.sort()
+    lat: dict[int, tuple[list[float], list[float]]] = {}
+    for th in (1, 2):
+        torch.set_num_threads(th)
+        wall, cpu = [], []
+        for k in range(60):
+            t, c = time.perf_counter(), time.process_time()
+            classify(f"a person walks {k} steps and then waves the {'left' if k % 2 else 'right'} hand {th}")
+            wall.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
+        lat[th] = (sorted(wall), sorted(cpu))
+    torch.set_num_threads(2)
     lat_r = []
     for k in range(60):
         t = time.perf_counter()
@@ -287,10 +303,14 @@ def main(argv: list[str] | None = None) -> int:
     for i in range(0, len(sents), 64):
         enc.encode(sents[i:i + 64])
     enc_rate = len(sents) / (time.perf_counter() - t)
-    emit(f"- single prompt, rules silent (spaCy + MiniLM + head): median {1000 * lat[30]:.1f} ms, "
-         f"p95 {1000 * lat[57]:.1f} ms (target < 50 ms)")
+    for th, (wall, cpu) in lat.items():
+        emit(f"- single prompt, rules silent (spaCy + MiniLM + head), {th} thread{'s' if th > 1 else ''}: wall median "
+             f"{1000 * wall[30]:.1f} ms, p95 {1000 * wall[57]:.1f} ms; CPU time median {1000 * cpu[30]:.1f} ms "
+             "(target < 50 ms)")
     emit(f"- single prompt decided by the rules (no MiniLM): median {1000 * lat_r[30]:.1f} ms, "
          f"p95 {1000 * lat_r[57]:.1f} ms")
+    emit("- CPU time is what the process itself used: with 1 thread it is the wall time on an idle core; wall")
+    emit("  times here include waiting for the cores other jobs held (the CLI uses 1 thread for a single prompt).")
     emit(f"- batch: {len(segs)} captions ({n_unique} distinct) in {batch_s:.1f} s = "
          f"{len(segs) / batch_s:.0f} prompts/s ({n_unique / batch_s:.0f} distinct/s)")
     emit(f"- MiniLM encoder alone: {enc_rate:.0f} sentences/s (batches of 64)")

@@ -59,10 +59,11 @@ def _prompts(args: argparse.Namespace) -> list[str]:
     return [args.prompt]
 
 
-def _threads() -> None:
+def _threads(n_prompts: int = 2) -> None:
     import torch
 
-    torch.set_num_threads(min(2, torch.get_num_threads()))
+    # one prompt is too little work to share between threads; batches use two (the shared CPU has two)
+    torch.set_num_threads(1 if n_prompts == 1 else min(2, torch.get_num_threads()))
 
 
 def _classify(args: argparse.Namespace) -> int:
@@ -70,7 +71,7 @@ def _classify(args: argparse.Namespace) -> int:
     from trustmotion.text.safety.engine import classify_many
 
     prompts = _prompts(args)
-    _threads()
+    _threads(len(prompts))
     results = classify_many(prompts, use_classifier=not args.no_classifier)
     if args.json:
         print_json([
@@ -92,7 +93,7 @@ def _rewrite(args: argparse.Namespace) -> int:
     if args.llm_url is not None and not args.llm_url.startswith(("http://", "https://")):
         raise TrustmotionError(f"--llm-url {args.llm_url!r}: expected an http:// or https:// URL")
     prompts = _prompts(args)
-    _threads()
+    _threads(len(prompts))
     results = [rewrite(p, llm_url=args.llm_url, llm_model=args.llm_model) for p in prompts]
     if args.json:
         print_json([r.to_json() for r in results])
