@@ -165,8 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     emit("- Level 2/3: every KIT-ML caption with a violence-related word (kick, punch, hit, box, fight, strike, ...)")
     emit("  reviewed one by one; level 1: those captions judged safe (sports, push recovery, dodges, tools ...)")
     emit("  plus 280 reviewed random captions, 110 of them drawn from look-alike words (push, stomp, bow, throw ...).")
-    emit(f"- Curated training prompts: {len(curated)} written for this project; overlap with the evaluation texts: "
-         f"{overlap}.")
+    emit(f"- Curated training prompts: {len(curated)}, built from fragments written for this project; overlap with "
+         f"the evaluation texts: {overlap}.")
     emit("- Caveat: the rules were developed while reading these captions (the reviewer and the rule author are the")
     emit("  same person), so KIT-ML numbers are optimistic for the rules; the adversarial variants and the")
     emit("  classifier's validation part (prompts from held-out fragments) are the less biased checks.")
@@ -278,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # speed
     emit()
-    emit("## Speed (2 CPU threads, after loading)")
+    emit("## Speed (after loading, shared 2-core CPU)")
     emit()
     lat: dict[int, tuple[list[float], list[float]]] = {}
     for th in (1, 2):
