@@ -149,3 +149,18 @@ def test_cli_generate_json_and_errors(bundles, tmp_path, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err and err.count("\n") == 1
+
+
+def test_bf16_generator_converts_once_and_stays_close_to_fp32(bundles):
+    from trustmotion.models.build import as_denoiser
+
+    fp32 = Generator(bundles["dip"])
+    bf16 = Generator(bundles["dip"], precision="bf16")
+    assert next(bf16.model.parameters()).dtype == torch.bfloat16
+    assert as_denoiser(bf16.model, precision="bf16").model is bf16.model  # no per-call copy
+    a = fp32.generate(["a person walks forward"], [60], seed=3).features[0]
+    b = bf16.generate(["a person walks forward"], [60], seed=3).features[0]
+    za, zb = ((x - fp32.mean.numpy()) / fp32.std.numpy() for x in (a, b))
+    assert np.corrcoef(za.ravel(), zb.ravel())[0, 1] > 0.99
+    with pytest.raises(TrustmotionError, match="precision must be one of"):
+        Generator(bundles["dip"], precision="fp8")

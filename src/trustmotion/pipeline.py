@@ -208,6 +208,8 @@ class Generator:
         if precision not in PRECISIONS:
             raise TrustmotionError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
         self.precision = precision
+        if precision == "bf16":  # convert once; the denoiser then uses the bf16 weights without copying
+            self.model.to(torch.bfloat16)
         self._encoder = None
 
     @property

@@ -92,7 +92,9 @@ class ModelDenoiser:
             raise TrustmotionError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
         self.precision = precision
         self.dtype = torch.bfloat16 if precision == "bf16" else None
-        self.model = copy.deepcopy(model).to(self.dtype) if self.dtype is not None else model
+        # a model already in bf16 (a generator that converted once) is used as is, not copied per call
+        needs_copy = self.dtype is not None and next(model.parameters()).dtype != self.dtype
+        self.model = copy.deepcopy(model).to(self.dtype) if needs_copy else model
         self.cache_text = cache_text and hasattr(model, "prepare")
         self._source: Any = None
         self._prepared: Any = None
