@@ -74,19 +74,13 @@ def export_bundle(
 ) -> Path:
     """A shippable generator file from a training checkpoint (EMA weights) and its corpus statistics."""
     from trustmotion.data.humanml3d import load_split, load_statistics
-    from trustmotion.train.checkpoint import latest_checkpoint, load_checkpoint
+    from trustmotion.train.checkpoint import read_weights
 
-    checkpoint = Path(checkpoint)
-    if checkpoint.is_dir() and not (checkpoint / "state.json").is_file():
-        found = latest_checkpoint(checkpoint)  # a run folder: take its latest checkpoint
-        if found is None:
-            raise TrustmotionError(f"{checkpoint}: no checkpoint found")
-        checkpoint = found
-    ckpt = load_checkpoint(checkpoint)
+    config, weights, meta = read_weights(checkpoint)  # a run folder gives its latest checkpoint (EMA)
     mean, std = load_statistics(corpus)
     rest = standing_pose(load_split(corpus, "train"), mean, std)
-    return write_bundle(ckpt["ema"], ckpt["state"]["config"], mean, std, rest, out,
-                        step=int(ckpt["state"]["step"]), recipe=recipe, dtype=dtype)
+    return write_bundle(weights, config, mean, std, rest, out, step=int(meta.get("step", 0)), recipe=recipe,
+                        dtype=dtype)
 
 
 def bundled_path(model: str) -> Path:
@@ -94,7 +88,10 @@ def bundled_path(model: str) -> Path:
     if model in BUNDLED:
         path = CHECKPOINT_DIR / BUNDLED[model]
         if not path.is_file():
-            raise TrustmotionError(f"bundled model '{model}' is missing ({path}); reinstall the package")
+            raise TrustmotionError(
+                f"bundled model '{model}' is not in this installation ({path} is missing); "
+                "pass a generator .safetensors path with --model"
+            )
         return path
     path = Path(model)
     if not path.is_file():
@@ -175,20 +172,16 @@ class Generator:
     """A loaded bundle: ``generate(prompts, lengths, seed=...) -> MotionBatch``."""
 
     def __init__(self, path: str | Path, *, precision: str = "fp32") -> None:
-        from safetensors import safe_open
-
         from trustmotion.models.build import build_model
+        from trustmotion.train.checkpoint import read_weights
 
         self.path = Path(path)
-        try:
-            with safe_open(str(self.path), framework="pt") as fh:
-                meta = fh.metadata() or {}
-                tensors = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118 - safe_open has no iterator
-        except Exception as exc:  # safetensors raises its own error types for foreign or broken files
-            raise TrustmotionError(f"{self.path}: not a readable safetensors file ({exc})") from exc
-        if meta.get("format") != BUNDLE_FORMAT or "config" not in meta:
+        if not self.path.is_file():
+            raise TrustmotionError(f"model not found: {self.path}")
+        config, tensors, meta = read_weights(self.path, what="trustmotion generator bundle")
+        if meta.get("format") != BUNDLE_FORMAT:
             raise TrustmotionError(f"{self.path}: not a trustmotion generator bundle (no generator metadata)")
-        self.config = json.loads(meta["config"])
+        self.config = config
         self.recipe = json.loads(meta.get("recipe", "{}"))
         self.step = int(meta.get("step", 0))
         stats = {k[len(STATS_PREFIX):]: v.float() for k, v in tensors.items() if k.startswith(STATS_PREFIX)}

@@ -314,32 +314,12 @@ def save_reward_model(model: RewardModel, path: str | Path, config: dict[str, An
 
 def load_reward_model(path: str | Path, use_ema: bool = True) -> tuple[RewardModel, dict[str, Any]]:
     """A float32 model in eval mode, from a bundle file, a checkpoint folder or a training run folder."""
-    from safetensors import safe_open
-    from safetensors.torch import load_file
+    from trustmotion.train.checkpoint import read_weights
 
     path = Path(path)
     if path.is_dir() and (path / BUNDLE_NAME).is_file():
         path = path / BUNDLE_NAME
-    elif path.is_dir() and (path / "checkpoints").is_dir():
-        from trustmotion.train.checkpoint import latest_checkpoint
-
-        found = latest_checkpoint(path)
-        if found is None:
-            raise TrustmotionError(f"{path}: training run has no complete checkpoint")
-        path = found
-    if path.is_dir():
-        from trustmotion.train.checkpoint import load_checkpoint
-
-        ckpt = load_checkpoint(path)
-        config, weights = ckpt["state"]["config"], ckpt["ema" if use_ema else "model"]
-    elif path.is_file():
-        with safe_open(str(path), framework="pt") as fh:
-            meta = fh.metadata() or {}
-        if "config" not in meta:
-            raise TrustmotionError(f"{path}: safetensors file has no 'config' metadata (not a reward model)")
-        config, weights = json.loads(meta["config"]), load_file(str(path))
-    else:
-        raise TrustmotionError(f"reward model not found: {path}")
+    config, weights, _ = read_weights(path, use_ema=use_ema, what="reward model")
     model = build_reward_model(config)
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in weights.items()})
     return model.eval(), config

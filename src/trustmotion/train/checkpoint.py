@@ -162,22 +162,39 @@ def export_model(
     return out
 
 
+def read_weights(
+    path: str | Path, *, use_ema: bool = True, what: str = "trustmotion model"
+) -> tuple[dict[str, Any], dict[str, torch.Tensor], dict[str, str]]:
+    """(config, weights, file metadata) from an exported safetensors file (config in its metadata), a
+    checkpoint folder or a training run folder (its latest complete checkpoint). ``what`` names the
+    expected kind in error messages."""
+    path = Path(path)
+    if path.is_dir() and not (path / "state.json").is_file() and (path / "checkpoints").is_dir():
+        found = latest_checkpoint(path)
+        if found is None:
+            raise TrustmotionError(f"{path}: training run has no complete checkpoint")
+        path = found
+    if path.is_dir():
+        ckpt = load_checkpoint(path)
+        return ckpt["state"]["config"], ckpt["ema" if use_ema else "model"], {"step": str(ckpt["state"]["step"])}
+    if not path.is_file():
+        raise TrustmotionError(f"{what} not found: {path}")
+    try:
+        with safe_open(str(path), framework="pt") as fh:
+            meta = fh.metadata() or {}
+            weights = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118 - safe_open has no iterator
+    except Exception as exc:  # safetensors raises its own error types for foreign or broken files
+        raise TrustmotionError(f"{path}: not a readable safetensors file ({exc})") from exc
+    if "config" not in meta:
+        raise TrustmotionError(f"{path}: safetensors file has no 'config' metadata (not a {what})")
+    return json.loads(meta["config"]), weights, meta
+
+
 def load_model(path: str | Path, *, use_ema: bool = True) -> tuple[nn.Module, dict[str, Any]]:
     """A float32 model in eval mode and its config, from an exported file or a checkpoint folder."""
     from trustmotion.models.build import build_model
 
-    path = Path(path)
-    if path.is_dir():
-        ckpt = load_checkpoint(path)
-        config, weights = ckpt["state"]["config"], ckpt["ema" if use_ema else "model"]
-    elif path.is_file():
-        with safe_open(str(path), framework="pt") as fh:
-            meta = fh.metadata() or {}
-        if "config" not in meta:
-            raise TrustmotionError(f"{path}: safetensors file has no 'config' metadata (not a trustmotion model)")
-        config, weights = json.loads(meta["config"]), load_file(path)
-    else:
-        raise TrustmotionError(f"model file not found: {path}")
+    config, weights, _ = read_weights(path, use_ema=use_ema)
     model = build_model(config)
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in weights.items()})
     return model.eval(), config
