@@ -32,6 +32,13 @@ COMMAND_MODULES = [
 ]
 
 
+def add_group(subparsers: argparse._SubParsersAction, name: str, help: str) -> argparse._SubParsersAction:
+    """A command group (``trustmotion NAME SUBCOMMAND``); the bare group prints its own help."""
+    group = subparsers.add_parser(name, help=help)
+    group.set_defaults(group_parser=group)
+    return group.add_subparsers(dest=f"{name}_command", metavar="SUBCOMMAND")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="trustmotion", description="Trustworthy text-to-motion generation."

@@ -5,15 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from trustmotion.cli import add_group
 from trustmotion.errors import TrustmotionError
 
 EXTRA_SOURCES = ("ase", "deepmimic")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    data = subparsers.add_parser("data", help="build, summarise and look at motion corpora")
-    data.set_defaults(group_parser=data)
-    sub = data.add_subparsers(dest="data_command", metavar="SUBCOMMAND")
+    sub = add_group(subparsers, "data", help="build, summarise and look at motion corpora")
 
     build = sub.add_parser(
         "build", help="build a HumanML3D-layout corpus from real mocap",

@@ -14,15 +14,14 @@ import shlex
 import sys
 from pathlib import Path
 
+from trustmotion.cli import add_group
 from trustmotion.errors import TrustmotionError
 
 DEFAULT_EVALUATOR = Path(__file__).resolve().parent / "assets" / "evaluator_bandai.safetensors"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    group = subparsers.add_parser("eval", help="the evaluator (judge) and evaluation utilities")
-    group.set_defaults(group_parser=group)
-    sub = group.add_subparsers(dest="eval_command", metavar="SUBCOMMAND")
+    sub = add_group(subparsers, "eval", help="the evaluator (judge) and evaluation utilities")
 
     tr = sub.add_parser(
         "train-evaluator", help="train the T2M-style evaluator on a corpus's train split",

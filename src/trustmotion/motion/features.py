@@ -75,18 +75,25 @@ def _describe_bad_values(arr: Any) -> str | None:
     return f"{n_nan} NaN and {n_bad - n_nan} infinite values"
 
 
+def _numeric(arr: Any, name: str) -> Any:
+    """A torch tensor as is, anything else as a numeric numpy array, or one clear error."""
+    if is_torch(arr):
+        return arr
+    try:
+        arr = np.asarray(arr, dtype=np.float64) if not isinstance(arr, np.ndarray) else arr
+    except (TypeError, ValueError) as exc:
+        raise TrustmotionError(f"{name}: not a numeric array ({exc})") from None
+    if not np.issubdtype(arr.dtype, np.number):
+        raise TrustmotionError(f"{name}: expected a numeric array, got dtype {arr.dtype}")
+    return arr
+
+
 def validate_features(arr: Any, name: str = "features") -> Any:
     """`arr` unchanged if it is (..., T, 263) with T >= 1 and all values finite; else TrustmotionError.
 
     numpy-convertible inputs come back as float arrays; torch tensors come back as they are.
     """
-    if not is_torch(arr):
-        try:
-            arr = np.asarray(arr, dtype=np.float64) if not isinstance(arr, np.ndarray) else arr
-        except (TypeError, ValueError) as exc:
-            raise TrustmotionError(f"{name}: not a numeric array ({exc})") from None
-        if not np.issubdtype(arr.dtype, np.number):
-            raise TrustmotionError(f"{name}: expected a numeric array, got dtype {arr.dtype}")
+    arr = _numeric(arr, name)
     shape = tuple(arr.shape)
     if len(shape) < 2 or shape[-1] != FEATURE_DIM:
         raise TrustmotionError(f"{name}: expected HumanML3D features of shape (..., T, 263), got {shape}")
@@ -100,13 +107,7 @@ def validate_features(arr: Any, name: str = "features") -> Any:
 
 def validate_joints(arr: Any, name: str = "joints", min_frames: int = 1) -> Any:
     """`arr` unchanged if it is (..., T, 22, 3) with T >= min_frames and finite; else TrustmotionError."""
-    if not is_torch(arr):
-        try:
-            arr = np.asarray(arr, dtype=np.float64) if not isinstance(arr, np.ndarray) else arr
-        except (TypeError, ValueError) as exc:
-            raise TrustmotionError(f"{name}: not a numeric array ({exc})") from None
-        if not np.issubdtype(arr.dtype, np.number):
-            raise TrustmotionError(f"{name}: expected a numeric array, got dtype {arr.dtype}")
+    arr = _numeric(arr, name)
     shape = tuple(arr.shape)
     if len(shape) < 3 or shape[-2:] != (NUM_JOINTS, 3):
         raise TrustmotionError(f"{name}: expected joints of shape (..., T, 22, 3), got {shape}")

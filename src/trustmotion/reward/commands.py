@@ -6,13 +6,12 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from trustmotion.cli import add_group
 from trustmotion.errors import TrustmotionError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    reward = subparsers.add_parser("reward", help="the step-aware text-motion reward model (ReAlign)")
-    reward.set_defaults(group_parser=reward)
-    sub = reward.add_subparsers(dest="reward_command", metavar="SUBCOMMAND")
+    sub = add_group(subparsers, "reward", help="the step-aware text-motion reward model (ReAlign)")
 
     train = sub.add_parser(
         "train", help="train (or resume) a reward model on a HumanML3D-layout corpus",

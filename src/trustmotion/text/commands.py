@@ -5,13 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from trustmotion.cli import add_group
 from trustmotion.errors import TrustmotionError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    safety = subparsers.add_parser("safety", help="prompt safety: classify, rewrite, forget/retain split")
-    safety.set_defaults(group_parser=safety)
-    sub = safety.add_subparsers(dest="safety_command", metavar="SUBCOMMAND")
+    sub = add_group(subparsers, "safety", help="prompt safety: classify, rewrite, forget/retain split")
 
     cl = sub.add_parser("classify", help="level 1 (safe), 2 (risky) or 3 (unsafe) for each prompt")
     cl.add_argument("prompt", nargs="?", help="a motion description (or use --file)")

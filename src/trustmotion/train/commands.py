@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from trustmotion.cli import add_group
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    train = subparsers.add_parser("train", help="train generators and export them as bundles")
-    train.set_defaults(group_parser=train)
-    sub = train.add_subparsers(dest="train_command", metavar="SUBCOMMAND")
+    sub = add_group(subparsers, "train", help="train generators and export them as bundles")
 
     gen = sub.add_parser(
         "generator", help="train an MDM or DiP denoiser on a HumanML3D-layout corpus (resumable)",
