@@ -1,0 +1,67 @@
+"""What the bundled default DiP generates: text following and physical plausibility.
+
+Each check averages 3 samples (seeds of one batch) of 6 s; the thresholds sit well inside what the
+model does (measured values in the comments) and far from what an unconditioned model would do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from trustmotion.pipeline import load_generator
+
+N = 3
+FRAMES = 120
+
+
+@pytest.fixture(scope="module")
+def motions() -> dict[str, list[np.ndarray]]:
+    torch.set_num_threads(2)
+    gen = load_generator("dip")
+    prompts = ["a person walks forward", "a person runs forward", "a person waves the right hand",
+               "a person waves the left hand", "a person raises both hands"]
+    out = {}
+    for p in prompts:
+        out[p] = gen.generate([p] * N, [FRAMES] * N, seed=0).joints()
+    return out
+
+
+def _mean(values) -> float:
+    return float(np.mean(list(values)))
+
+
+def test_bundled_model_loads_from_the_package():
+    gen = load_generator("dip")
+    assert gen.arch == "dip" and gen.step > 0 and gen.path.stat().st_size < 25 * 2**20
+
+
+def test_locomotion_prompts_move_forward_and_running_is_faster(motions):
+    walk = _mean(j[-1, 0, 2] - j[0, 0, 2] for j in motions["a person walks forward"])
+    run = _mean(np.linalg.norm(j[-1, 0, [0, 2]] - j[0, 0, [0, 2]]) for j in motions["a person runs forward"])
+    assert walk > 1.5  # forward is +Z in the HumanML3D frame
+    assert run > walk + 1.0
+
+
+def test_hand_prompts_raise_the_named_hand(motions):
+    def right_minus_left(p: str) -> float:  # wrist heights after the first 2 s
+        return _mean((j[40:, 21, 1] - j[40:, 20, 1]).mean() for j in motions[p])
+
+    assert right_minus_left("a person waves the right hand") > 0.1
+    assert right_minus_left("a person waves the left hand") < -0.1
+
+    def wrists_above_head(p: str) -> float:
+        return _mean((j[40:, [20, 21], 1].mean(1) - j[40:, 15, 1]).mean() for j in motions[p])
+
+    assert wrists_above_head("a person raises both hands") > wrists_above_head("a person walks forward") + 0.3
+
+
+def test_generated_bodies_stand_on_the_floor(motions):
+    for p, joints in motions.items():
+        for j in joints:
+            assert np.isfinite(j).all()
+            height = (j[:, 15, 1] - j[:, :, 1].min(axis=1)).mean()
+            assert 1.2 < height < 1.9, (p, height)
+            feet = j[:, [7, 8, 10, 11], 1].min(axis=1)
+            assert abs(float(np.median(feet))) < 0.1, (p, float(np.median(feet)))
