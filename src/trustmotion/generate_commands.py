@@ -33,8 +33,8 @@ def _generate(args: argparse.Namespace) -> int:
 
     from trustmotion.cli import print_json
     from trustmotion.errors import TrustmotionError
-    from trustmotion.generator_options import check_generator_arguments, realign_from_args
-    from trustmotion.pipeline import load_generator, seconds_to_frames
+    from trustmotion.generator_options import generator_from_args
+    from trustmotion.pipeline import seconds_to_frames
 
     if args.prompts and args.text:
         raise TrustmotionError("give either a prompt or --prompts, not both")
@@ -42,15 +42,12 @@ def _generate(args: argparse.Namespace) -> int:
         raise TrustmotionError("no prompt given (trustmotion generate \"a person waves with both hands\")")
     if args.num_samples < 1:
         raise TrustmotionError(f"--num-samples must be at least 1, got {args.num_samples}")
-    check_generator_arguments(args)
     n_frames = seconds_to_frames(args.seconds)
     t0 = time.perf_counter()
-    gen = load_generator(args.model, precision=args.precision)
+    gen, run, realign = generator_from_args(args)
     prompt = list(args.prompts) if args.prompts else args.text
     gen.encoder  # noqa: B018 - load the text encoder now so its time counts as loading
-    realign = realign_from_args(args)
     load_s = time.perf_counter() - t0
-    run = gen.generate if realign is None else lambda *a, **k: realign.generate(gen, *a, **k)
     batch = run([prompt] * args.num_samples, [n_frames] * args.num_samples, seed=args.seed,
                 guidance=args.guidance, steps=args.steps, sampler=args.sampler)
     t1 = time.perf_counter()

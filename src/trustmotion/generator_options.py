@@ -75,14 +75,21 @@ def realign_from_args(args: argparse.Namespace):  # noqa: ANN201 - trustmotion.m
 
 
 
-def evaluation_generator(args: argparse.Namespace) -> Callable[[list[str], list[int], int], list[Any]]:
-    """The protocol's ``generate(texts, lengths, seed) -> [(T_i, 263) features]`` for these switches."""
+def generator_from_args(args: argparse.Namespace):  # noqa: ANN201 - (Generator, run, ReAlign | None)
+    """The generator these switches name, its ``generate``-like call (ReAlign-guided when asked) and the
+    ReAlign object (None without --realign)."""
     from trustmotion.pipeline import load_generator
 
     check_generator_arguments(args)
     gen = load_generator(str(args.model), precision=args.precision)
     realign = realign_from_args(args)
     run = gen.generate if realign is None else (lambda *a, **k: realign.generate(gen, *a, **k))
+    return gen, run, realign
+
+
+def evaluation_generator(args: argparse.Namespace) -> Callable[[list[str], list[int], int], list[Any]]:
+    """The protocol's ``generate(texts, lengths, seed) -> [(T_i, 263) features]`` for these switches."""
+    gen, run, realign = generator_from_args(args)
 
     def generate(texts: list[str], lengths: list[int], seed: int) -> list[Any]:
         return run(list(texts), [int(n) for n in lengths], seed=seed, guidance=args.guidance, steps=args.steps,
