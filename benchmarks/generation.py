@@ -8,7 +8,8 @@
 Text embeddings are computed before the timed region (as FACTS.md's reference numbers are); the MiniLM
 encoder's own time is reported separately. Each timed call is one full generation through the project's
 code (``dip_generate`` / ``mdm_generate`` with classifier-free guidance, the configs' sampler and steps),
-so per-call costs that generation pays (e.g. the bf16 weight copy) are inside the time. The bundled
+so per-call costs that generation pays are inside the time; the bf16 copy of the weights (and their
+packing) is made once per configuration, as the pipeline's Generator does at load, and timed apart. The bundled
 default models are used when their files exist; otherwise random weights of the same config (FLOPs and
 timings do not depend on weight values). FLOPs are counted analytically (2 per multiply-add, matmuls and
 attention products: ``forward_flops`` of each model), per motion, including both guidance halves.
@@ -79,6 +80,12 @@ class Case:
     cache_text: bool = True
     sdpa: bool = True
     compile: bool = False
+    packed: bool = True  # bf16 only: linear weights pre-packed for oneDNN (models.packed)
+
+    @property
+    def packed_weights(self) -> bool:
+        """Whether packing applies: bf16 weights, not compiled (inductor lays out weights itself)."""
+        return self.packed and self.precision == "bf16" and not self.compile
 
     @property
     def arch(self) -> str:
@@ -86,6 +93,8 @@ class Case:
 
     def switches(self) -> str:
         parts = [self.precision]
+        if self.precision == "bf16" and not self.compile:
+            parts.append("packed weights" if self.packed else "unpacked weights")
         if self.arch == "dip":
             parts.append("K/V cache" if self.cache_text else "no K/V cache")
         parts.append("SDPA" if self.sdpa else "explicit attention")
@@ -133,6 +142,8 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
         if t.arch == "dip":
             switches.append(("switches", replace(b, cache_text=False), b))
         switches.append(("switches", replace(b, sdpa=False), b))
+        if b.precision == "bf16":
+            switches.append(("switches", replace(b, packed=False), b))
         if compile_ and t.batch == 1 and (full or t.model == "dip_default"):  # ~30-60 s of compiling each
             switches.append(("switches", replace(b, compile=True), b))
     # cheap rows first: a run cut short still leaves every batch-1 number
@@ -141,17 +152,19 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
 
 def compare_plan(compile_: bool = False, full: bool = False) -> list[tuple[str, Case, Case | None]]:
     """Issue 7's ``--compare`` ladder: per target, from fp32 with explicit attention and no text K/V cache,
-    each row adds one means to the row above (SDPA, K/V cache, bf16 autocast, bf16 weights, compile)."""
+    each row adds one means to the row above (SDPA, K/V cache, bf16 autocast, bf16 weights, packed bf16
+    weights, compile)."""
     targets = [Case("dip_default", 1, 120), Case("dip_paper", 1), Case("mdm_paper", 1), Case("dip_default", 32)]
     if full:
         targets += [Case("dip_paper", 32), Case("mdm_paper", 32)]
     rows: list[tuple[str, Case, Case | None]] = []
     for t in targets:
-        rung = replace(t, cache_text=False, sdpa=False)
+        rung = replace(t, cache_text=False, sdpa=False, packed=False)
         ladder = [rung, replace(rung, sdpa=True)]
         if t.arch == "dip":
             ladder.append(replace(ladder[-1], cache_text=True))
         ladder += [replace(ladder[-1], precision="bf16-autocast"), replace(ladder[-1], precision="bf16")]
+        ladder.append(replace(ladder[-1], packed=True))
         if compile_ and (t.batch == 1 or full):
             ladder.append(replace(ladder[-1], compile=True))
         rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
@@ -208,14 +221,15 @@ def case_model(loaded: Loaded, case: Case) -> Any:
     import torch
 
     from trustmotion.models.attention import set_record_attention
+    from trustmotion.models.build import bf16_inference_copy
 
     model = loaded.model
     if not case.sdpa or case.compile:
         model = copy.deepcopy(model)
         set_record_attention(model, not case.sdpa)
+    if case.precision == "bf16":  # converted once per case, as the pipeline's Generator does at load
+        model = bf16_inference_copy(model, pack_weights=case.packed_weights)
     if case.compile:
-        if case.precision == "bf16":
-            model = model.to(torch.bfloat16)  # compile the bf16 copy the denoiser will run
         model = torch.compile(model)
     return model
 
@@ -381,10 +395,11 @@ def bench_cold_start(model: str = "dip", frames: int = 120, threads: int = 2, pr
 
 
 def bf16_copy_seconds(loaded: Loaded, repeats: int = 3) -> float:
-    """Seconds ``as_denoiser(model, precision="bf16")`` spends copying the weights (paid once per call)."""
-    from trustmotion.models.build import as_denoiser
+    """Seconds making the packed bf16 inference copy takes (paid once at load by the pipeline, and once per
+    call by direct callers of ``as_denoiser(model, precision="bf16")`` with an fp32 model)."""
+    from trustmotion.models.build import bf16_inference_copy
 
-    return min(time_calls(lambda: as_denoiser(loaded.model, precision="bf16"), repeats))
+    return min(time_calls(lambda: bf16_inference_copy(loaded.model), repeats))
 
 
 # ------------------------------------------------------------------------------------------------- report
@@ -422,7 +437,7 @@ def ladder_summary(selected: list[tuple[Case, Case | None, dict[str, Any]]]) -> 
 def row_order(c: Case) -> tuple:
     model = MODELS.index(c.model) if c.model in MODELS else len(MODELS)
     precision = ("fp32", "bf16-autocast", "bf16").index(c.precision)
-    return (model, -c.frames, c.batch, precision, not c.cache_text, not c.sdpa, c.compile)
+    return (model, -c.frames, c.batch, precision, c.packed_weights, not c.cache_text, not c.sdpa, c.compile)
 
 
 def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[str, Any]],

@@ -127,8 +127,10 @@ def test_plan_covers_the_table_and_switches_change_one_thing():
                                                for t, c, _ in generation.plan(full=True)}
     for table, case, base in rows:
         if table == "switches":
-            diff = [k for k in ("precision", "cache_text", "sdpa", "compile") if getattr(case, k) != getattr(base, k)]
+            keys = ("precision", "cache_text", "sdpa", "compile", "packed")
+            diff = [k for k in keys if getattr(case, k) != getattr(base, k)]
             assert len(diff) == 1 and (case.model, case.batch, case.frames) == (base.model, base.batch, base.frames)
+            assert case.label() != base.label()
     assert ("mdm_default", 32, 196, "fp32") not in main and ("dip_default", 32, 196, "fp32") in main
     assert any(c.compile for _, c, _ in generation.plan(compile_=True))
     assert not any(c.compile for _, c, _ in rows)
@@ -145,10 +147,12 @@ def test_compare_ladder_adds_one_means_per_row():
         assert c.precision == "fp32" and not c.sdpa and not c.cache_text
     for _, case, prev in rows:
         if prev is not None:
-            diff = [k for k in ("precision", "cache_text", "sdpa", "compile") if getattr(case, k) != getattr(prev, k)]
-            assert len(diff) == 1, (case, prev)
+            keys = ("precision", "cache_text", "sdpa", "compile", "packed")
+            diff = [k for k in keys if getattr(case, k) != getattr(prev, k)]
+            assert len(diff) == 1 and case.label() != prev.label(), (case, prev)
     ends = [c for k, (_, c, _) in enumerate(rows) if k + 1 == len(rows) or rows[k + 1][2] is None]
     assert all(c.precision == "bf16" and c.sdpa and (c.cache_text or c.arch == "mdm") for c in ends)
+    assert all(c.packed_weights or c.compile for c in ends)
 
 
 def test_report_of_one_repetition_on_a_tiny_model():

@@ -173,3 +173,22 @@ def test_write_result_is_json(tmp_path, trained, test_set):
     r = run_protocol(trained, test_set, noise, ProtocolConfig(reps=1, multimodality=False), progress=False)
     back = json.loads(write_result(r, tmp_path / "r.json").read_text())
     assert back["rows"]["generated"]["fid"]["mean"] == pytest.approx(r["rows"]["generated"]["fid"]["mean"])
+
+
+def test_mm_reps_limits_multimodality_to_the_first_repetitions(trained, test_set):
+    calls: list[int] = []
+
+    def counting(texts, lengths, seed):
+        calls.append(len(texts))
+        return noise(texts, lengths, seed)
+
+    cfg = ProtocolConfig(**{**SMALL, "mm_reps": 1})
+    r = run_protocol(trained, test_set, counting, cfg, progress=False)
+    # 3 repetitions of the whole set plus one repetition of 6 texts x 10 generations
+    assert sum(calls) == 3 * len(test_set) + 6 * 10
+    assert r["config"]["mm_reps_used"] == 1
+    assert any("first 1 of 3 repetitions" in d for d in r["config"]["deviations"])
+    mm = r["rows"]["generated"]["multimodality"]
+    assert mm["mean"] > 0 and mm["ci95"] == 0.0  # one repetition: no spread
+    with pytest.raises(TrustmotionError, match="--mm-reps"):
+        run_protocol(trained, test_set, noise, ProtocolConfig(**{**SMALL, "mm_reps": 0}), progress=False)

@@ -171,7 +171,7 @@ def check_prompt(text: str, tokenizer: Callable[[str], Any] | None = None) -> st
 class Generator:
     """A loaded bundle: ``generate(prompts, lengths, seed=...) -> MotionBatch``."""
 
-    def __init__(self, path: str | Path, *, precision: str = "fp32") -> None:
+    def __init__(self, path: str | Path, *, precision: str = "fp32", pack_weights: bool = True) -> None:
         from trustmotion.models.build import build_model
         from trustmotion.train.checkpoint import read_weights
 
@@ -201,8 +201,12 @@ class Generator:
         if precision not in PRECISIONS:
             raise TrustmotionError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
         self.precision = precision
+        self.packed_linears = 0
         if precision == "bf16":  # convert once; the denoiser then uses the bf16 weights without copying
+            from trustmotion.models.packed import pack_linears
+
             self.model.to(torch.bfloat16)
+            self.packed_linears = pack_linears(self.model) if pack_weights else 0
         self._encoder = None
 
     @property
@@ -298,15 +302,18 @@ class Generator:
                            prompts=[p if isinstance(p, list) else [p] for p in clean] if per_chunk else None)
 
 
-_LOADED: dict[tuple[str, str], Generator] = {}
+_LOADED: dict[tuple[str, str, bool], Generator] = {}
 
 
-def load_generator(model: str = "dip", *, precision: str = "fp32") -> Generator:
-    """The generator of a bundled name ("dip", "mdm") or a bundle path; cached per process."""
+def load_generator(model: str = "dip", *, precision: str = "fp32", pack_weights: bool = True) -> Generator:
+    """The generator of a bundled name ("dip", "mdm") or a bundle path; cached per process.
+
+    ``pack_weights``: with ``precision="bf16"``, pre-pack the linear weights for oneDNN (models.packed).
+    """
     path = bundled_path(model)
-    key = (str(path.resolve()), precision)
+    key = (str(path.resolve()), precision, bool(pack_weights))
     if key not in _LOADED:
-        _LOADED[key] = Generator(path, precision=precision)
+        _LOADED[key] = Generator(path, precision=precision, pack_weights=pack_weights)
     return _LOADED[key]
 
 

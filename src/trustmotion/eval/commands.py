@@ -59,6 +59,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--seed", type=int, default=0, help="protocol seed (crops, captions, generator seeds)")
     ev.add_argument("--mm-texts", type=int, default=100, help="MultiModality texts (default 100)")
     ev.add_argument("--mm-generations", type=int, default=30, help="generations per text (default 30)")
+    ev.add_argument("--mm-reps", type=int, default=None, help="compute MultiModality in the first K "
+                    "repetitions only (default: all)")  # fmt: skip
     ev.add_argument("--no-multimodality", action="store_true", help="skip MultiModality (saves 3000 "
                     "generations per repetition)")  # fmt: skip
     ev.add_argument("--batch", type=int, default=64, help="prompts per generator call (default 64)")
@@ -182,8 +184,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     samples = select_samples(samples, ids=ids, where=args.where, labels=labels)
     train = None if args.no_train_fid or args.split == "train" else load_split(args.data, "train")
     cfg = ProtocolConfig(reps=args.reps, seed=args.seed, mm_texts=args.mm_texts,
-                         mm_generations=args.mm_generations, multimodality=not args.no_multimodality,
-                         generate_batch=args.batch)  # fmt: skip
+                         mm_generations=args.mm_generations, mm_reps=args.mm_reps,
+                         multimodality=not args.no_multimodality, generate_batch=args.batch)  # fmt: skip
     info = {"split": args.split, "data": str(args.data), "subset": args.subset, "where": args.where,
             "evaluator": str(evaluator_path), "model": str(args.model),
             "generator": getattr(generate, "description", None)}  # fmt: skip

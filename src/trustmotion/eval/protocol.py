@@ -60,6 +60,7 @@ class ProtocolConfig:
     mm_texts: int = 100
     mm_generations: int = 30
     mm_times: int = 10
+    mm_reps: int | None = None  # MultiModality in the first mm_reps repetitions only (None: all)
     multimodality: bool = True
     generate_batch: int = 64
     shorten_prob: float = 1.0 / 3.0
@@ -214,6 +215,12 @@ def run_protocol(
         deviations.append(f"Diversity over {div_times} pairs (set smaller than {cfg.diversity_times})")
     if do_mm and mm_texts < cfg.mm_texts:
         deviations.append(f"MultiModality over {mm_texts} texts (set smaller than {cfg.mm_texts})")
+    if cfg.mm_reps is not None and cfg.mm_reps < 1:
+        raise TrustmotionError(f"--mm-reps must be at least 1, got {cfg.mm_reps}")
+    mm_reps = cfg.reps if cfg.mm_reps is None else min(cfg.mm_reps, cfg.reps)
+    if do_mm and mm_reps < cfg.reps:
+        deviations.append(f"MultiModality over the first {mm_reps} of {cfg.reps} repetitions (its 3,000 "
+                          "generations per repetition cost more than the rest of the protocol)")
 
     values: dict[str, dict[str, list[float]]] = {"real": {}, "generated": {}}
     seconds, gen_seconds, mismatches = [], [], 0
@@ -233,7 +240,7 @@ def run_protocol(
             motions, bad = call_generator(generate, draw.prompts, draw.lengths, seed, cfg.generate_batch)
             mismatches += bad
             rows["generated"] = _row_metrics(text, ref, evaluator.embed_motions(motions), pool, div_times, rng)
-            if do_mm:
+            if do_mm and rep < mm_reps:
                 rows["generated"]["multimodality"] = _multimodality(
                     evaluator, generate, draw, cfg, mm_texts, rng, seed + 1
                 )
@@ -257,6 +264,7 @@ def run_protocol(
         train_fid = fid(evaluator.embed_motions(tr.real), first_real)
     config = {**asdict(cfg), "n_samples": n, "pool_used": pool, "diversity_times_used": div_times,
               "mm_texts_used": mm_texts if do_mm else 0, "multimodality_computed": do_mm,
+              "mm_reps_used": mm_reps if do_mm else 0,
               "generated_length_mismatches": mismatches, "seconds_per_rep": float(np.mean(seconds)),
               "generation_seconds_per_rep": float(np.mean(gen_seconds)) if gen_seconds else None,
               "deviations": deviations, **(info or {})}  # fmt: skip

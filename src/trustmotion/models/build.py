@@ -77,6 +77,16 @@ def _cast_cond(cond: dict[str, Any], dtype: torch.dtype) -> dict[str, Any]:
     return {k: (v.to(dtype) if isinstance(v, Tensor) and v.is_floating_point() else v) for k, v in cond.items()}
 
 
+def bf16_inference_copy(model: nn.Module, pack_weights: bool = True) -> nn.Module:
+    """A bf16 copy of ``model`` for sampling, its linear weights pre-packed unless ``pack_weights`` is false."""
+    from trustmotion.models.packed import pack_linears
+
+    out = copy.deepcopy(model).to(torch.bfloat16).eval()
+    if pack_weights:
+        pack_linears(out)
+    return out
+
+
 class ModelDenoiser:
     """``denoise(x_t, t, cond) -> x0_hat`` (float32) over a model, run in eval mode (its mode is restored).
 
@@ -84,17 +94,19 @@ class ModelDenoiser:
     object (samplers pass the same dict every step) instead of once per step.
     ``precision``: ``fp32``; ``bf16-autocast`` (weights stay fp32, matmuls run in bf16 under autocast);
     ``bf16`` (a bf16 *copy* of the model, inputs cast to bf16: fastest on CPUs with AMX/AVX512-BF16, but
-    later changes to the original model are not seen by this denoiser).
+    later changes to the original model are not seen by this denoiser). ``pack_weights``: the bf16 copy's
+    linear weights are pre-packed for oneDNN (models.packed; the same bf16 products, less time per call).
     """
 
-    def __init__(self, model: nn.Module, cache_text: bool = True, precision: str = "fp32"):
+    def __init__(self, model: nn.Module, cache_text: bool = True, precision: str = "fp32",
+                 pack_weights: bool = True) -> None:
         if precision not in PRECISIONS:
             raise TrustmotionError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
         self.precision = precision
         self.dtype = torch.bfloat16 if precision == "bf16" else None
         # a model already in bf16 (a generator that converted once) is used as is, not copied per call
         needs_copy = self.dtype is not None and next(model.parameters()).dtype != self.dtype
-        self.model = copy.deepcopy(model).to(self.dtype) if needs_copy else model
+        self.model = bf16_inference_copy(model, pack_weights) if needs_copy else model
         self.cache_text = cache_text and hasattr(model, "prepare")
         self._source: Any = None
         self._prepared: Any = None
@@ -123,6 +135,7 @@ class ModelDenoiser:
             self.model.train(was_training)
 
 
-def as_denoiser(model: nn.Module, *, cache_text: bool = True, precision: str = "fp32") -> ModelDenoiser:
+def as_denoiser(model: nn.Module, *, cache_text: bool = True, precision: str = "fp32",
+                pack_weights: bool = True) -> ModelDenoiser:
     """The sampler-facing callable of a model (see ModelDenoiser)."""
-    return ModelDenoiser(model, cache_text=cache_text, precision=precision)
+    return ModelDenoiser(model, cache_text=cache_text, precision=precision, pack_weights=pack_weights)

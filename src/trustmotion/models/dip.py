@@ -129,6 +129,7 @@ def dip_generate(
     generator: torch.Generator | None = None,
     cache_text: bool = True,
     precision: str = "fp32",
+    pack_weights: bool = True,
     chunk_callback: Callable[[int, int], None] | None = None,
     **sampler_kwargs: Any,
 ) -> Tensor:
@@ -157,7 +158,8 @@ def dip_generate(
         prefix = pose.expand(b, p, d).clone()
     elif prefix.shape != (b, p, d):
         raise TrustmotionError(f"dip_generate: prefix must have shape ({b}, {p}, {d}), got {tuple(prefix.shape)}")
-    denoise = cfg_denoiser(as_denoiser(model, cache_text=cache_text, precision=precision), guidance)
+    base = as_denoiser(model, cache_text=cache_text, precision=precision, pack_weights=pack_weights)
+    denoise = cfg_denoiser(base, guidance)
     encodings: dict[tuple[str, ...], Any] = {}
     chunks = []
     for k, texts in enumerate(table):

@@ -95,6 +95,7 @@ def mdm_generate(
     guidance: float = 2.5,
     generator: torch.Generator | None = None,
     precision: str = "fp32",
+    pack_weights: bool = True,
     **sampler_kwargs: Any,
 ) -> Tensor:
     """Sample (B, max(lengths), 263) normalised features; frames past each length are zero."""
@@ -107,7 +108,7 @@ def mdm_generate(
         raise TrustmotionError(f"mdm_generate: length {max(lengths)} exceeds the model's {model.max_frames}")
     n = max(lengths)
     mask = torch.arange(n)[None, :] < torch.tensor(lengths)[:, None]
-    denoise = cfg_denoiser(as_denoiser(model, precision=precision), guidance)
+    denoise = cfg_denoiser(as_denoiser(model, precision=precision, pack_weights=pack_weights), guidance)
     cond = {"pooled": pooled, "mask": mask}
     return sampler(denoise, (len(lengths), n, model.feature_dim), cond, mask=mask, generator=generator,
                    **sampler_kwargs)
