@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
 
 from trustmotion.cli import add_group
 from trustmotion.errors import TrustmotionError
@@ -53,27 +52,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.set_defaults(handler=_eval)
 
 
-def label_groups(root: Path, samples: list[Any]) -> list[Any] | None:
-    """Per sample, the (content, style) label of its clip from labels.json; None when the corpus has none."""
-    from trustmotion.data.humanml3d import load_labels
-
-    labels = load_labels(root)
-    if not labels:
-        return None
-    out: list[Any] = []
-    for s in samples:
-        lab = labels.get(getattr(s, "clip_id", s.id)) or {}
-        content = lab.get("content")
-        out.append(f"{content}|{lab.get('style')}" if content is not None else f"id:{s.id}")
-    return out
-
-
 def _train(args: argparse.Namespace) -> int:
     import torch
 
     from trustmotion.cli import print_json
     from trustmotion.data.humanml3d import load_split, load_statistics
     from trustmotion.reward.model import load_reward_config
+    from trustmotion.reward.retrieval import label_groups
     from trustmotion.reward.train import train_reward
     from trustmotion.text.encoder import load_text_encoder
 
@@ -116,30 +101,14 @@ def _eval(args: argparse.Namespace) -> int:
     import torch
 
     from trustmotion.cli import print_json
-    from trustmotion.data.humanml3d import load_split
-    from trustmotion.reward.model import load_reward_model
-    from trustmotion.reward.retrieval import DEFAULT_NOISE_LEVELS, eval_pairs, format_table, retrieval_table
+    from trustmotion.reward.retrieval import evaluate_checkpoint, format_table
 
     torch.set_num_threads(max(1, args.threads))
-    model, config = load_reward_model(args.ckpt)
-    if model.mean is None:
-        raise TrustmotionError(f"{args.ckpt}: the reward model carries no normalisation statistics")
-    levels = args.noise_levels or list(DEFAULT_NOISE_LEVELS)
-    bad = [t for t in levels if not 0 <= t < model.cfg.num_train_steps]
-    if bad:
-        raise TrustmotionError(f"--noise-levels must lie in 0..{model.cfg.num_train_steps - 1}, got {bad}")
-    samples = load_split(args.data, args.split)
-    if args.limit is not None:
-        samples = samples[: args.limit]
-    groups = None if args.no_groups else label_groups(Path(args.data), samples)
-    max_frames = int(config.get("train", {}).get("max_frames", 196))
-    pairs = eval_pairs(samples, model.mean.numpy(), model.std.numpy(), max_frames=max_frames, seed=args.seed,
-                       groups=groups)
-    result = retrieval_table(model, pairs, levels, seed=args.seed, progress=not args.json)
-    result.update(ckpt=str(args.ckpt), split=args.split, step_aware=model.cfg.step_aware)
+    result = evaluate_checkpoint(args.ckpt, args.data, args.split, args.noise_levels, seed=args.seed,
+                                 limit=args.limit, groups=not args.no_groups, progress=not args.json)
     if args.json:
         print_json(result)
     else:
-        print(f"{args.ckpt} ({'step-aware' if model.cfg.step_aware else 'not step-aware'}), split {args.split}")
+        print(f"{args.ckpt} ({'step-aware' if result['step_aware'] else 'not step-aware'}), split {args.split}")
         print(format_table(result))
     return 0

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -135,6 +136,48 @@ def retrieval_table(model: Any, pairs: EvalPairs, noise_levels: Sequence[int] = 
                 row[f"batch{batch_size}_group"] = retrieval_metrics(text[perm], motion[perm], batch_size=batch_size,
                                                                     groups=g[perm])  # fmt: skip
         out["levels"][t] = row
+    return out
+
+
+def evaluate_checkpoint(ckpt: str | Path, data: str | Path, split: str = "test",
+                        noise_levels: Sequence[int] | None = None, *, seed: int = 0, limit: int | None = None,
+                        groups: bool = True, progress: bool = False) -> dict[str, Any]:  # fmt: skip
+    """``retrieval_table`` of a reward bundle/checkpoint/run on a corpus split (``trustmotion reward eval``),
+    with the label-group variant when ``groups`` and the corpus has labels."""
+    from trustmotion.data.humanml3d import load_split
+    from trustmotion.reward.model import load_reward_model
+
+    model, config = load_reward_model(ckpt)
+    if model.mean is None:
+        raise TrustmotionError(f"{ckpt}: the reward model carries no normalisation statistics")
+    levels = list(noise_levels or DEFAULT_NOISE_LEVELS)
+    bad = [t for t in levels if not 0 <= t < model.cfg.num_train_steps]
+    if bad:
+        raise TrustmotionError(f"--noise-levels must lie in 0..{model.cfg.num_train_steps - 1}, got {bad}")
+    samples = load_split(data, split)
+    if limit is not None:
+        samples = samples[:limit]
+    group_of = label_groups(Path(data), samples) if groups else None
+    max_frames = int(config.get("train", {}).get("max_frames", 196))
+    pairs = eval_pairs(samples, model.mean.numpy(), model.std.numpy(), max_frames=max_frames, seed=seed,
+                       groups=group_of)
+    result = retrieval_table(model, pairs, levels, seed=seed, progress=progress)
+    result.update(ckpt=str(ckpt), split=split, step_aware=model.cfg.step_aware)
+    return result
+
+
+def label_groups(root: Path, samples: list[Any]) -> list[Any] | None:
+    """Per sample, the (content, style) label of its clip from labels.json; None when the corpus has none."""
+    from trustmotion.data.humanml3d import load_labels
+
+    labels = load_labels(root)
+    if not labels:
+        return None
+    out: list[Any] = []
+    for s in samples:
+        lab = labels.get(getattr(s, "clip_id", s.id)) or {}
+        content = lab.get("content")
+        out.append(f"{content}|{lab.get('style')}" if content is not None else f"id:{s.id}")
     return out
 
 
