@@ -1,4 +1,4 @@
-"""What the bundled default DiP generates: text following and physical plausibility.
+"""What the bundled generators (DiP and MDM) generate: text following and physical plausibility.
 
 Each check averages 3 samples (seeds of one batch) of 6 s; the thresholds sit well inside what the
 model does (measured values in the comments) and far from what an unconditioned model would do.
@@ -16,10 +16,10 @@ N = 3
 FRAMES = 120
 
 
-@pytest.fixture(scope="module")
-def motions() -> dict[str, list[np.ndarray]]:
+@pytest.fixture(scope="module", params=["dip", "mdm"])
+def motions(request) -> dict[str, list[np.ndarray]]:
     torch.set_num_threads(2)
-    gen = load_generator("dip")
+    gen = load_generator(request.param)
     prompts = ["a person walks forward", "a person runs forward", "a person waves the right hand",
                "a person waves the left hand", "a person raises both hands"]
     out = {}
@@ -32,9 +32,11 @@ def _mean(values) -> float:
     return float(np.mean(list(values)))
 
 
-def test_bundled_model_loads_from_the_package():
-    gen = load_generator("dip")
-    assert gen.arch == "dip" and gen.step > 0 and gen.path.stat().st_size < 25 * 2**20
+@pytest.mark.parametrize("name", ["dip", "mdm"])
+def test_bundled_model_loads_from_the_package(name):
+    gen = load_generator(name)
+    assert gen.arch == name and gen.step > 0 and gen.path.stat().st_size < 25 * 2**20
+    assert gen.recipe.get("command") and gen.recipe.get("final_val_loss") is not None
 
 
 def test_locomotion_prompts_move_forward_and_running_is_faster(motions):
