@@ -42,20 +42,21 @@ def test_bundled_model_loads_from_the_package(name):
 def test_locomotion_prompts_move_forward_and_running_is_faster(motions):
     walk = _mean(j[-1, 0, 2] - j[0, 0, 2] for j in motions["a person walks forward"])
     run = _mean(np.linalg.norm(j[-1, 0, [0, 2]] - j[0, 0, [0, 2]]) for j in motions["a person runs forward"])
-    assert walk > 1.5  # forward is +Z in the HumanML3D frame
-    assert run > walk + 1.0
+    assert walk > 1.5  # forward is +Z in the HumanML3D frame; measured DiP 5.7 m, MDM 5.5 m
+    assert run > walk + 1.0  # DiP 12.6 m, MDM 17.7 m
 
 
 def test_hand_prompts_raise_the_named_hand(motions):
     def right_minus_left(p: str) -> float:  # wrist heights after the first 2 s
         return _mean((j[40:, 21, 1] - j[40:, 20, 1]).mean() for j in motions[p])
 
-    assert right_minus_left("a person waves the right hand") > 0.1
-    assert right_minus_left("a person waves the left hand") < -0.1
+    assert right_minus_left("a person waves the right hand") > 0.1  # DiP 0.27, MDM 0.14
+    assert right_minus_left("a person waves the left hand") < -0.1  # DiP -0.59, MDM -0.39
 
     def wrists_above_head(p: str) -> float:
         return _mean((j[40:, [20, 21], 1].mean(1) - j[40:, 15, 1]).mean() for j in motions[p])
 
+    # DiP +0.6, MDM +0.59 relative to walking
     assert wrists_above_head("a person raises both hands") > wrists_above_head("a person walks forward") + 0.3
 
 
@@ -67,3 +68,17 @@ def test_generated_bodies_stand_on_the_floor(motions):
             assert 1.2 < height < 1.9, (p, height)
             feet = j[:, [7, 8, 10, 11], 1].min(axis=1)
             assert abs(float(np.median(feet))) < 0.1, (p, float(np.median(feet)))
+
+
+@pytest.mark.parametrize("name", ["dip", "mdm"])
+def test_bf16_generation_stays_near_the_fp32_path(name):
+    """Same seed, bf16 (packed weights) vs fp32: the stated tolerance is a mean joint-position difference of at
+    most 6 cm over these prompts and no joint more than 25 cm off at any frame (measured on 6-s motions: DiP
+    1.7 cm mean / 15 cm max, MDM 3.0 cm / 11 cm; the rollout carries rounding forward like a seed change)."""
+    prompts = ["a person walks forward", "a person waves the right hand", "a person bows", "a person runs forward"]
+    fp32 = load_generator(name).generate(prompts, [FRAMES] * len(prompts), seed=0).joints()
+    bf16 = load_generator(name, precision="bf16").generate(prompts, [FRAMES] * len(prompts), seed=0).joints()
+    errors = [np.linalg.norm(a - b, axis=-1) for a, b in zip(fp32, bf16, strict=True)]
+    assert _mean(e.mean() for e in errors) < 0.06
+    assert max(float(e.max()) for e in errors) < 0.25
+    assert min(float(e.max()) for e in errors) > 0  # bf16 did run: the paths differ
