@@ -107,7 +107,9 @@ def make_generate(gen: Any, row: Row, realigns: dict[Any, Any], index_data: Path
 
 
 def run_rows(rows: Sequence[Row], gen: Any, evaluator: Any, samples: Sequence[Any], reps: int, seed: int,
-             index_data: Path | None, progress: bool = True) -> list[dict[str, Any]]:  # fmt: skip
+             index_data: Path | None, progress: bool = True,
+             on_row: Callable[[list[dict[str, Any]]], None] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+    """One protocol run per row; ``on_row(results so far)`` after each (a long run keeps what it finished)."""
     from trustmotion.eval.protocol import ProtocolConfig, run_protocol
 
     realigns: dict[Any, Any] = {}
@@ -124,6 +126,8 @@ def run_rows(rows: Sequence[Row], gen: Any, evaluator: Any, samples: Sequence[An
             g = result["rows"]["generated"]
             print(f"{row.name}: R@3 {g['r_precision_top3']['mean']:.3f} FID {g['fid']['mean']:.3f} "
                   f"MM-Dist {g['mm_dist']['mean']:.3f} ({gen_s / len(samples):.3f} s/motion)", file=sys.stderr)
+        if on_row is not None:
+            on_row(out)
     return out
 
 
@@ -204,7 +208,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.limit is not None:
         samples = samples[: args.limit]
     t0 = time.time()
-    results = run_rows(rows, gen, evaluator, samples, args.reps, args.seed, args.index_data or args.data)
+
+    def save_partial(done: list[dict[str, Any]]) -> None:
+        if args.json:
+            args.json.write_text(json.dumps({"partial": True, "results": done}, indent=2, default=float) + "\n")
+
+    results = run_rows(rows, gen, evaluator, samples, args.reps, args.seed, args.index_data or args.data,
+                       on_row=save_partial)
     command = "python benchmarks/realign.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
     info = {"generator": f"{gen.path.name} ({gen.arch}, {args.precision})", "split": split, "n": len(samples),
             "reps": args.reps, "evaluator": DEFAULT_EVALUATOR.name, "seconds": time.time() - t0}  # fmt: skip
