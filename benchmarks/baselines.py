@@ -43,12 +43,12 @@ def targets(result: dict[str, Any]) -> dict[str, float]:
 def report(results: dict[str, dict[str, Any]], command: str) -> str:
     first = next(iter(results.values()))
     goal = targets(first)
-    head = ["generator", *(h for _, h in COLUMNS), "s / rep"]
-    rows = [["Real", *(cell(first["rows"]["real"][k]) for k, _ in COLUMNS), ""]]
+    head = ["generator", *(h for _, h in COLUMNS), "reps", "s / rep"]
+    rows = [["Real", *(cell(first["rows"]["real"][k]) for k, _ in COLUMNS), first["config"]["reps"], ""]]
     verdicts = []
     for name, res in results.items():
         g, c = res["rows"]["generated"], res["config"]
-        rows.append([f"{name}: {c.get('generator', '')}", *(cell(g[k]) for k, _ in COLUMNS),
+        rows.append([f"{name}: {c.get('generator', '')}", *(cell(g[k]) for k, _ in COLUMNS), c["reps"],
                      round(c["seconds_per_rep"], 1)])  # fmt: skip
         r3, fid = g["r_precision_top3"]["mean"], g["fid"]["mean"]
         verdicts.append(
@@ -61,8 +61,8 @@ def report(results: dict[str, dict[str, Any]], command: str) -> str:
           f"{c['mm_generations']} generations)" if c.get("mm_reps_used") else "MultiModality off")  # fmt: skip
     lines = [
         f"Reproduce: {command}", "",
-        f"Split `{c.get('split')}` of `{c.get('data')}` ({c['n_samples']} samples), {c['reps']} repetitions, "
-        f"mean ± 95% interval; evaluator `{Path(str(c.get('evaluator'))).name}`; {mm}. FID(real train, real test) "
+        f"Split `{c.get('split')}` of `{c.get('data')}` ({c['n_samples']} samples), repetitions per row in the "
+        "table, mean ± 95% interval; evaluator `{Path(str(c.get('evaluator'))).name}`; {mm}. FID(real train, real test) "
         f"= {first['fid_real_train_vs_test']:.3f}. s / rep is the wall time of one repetition (generation + "
         "evaluation; the first repetitions, which include MultiModality, take longer) on the shared 2-core "
         "machine.", "",

@@ -485,8 +485,10 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
                 f"{st['text_encoder_s']:.2f} s, encoding + generation {st['generate_s']:.2f} s; interpreter start-up "
                 "is the rest; files already in the OS page cache).", ""]
     if copies:
-        out += ["bf16 weight copy made by `as_denoiser(precision=\"bf16\")` on every generation call (inside the "
-                "bf16 times): " + "; ".join(f"{k} {v * 1e3:.0f} ms" for k, v in copies.items()) + ".", ""]
+        out += ["Packed bf16 inference copy of the weights (made once per configuration, outside the bf16 times, as "
+                "the pipeline's Generator makes it once at load; direct `as_denoiser(model, precision=\"bf16\")` "
+                "callers with an fp32 model pay it per call): "
+                + "; ".join(f"{k} {v * 1e3:.0f} ms" for k, v in copies.items()) + ".", ""]
     steps = sorted({(r["case"]["model"], r["steps"]) for _, _, _, r in rows})
     out += ["Notes: s / motion = wall time of one generation call / batch size, mean ± 95% CI (Student's t) over "
             "the repeats, after a 1-step warm-up with the same shapes; frames/s = requested frames / s per motion "
