@@ -62,7 +62,8 @@ def report(results: dict[str, dict[str, Any]], command: str) -> str:
     lines = [
         f"Reproduce: {command}", "",
         f"Split `{c.get('split')}` of `{c.get('data')}` ({c['n_samples']} samples), repetitions per row in the "
-        "table, mean ± 95% interval; evaluator `{Path(str(c.get('evaluator'))).name}`; {mm}. FID(real train, real test) "
+        f"table, mean ± 95% interval; evaluator `{Path(str(c.get('evaluator'))).name}`; {next(iter(results))}: {mm}. "
+        "FID(real train, real test) "
         f"= {first['fid_real_train_vs_test']:.3f}. s / rep is the wall time of one repetition (generation + "
         "evaluation; the first repetitions, which include MultiModality, take longer) on the shared 2-core "
         "machine.", "",
