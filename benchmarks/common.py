@@ -9,7 +9,9 @@ from __future__ import annotations
 import math
 import os
 import platform
+import shlex
 import statistics
+import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -40,6 +42,12 @@ def cpu_flags() -> list[str]:
     except OSError:
         pass
     return []
+
+
+def command_line(script: str, argv: Sequence[str] | None = None) -> str:
+    """How a benchmark was invoked, for its report: ``python benchmarks/<script> <quoted arguments>``."""
+    args = sys.argv[1:] if argv is None else argv
+    return " ".join(["python", f"benchmarks/{script}", *(shlex.quote(a) for a in args)])
 
 
 def machine_info() -> dict[str, Any]:

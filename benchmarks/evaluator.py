@@ -27,7 +27,6 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads: idle 
 
 import argparse  # noqa: E402
 import hashlib  # noqa: E402
-import shlex  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections import OrderedDict  # noqa: E402
@@ -39,7 +38,7 @@ import numpy as np  # noqa: E402
 if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import machine_info  # noqa: E402
+from benchmarks.common import command_line, machine_info  # noqa: E402
 from trustmotion.errors import TrustmotionError  # noqa: E402
 from trustmotion.eval.protocol import ProtocolConfig, RepDraw, draw_rep, run_protocol  # noqa: E402
 from trustmotion.eval.sampling import SampleLike  # noqa: E402
@@ -372,8 +371,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     train = load_split(args.data, "train", progress=True) if args.split != "train" else None
     study = run_study(evaluator, samples, std, args.reps, train_samples=train, levels=args.levels,
                       clear_levels=args.clear_levels, seeds=tuple(args.seeds))
-    command = "python benchmarks/evaluator.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
-    text = report(study, command.strip(), machine_info(), str(args.data), args.split, path.name, time.time() - t0)
+    command = command_line("evaluator.py", argv)
+    text = report(study, command, machine_info(), str(args.data), args.split, path.name, time.time() - t0)
     print(text)
     args.out.write_text(text, encoding="utf-8")
     print(f"wrote {args.out}", file=sys.stderr)

@@ -23,7 +23,6 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads: idle 
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import shlex  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable, Sequence  # noqa: E402
@@ -34,7 +33,7 @@ from typing import Any  # noqa: E402
 if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import machine_info, markdown_table, replace_section  # noqa: E402
+from benchmarks.common import command_line, machine_info, markdown_table, replace_section  # noqa: E402
 from trustmotion.errors import TrustmotionError  # noqa: E402
 
 DEFAULT_DATA = Path("/work/corpus/bandai")
@@ -215,10 +214,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     results = run_rows(rows, gen, evaluator, samples, args.reps, args.seed, args.index_data or args.data,
                        on_row=save_partial)
-    command = "python benchmarks/realign.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
+    command = command_line("realign.py", argv)
     info = {"generator": f"{gen.path.name} ({gen.arch}, {args.precision})", "split": split, "n": len(samples),
             "reps": args.reps, "evaluator": DEFAULT_EVALUATOR.name, "seconds": time.time() - t0}  # fmt: skip
-    text = report(args.mode, results, command.strip(), machine_info(), info)
+    text = report(args.mode, results, command, machine_info(), info)
     print(text)
     title = {"select": "ReAlign scale selection", "table5": "ReAlign Table 5", "table6": "ReAlign Table 6"}
     replace_section(args.results, f"{title[args.mode]} ({gen.arch})", text)

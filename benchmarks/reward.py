@@ -17,7 +17,6 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads: idle 
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import shlex  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
@@ -27,7 +26,7 @@ from typing import Any  # noqa: E402
 if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import machine_info, markdown_table  # noqa: E402
+from benchmarks.common import command_line, machine_info, markdown_table  # noqa: E402
 from trustmotion.errors import TrustmotionError  # noqa: E402
 
 DEFAULT_DATA = Path("/work/corpus/bandai")
@@ -116,8 +115,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, path in models.items():
         infos[name] = model_info(path)
         results[name] = evaluate_checkpoint(path, args.data, args.split, args.levels, seed=args.seed, progress=True)
-    command = "python benchmarks/reward.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
-    text = report(results, infos, command.strip(), machine_info(), str(args.data), args.split, time.time() - t0)
+    command = command_line("reward.py", argv)
+    text = report(results, infos, command, machine_info(), str(args.data), args.split, time.time() - t0)
     print(text)
     args.out.write_text(text, encoding="utf-8")
     print(f"wrote {args.out}", file=sys.stderr)
