@@ -81,3 +81,26 @@ def test_trainable_encoder_gets_gradients():
     grads = [p.grad for p in enc.model.parameters() if p.grad is not None]
     assert grads and any(g.abs().sum() > 0 for g in grads)
     assert enc._cache == {}
+
+
+def test_tokens_attentions_and_truncation_match_transformers(enc):
+    """The plain-PyTorch MiniLM and its tokenizer reproduce transformers' BertModel on the same files."""
+    from transformers import AutoModel, AutoTokenizer
+
+    from trustmotion.text.encoder import model_path
+
+    long = " ".join(["a person walks forward then turns around and jumps"] * 12)  # > 64 word pieces
+    texts = [*CAPTIONS, long]
+    tok = AutoTokenizer.from_pretrained(model_path())
+    ref_model = AutoModel.from_pretrained(model_path(), attn_implementation="eager").eval()
+    batch = tok(texts, padding=True, truncation=True, max_length=enc.max_length, return_tensors="pt")
+    with torch.no_grad():
+        ref = ref_model(**batch, output_attentions=True)
+    out = enc.encode(texts, attentions=True)
+    assert torch.equal(out.mask, batch["attention_mask"].bool())
+    assert out.mask[3].sum() == enc.max_length
+    assert enc.count_tokens(long) == len(tok(long)["input_ids"]) > enc.max_length
+    m = out.mask.unsqueeze(-1)
+    assert torch.allclose(out.tokens, ref.last_hidden_state * m, atol=1e-4)
+    for ours, theirs in zip(out.attentions, ref.attentions, strict=True):
+        assert torch.allclose(ours, theirs, atol=1e-5)

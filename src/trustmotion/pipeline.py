@@ -153,14 +153,14 @@ class MotionBatch:
                 "bvh": [str(p) for p in bvh], "video": [str(p) for p in videos]}
 
 
-def check_prompt(text: str, tokenizer: Callable[[str], Any] | None = None) -> str:
+def check_prompt(text: str, count_tokens: Callable[[str], int] | None = None) -> str:
     """The prompt stripped, or a clear error for an empty or over-long prompt."""
     if not isinstance(text, str):
         raise TrustmotionError(f"prompt must be a string, got {type(text).__name__}")
     stripped = " ".join(text.split())
     if not stripped:
         raise TrustmotionError("prompt is empty")
-    n_tokens = len(tokenizer(stripped)["input_ids"]) if tokenizer is not None else len(stripped.split())
+    n_tokens = count_tokens(stripped) if count_tokens is not None else len(stripped.split())
     if n_tokens > MAX_PROMPT_TOKENS:
         raise TrustmotionError(
             f"prompt is too long ({n_tokens} tokens; the text encoder reads at most {MAX_PROMPT_TOKENS})"
@@ -250,7 +250,7 @@ class Generator:
 
         if len(prompts) != len(lengths) or not prompts:
             raise TrustmotionError(f"need one length per prompt, got {len(prompts)} prompts and {len(lengths)} lengths")
-        tok = self.encoder.tokenizer
+        tok = getattr(self.encoder, "count_tokens", None)
         clean: list[str | list[str]] = []
         for p in prompts:
             if isinstance(p, str):

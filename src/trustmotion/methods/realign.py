@@ -275,7 +275,7 @@ class ReAlign:
         from trustmotion.diffusion.schedule import cosine_schedule, respace
         from trustmotion.pipeline import check_prompt
 
-        tok = gen.encoder.tokenizer
+        tok = getattr(gen.encoder, "count_tokens", None)
         clean = [check_prompt(p, tok) if isinstance(p, str) else [check_prompt(q, tok) for q in p] for p in prompts]
         n_steps = gen.default_steps if steps is None else int(steps)
         schedule = cosine_schedule(int(gen.config["diffusion"]["num_steps"]))  # as Generator.generate builds it
