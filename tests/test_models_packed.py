@@ -1,4 +1,8 @@
-"""Pre-packed bf16 linear weights: same numbers as the unpacked bf16 path, used by bf16 generation."""
+"""Pre-packed bf16 linear weights with fused GELU / residual post-ops, used by bf16 generation.
+
+Packing alone changes the weight layout, not the arithmetic (bit-identical on one thread); the fused
+post-ops apply GELU and the residual sum to the fp32 accumulator instead of a bf16-rounded output, so
+they are checked against fp32 arithmetic on the same bf16 inputs instead."""
 
 from __future__ import annotations
 
@@ -9,6 +13,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from trustmotion.models import packed
+from trustmotion.models.attention import FeedForward
 from trustmotion.models.build import as_denoiser, bf16_inference_copy, build_model, load_config
 from trustmotion.models.packed import PackedLinear, pack_linears, packing_supported
 
@@ -30,6 +35,30 @@ def test_packed_linear_matches_bf16_linear(shape, one_thread):
 
 
 @needs_packing
+def test_fused_gelu_and_residual_are_fp32_accurate(one_thread):
+    torch.manual_seed(0)
+    lin = nn.Linear(48, 80).to(torch.bfloat16)
+    x, r = torch.randn(3, 60, 48).bfloat16(), torch.randn(3, 60, 80).bfloat16()
+    r_before = r.clone()
+    exact = F.linear(x.float(), lin.weight.float(), lin.bias.float())  # fp32 sums of the bf16 inputs
+    bf16_ulp = 2.0**-8
+    for act, want in (("gelu", F.gelu(exact)), ("none", exact + r.float())):
+        p = PackedLinear(lin, act=act)
+        got = (p(x) if act == "gelu" else p(x, r)).float()
+        assert got.shape == want.shape
+        # one bf16 rounding of the exact result (plus fp32 summation-order noise)
+        assert torch.all((got - want).abs() <= bf16_ulp * want.abs() + 1e-3)
+        # the unfused path (bf16 product, then the op in bf16) is worse or equal on average
+        unfused = F.gelu(lin(x)) if act == "gelu" else lin(x) + r
+        assert (got - want).abs().mean() <= (unfused.float() - want).abs().mean()
+    assert torch.equal(r, r_before)  # the residual is an input, not an output buffer
+    both = PackedLinear(lin, act="gelu")(x, r).float()
+    assert torch.allclose(both, F.gelu(exact) + r.float(), atol=0.05, rtol=0.02)
+    with pytest.raises(ValueError, match="act"):
+        PackedLinear(lin, act="relu")
+
+
+@needs_packing
 def test_bf16_copy_packs_every_linear_and_leaves_the_original():
     torch.manual_seed(0)
     model = build_model(load_config("dip_default")).eval()
@@ -37,12 +66,15 @@ def test_bf16_copy_packs_every_linear_and_leaves_the_original():
     fast = bf16_inference_copy(model)
     assert sum(isinstance(m, PackedLinear) for m in fast.modules()) == n_linear > 0
     assert not any(isinstance(m, nn.Linear) for m in fast.modules())
+    # every feed-forward's GELU moved into its first product
+    ffs = [m for m in fast.modules() if isinstance(m, FeedForward)]
+    assert ffs and all(f.fc1.act == "gelu" and isinstance(f.act, nn.Identity) for f in ffs)
     assert next(model.parameters()).dtype == torch.float32  # the original is untouched
 
 
 @needs_packing
 @pytest.mark.parametrize("arch", ["dip_default", "mdm_default"])
-def test_packed_denoiser_gives_the_unpacked_bf16_numbers(arch, one_thread):
+def test_packed_denoiser_is_as_close_to_fp32_as_unpacked_bf16(arch, one_thread):
     torch.manual_seed(0)
     model = build_model(load_config(arch)).eval()
     b, n = 2, 60
@@ -59,8 +91,10 @@ def test_packed_denoiser_gives_the_unpacked_bf16_numbers(arch, one_thread):
         ref = as_denoiser(model, precision="bf16", pack_weights=False)(x, t, cond)
         fast = as_denoiser(model, precision="bf16")(x, t, cond)
         fp32 = as_denoiser(model)(x, t, cond)
-    assert torch.equal(ref, fast)  # packing changes the weight layout, not the arithmetic
+    err_fused, err_plain = (fast - fp32).abs().mean(), (ref - fp32).abs().mean()
+    assert err_fused <= 1.1 * err_plain  # fewer bf16 roundings: no further from fp32 than plain bf16
     assert (fast - fp32).abs().max() < 0.1 * fp32.abs().max()
+    assert not torch.equal(ref, fast)  # the fused post-ops are in use
 
 
 @pytest.fixture
@@ -74,7 +108,7 @@ def one_thread():
 
 
 @needs_packing
-def test_bundled_generator_bf16_packed_equals_unpacked(one_thread):
+def test_bundled_generator_bf16_packed_matches_unpacked(one_thread):
     from trustmotion.pipeline import bundled_path, load_generator
 
     a = load_generator("dip", precision="bf16")
@@ -83,7 +117,10 @@ def test_bundled_generator_bf16_packed_equals_unpacked(one_thread):
     assert bundled_path("dip") == a.path
     fa = a.generate(["a person waves with the right hand"], [50], seed=3).features[0]
     fb = b.generate(["a person waves with the right hand"], [50], seed=3).features[0]
-    np.testing.assert_array_equal(fa, fb)
+    fp = load_generator("dip").generate(["a person waves with the right hand"], [50], seed=3).features[0]
+    # same seed and sampler: packed-and-fused stays as close to fp32 as plain bf16 does
+    assert np.abs(fa - fp).mean() <= 1.25 * np.abs(fb - fp).mean()
+    assert np.abs(fa - fb).mean() < 0.1 * np.abs(fp).mean()
 
 
 def test_pack_linears_is_a_no_op_without_support(monkeypatch):

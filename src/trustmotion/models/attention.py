@@ -40,7 +40,9 @@ class MultiHeadAttention(nn.Module):
         memory: Tensor | None = None,
         key_mask: Tensor | None = None,
         kv: tuple[Tensor, Tensor] | None = None,
+        residual: Tensor | None = None,
     ) -> Tensor:
+        """``residual``, when given, is added to the output (fused into the last product when packed)."""
         q = self._split(self.q(x))
         k, v = kv if kv is not None else self.key_values(x if memory is None else memory)
         mask = None if key_mask is None else key_mask[:, None, None, :]
@@ -55,16 +57,26 @@ class MultiHeadAttention(nn.Module):
         else:
             y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)
         b, h, n, hd = y.shape
-        return self.out(y.transpose(1, 2).reshape(b, n, h * hd))
+        return linear_add(self.out, y.transpose(1, 2).reshape(b, n, h * hd), residual)
 
 
 class FeedForward(nn.Module):
     def __init__(self, d_model: int, ff: int, dropout: float) -> None:
         super().__init__()
         self.fc1, self.fc2, self.drop = nn.Linear(d_model, ff), nn.Linear(ff, d_model), nn.Dropout(dropout)
+        self.act = nn.GELU()  # exact (erf); models.packed fuses it into fc1 and makes this an Identity
 
-    def forward(self, x: Tensor) -> Tensor:
-        return self.fc2(self.drop(F.gelu(self.fc1(x))))
+    def forward(self, x: Tensor, residual: Tensor | None = None) -> Tensor:
+        return linear_add(self.fc2, self.drop(self.act(self.fc1(x))), residual)
+
+
+def linear_add(layer: nn.Module, x: Tensor, residual: Tensor | None) -> Tensor:
+    """``layer(x) + residual``; a packed layer (models.packed) adds it inside its product as a post-op."""
+    if residual is None:
+        return layer(x)
+    if getattr(layer, "fuses_add", False):
+        return layer(x, residual)
+    return layer(x) + residual
 
 
 class Residual(nn.Module):
@@ -75,6 +87,10 @@ class Residual(nn.Module):
         self.norm, self.drop, self.norm_first = nn.LayerNorm(d_model), nn.Dropout(dropout), norm_first
 
     def forward(self, x: Tensor, f, *args, **kwargs) -> Tensor:  # noqa: ANN001 - f is any sub-layer
+        if not self.training or self.drop.p == 0:  # no dropout between f and the sum: f adds x itself
+            if self.norm_first:
+                return f(self.norm(x), *args, residual=x, **kwargs)
+            return self.norm(f(x, *args, residual=x, **kwargs))
         if self.norm_first:
             return x + self.drop(f(self.norm(x), *args, **kwargs))
         return self.norm(x + self.drop(f(x, *args, **kwargs)))
@@ -119,4 +135,4 @@ def set_record_attention(model: nn.Module, on: bool = True) -> list[MultiHeadAtt
     return layers
 
 
-__all__ = ["MultiHeadAttention", "FeedForward", "EncoderBlock", "DecoderBlock", "set_record_attention"]
+__all__ = ["MultiHeadAttention", "FeedForward", "linear_add", "EncoderBlock", "DecoderBlock", "set_record_attention"]

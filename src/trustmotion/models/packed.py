@@ -33,38 +33,62 @@ def packing_supported() -> bool:
 
 
 class PackedLinear(nn.Module):
-    """``y = x Wᵀ + b`` in bf16 with ``W`` pre-packed; ``weight`` is in oneDNN's layout (only its dtype and
-    shape mean anything outside this module)."""
+    """``y = act(x Wᵀ + b) [+ residual]`` in bf16 with ``W`` pre-packed; ``weight`` is in oneDNN's layout
+    (only its dtype and shape mean anything outside this module). ``act`` is ``"none"`` or ``"gelu"``
+    (exact); both it and the residual sum run as oneDNN post-ops on the fp32 accumulator, saving a pass
+    over the output each (and one bf16 rounding)."""
 
-    def __init__(self, linear: nn.Linear, rows_hint: int = 128) -> None:
+    fuses_add = True  # attention.linear_add passes the residual in
+
+    def __init__(self, linear: nn.Linear, rows_hint: int = 128, act: str = "none") -> None:
         super().__init__()
-        self.in_features, self.out_features = linear.in_features, linear.out_features
+        if act not in ("none", "gelu"):
+            raise ValueError(f"PackedLinear: act must be 'none' or 'gelu', got {act!r}")
+        self.in_features, self.out_features, self.act = linear.in_features, linear.out_features, act
         w = linear.weight.detach().to(torch.bfloat16)
         self.weight = torch.ops.mkldnn._reorder_linear_weight(w, rows_hint)
         self.bias = None if linear.bias is None else linear.bias.detach().to(torch.bfloat16)
 
-    def forward(self, x: Tensor) -> Tensor:
+    def forward(self, x: Tensor, residual: Tensor | None = None) -> Tensor:
         if x.dtype != torch.bfloat16:
             raise TypeError(f"PackedLinear takes bf16 input, got {x.dtype}")
-        return torch.ops.mkldnn._linear_pointwise(x, self.weight, self.bias, "none", [], "")
+        if residual is not None and self.act == "none":
+            other = residual.to(torch.bfloat16).expand(*x.shape[:-1], self.out_features).contiguous()
+            return torch.ops.mkldnn._linear_pointwise.binary(x, other, self.weight, self.bias, "add")
+        y = torch.ops.mkldnn._linear_pointwise(x, self.weight, self.bias, self.act, [],
+                                               "none" if self.act == "gelu" else "")
+        return y if residual is None else y + residual  # no single oneDNN op for an activation and a sum
 
     def extra_repr(self) -> str:
-        return f"in_features={self.in_features}, out_features={self.out_features}, bf16 packed"
+        act = ", gelu" if self.act == "gelu" else ""
+        return f"in_features={self.in_features}, out_features={self.out_features}, bf16 packed{act}"
 
 
-def pack_linears(model: nn.Module, rows_hint: int = 128) -> int:
+def pack_linears(model: nn.Module, rows_hint: int = 128, fuse: bool = True) -> int:
     """Replace every ``nn.Linear`` of a bf16 inference copy by a ``PackedLinear`` in place; returns how many.
+
+    ``fuse``: feed-forward GELUs and residual sums become post-ops of the products before them (the
+    packed-only path, ``fuse=False``, is kept for the speed benchmark's ladder).
 
     Does nothing (returns 0) where ``packing_supported()`` is false, so callers can always call it.
     """
     if not packing_supported():
         return 0
+    from trustmotion.models.attention import FeedForward
+
     model.eval().requires_grad_(False)
     n = 0
+    fusable = [m for m in model.modules() if isinstance(m, FeedForward) and isinstance(m.act, nn.GELU)]
+    for ff in fusable if fuse else []:
+        if ff.act.approximate == "none":  # fc1 and its GELU become one product
+            ff.fc1, ff.act = PackedLinear(ff.fc1, rows_hint, act="gelu"), nn.Identity()
+            n += 1
     for parent in list(model.modules()):
         for name, child in list(parent.named_children()):
             if isinstance(child, nn.Linear):
-                setattr(parent, name, PackedLinear(child, rows_hint))
+                layer = PackedLinear(child, rows_hint)
+                layer.fuses_add = fuse
+                setattr(parent, name, layer)
                 n += 1
     return n
 
