@@ -1,7 +1,8 @@
 """Shared benchmark helpers: machine description, measured matmul ceilings, mean ± 95% CI, tables.
 
-Import this module (or set OMP_WAIT_POLICY yourself) before torch: idle OpenMP threads must sleep, not
-spin, on a shared 2-core machine, and the policy is read once when torch's OpenMP runtime starts.
+Each benchmark sets its OpenMP wait policy itself before torch loads (trustmotion.runtime): the
+throughput ones sleep idle threads (they share the machine), the generation-latency one uses what
+`trustmotion generate` would.
 """
 
 from __future__ import annotations
@@ -16,8 +17,6 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
-
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 CPU_FLAGS_OF_INTEREST = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
 
@@ -61,6 +60,7 @@ def machine_info() -> dict[str, Any]:
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
         "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "(unset)"),
+        "GOMP_SPINCOUNT": os.environ.get("GOMP_SPINCOUNT", "(unset)"),
         "python": platform.python_version(),
         "load_average": " ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a",
         "date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),

@@ -17,24 +17,29 @@ attention products: ``forward_flops`` of each model), per motion, including both
 
 from __future__ import annotations
 
+import argparse
+import copy
+import json
+import math
 import os
-
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads: idle OpenMP threads must sleep
-
-import argparse  # noqa: E402
-import copy  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
-import shlex  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable, Sequence  # noqa: E402
-from dataclasses import asdict, dataclass, replace  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
+import shlex
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
 
 if __package__ in (None, ""):  # run as a script: make `benchmarks.common` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from trustmotion.runtime import choose_openmp_wait, describe_openmp_wait  # noqa: E402
+
+OPENMP_VARS = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
+USER_OPENMP = {k: os.environ[k] for k in OPENMP_VARS if k in os.environ}  # for the reproduce line
+# before torch loads: the OpenMP waiting `trustmotion generate` would choose on this machine now
+choose_openmp_wait(interactive=True)
 
 from benchmarks.common import (  # noqa: E402
     fmt_ci,
@@ -81,6 +86,7 @@ class Case:
     sdpa: bool = True
     compile: bool = False
     packed: bool = True  # bf16 only: linear weights pre-packed for oneDNN (models.packed)
+    fused: bool = True  # packed only: GELU and residual sums as post-ops of the products
 
     @property
     def packed_weights(self) -> bool:
@@ -95,6 +101,8 @@ class Case:
         parts = [self.precision]
         if self.precision == "bf16" and not self.compile:
             parts.append("packed weights" if self.packed else "unpacked weights")
+            if self.packed and self.fused:
+                parts.append("fused GELU/residual")
         if self.arch == "dip":
             parts.append("K/V cache" if self.cache_text else "no K/V cache")
         parts.append("SDPA" if self.sdpa else "explicit attention")
@@ -144,6 +152,7 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
         switches.append(("switches", replace(b, sdpa=False), b))
         if b.precision == "bf16":
             switches.append(("switches", replace(b, packed=False), b))
+            switches.append(("switches", replace(b, fused=False), b))
         if compile_ and t.batch == 1 and (full or t.model == "dip_default"):  # ~30-60 s of compiling each
             switches.append(("switches", replace(b, compile=True), b))
     # cheap rows first: a run cut short still leaves every batch-1 number
@@ -153,18 +162,21 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
 def compare_plan(compile_: bool = False, full: bool = False) -> list[tuple[str, Case, Case | None]]:
     """Issue 7's ``--compare`` ladder: per target, from fp32 with explicit attention and no text K/V cache,
     each row adds one means to the row above (SDPA, K/V cache, bf16 autocast, bf16 weights, packed bf16
-    weights, compile)."""
-    targets = [Case("dip_default", 1, 120), Case("dip_paper", 1), Case("mdm_paper", 1), Case("dip_default", 32)]
-    if full:
-        targets += [Case("dip_paper", 32), Case("mdm_paper", 32)]
+    weights, fused post-ops, compile). The paper-size batch-32 targets start at plain bf16 weights (their
+    fp32 rungs take minutes each; ``full`` runs them whole)."""
+    targets = [Case("dip_default", 1, 120), Case("dip_paper", 1), Case("mdm_paper", 1), Case("dip_default", 32),
+               Case("dip_paper", 32), Case("mdm_paper", 32)]
     rows: list[tuple[str, Case, Case | None]] = []
     for t in targets:
-        rung = replace(t, cache_text=False, sdpa=False, packed=False)
+        rung = replace(t, cache_text=False, sdpa=False, packed=False, fused=False)
         ladder = [rung, replace(rung, sdpa=True)]
         if t.arch == "dip":
             ladder.append(replace(ladder[-1], cache_text=True))
         ladder += [replace(ladder[-1], precision="bf16-autocast"), replace(ladder[-1], precision="bf16")]
+        if t.batch > 1 and t.model != "dip_default" and not full:
+            ladder = ladder[-1:]
         ladder.append(replace(ladder[-1], packed=True))
+        ladder.append(replace(ladder[-1], fused=True))
         if compile_ and (t.batch == 1 or full):
             ladder.append(replace(ladder[-1], compile=True))
         rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
@@ -228,7 +240,7 @@ def case_model(loaded: Loaded, case: Case) -> Any:
         model = copy.deepcopy(model)
         set_record_attention(model, not case.sdpa)
     if case.precision == "bf16":  # converted once per case, as the pipeline's Generator does at load
-        model = bf16_inference_copy(model, pack_weights=case.packed_weights)
+        model = bf16_inference_copy(model, pack_weights=case.packed_weights, fuse=case.fused)
     if case.compile:
         model = torch.compile(model)
     return model
@@ -332,7 +344,6 @@ def bench_text_encoder(repeats: int) -> dict[str, Any]:
 COLD_SCRIPT = """
 import json, os, sys, time
 t0 = time.perf_counter()
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import torch
 torch.set_num_threads(int(sys.argv[2]))
 from trustmotion.pipeline import Generator
@@ -378,7 +389,7 @@ def bench_cold_start(model: str = "dip", frames: int = 120, threads: int = 2, pr
 
     with tempfile.TemporaryDirectory(prefix="trustmotion-cold-") as tmp:
         path, weights = cold_bundle(model, Path(tmp))
-        env = {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
+        env = dict(os.environ)  # the same OpenMP waiting as this run's
         argv = [sys.executable, "-c", COLD_SCRIPT, str(path), str(threads), str(frames), precision, PROMPTS[0]]
         runs = []
         for _ in range(repeats):
@@ -400,6 +411,41 @@ def bf16_copy_seconds(loaded: Loaded, repeats: int = 3) -> float:
     from trustmotion.models.build import bf16_inference_copy
 
     return min(time_calls(lambda: bf16_inference_copy(loaded.model), repeats))
+
+
+THREAD_SETTINGS = (("OMP_WAIT_POLICY=PASSIVE", {"OMP_WAIT_POLICY": "PASSIVE"}, 2),
+                   ("OMP_WAIT_POLICY=PASSIVE", {"OMP_WAIT_POLICY": "PASSIVE"}, 1))
+
+
+def bench_thread_settings(cases: Sequence[Case], repeats: int = 5) -> list[dict[str, Any]]:
+    """``cases`` re-timed in fresh processes with other OpenMP waiting / thread counts (both are fixed
+    when torch loads, so they cannot change inside this run)."""
+    out = []
+    for case in cases:
+        for label, extra, threads in THREAD_SETTINGS:
+            env = {k: v for k, v in os.environ.items() if k not in OPENMP_VARS} | extra
+            argv = [sys.executable, str(Path(__file__).resolve()), "--one-case", json.dumps(asdict(case)),
+                    "--threads", str(threads), "--repeats", str(repeats)]
+            done = subprocess.run(argv, env=env, capture_output=True, text=True, check=False)
+            if done.returncode != 0:
+                raise RuntimeError(f"thread-settings run failed: {done.stderr.strip().splitlines()[-1:]}")
+            r = json.loads(done.stdout.strip().splitlines()[-1])
+            out.append({"case": asdict(case), "label": case.label(), "waiting": label, "threads": threads, **r})
+    return out
+
+
+def one_case(args: argparse.Namespace) -> int:
+    """``--one-case``: time one configuration and print its seconds per motion as JSON (for subprocesses)."""
+    import torch
+
+    from trustmotion.text.encoder import TextEncoder
+
+    torch.set_num_threads(args.threads)
+    case = Case(**json.loads(args.one_case))
+    r = bench_case(load_model(case.model), case, encode_batch(TextEncoder(), case.batch),
+                   {"fp32": 1.0, "bf16": 1.0}, args.repeats, args.min_repeats, args.case_seconds)
+    print(json.dumps({k: r[k] for k in ("s_per_motion", "s_per_motion_ci95", "repeats")}))
+    return 0
 
 
 # ------------------------------------------------------------------------------------------------- report
@@ -437,13 +483,14 @@ def ladder_summary(selected: list[tuple[Case, Case | None, dict[str, Any]]]) -> 
 def row_order(c: Case) -> tuple:
     model = MODELS.index(c.model) if c.model in MODELS else len(MODELS)
     precision = ("fp32", "bf16-autocast", "bf16").index(c.precision)
-    return (model, -c.frames, c.batch, precision, c.packed_weights, not c.cache_text, not c.sdpa, c.compile)
+    return (model, -c.frames, c.batch, precision, c.packed_weights, c.fused, not c.cache_text, not c.sdpa,
+            c.compile)
 
 
 def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[str, Any]],
                   rows: list[tuple[str, Case, Case | None, dict[str, Any]]], text: dict[str, Any] | None,
                   copies: dict[str, float], wall_s: float, planned: int | None = None,
-                  cold: list[dict[str, Any]] | None = None) -> str:
+                  cold: list[dict[str, Any]] | None = None, threads: list[dict[str, Any]] | None = None) -> str:
     """The Markdown section: how it was produced, the ceilings, the tables and what the columns mean."""
     by_label = {r["label"]: r for _, _, _, r in rows}
     out = [f"Produced by `{command}` ({wall_s / 60:.1f} min) on {info['date_utc']}.", ""]
@@ -453,7 +500,7 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
     out += [
            f"- CPU: {info['cpu']} ({info['logical_cpus']} logical CPUs; flags: {info['cpu_flags']}); "
            f"load average at the start: {info['load_average']}",
-           f"- torch {info['torch']}, {info['threads']} threads, OMP_WAIT_POLICY={info['OMP_WAIT_POLICY']}, "
+           f"- torch {info['torch']}, {info['threads']} threads, OpenMP waiting: {describe_openmp_wait()}, "
            f"Python {info['python']}",
            "- Matmul ceilings measured in this run (square n × n matmuls, best run of the best size): "
            + "; ".join(f"{k} {v['gflops']:.0f} GFLOP/s (n = {v['n']}; by size: "
@@ -477,6 +524,22 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
         (m1, h1), (m32, h32) = text["encode_s"][1], text["encode_s"][32]
         out += [f"Text encoder (MiniLM, not in the times above): load {text['load_s']:.1f} s; encoding 1 prompt "
                 f"{fmt_ci(m1 * 1e3, h1 * 1e3)} ms, 32 prompts {fmt_ci(m32 * 1e3, h32 * 1e3)} ms.", ""]
+    if threads:
+        by_case = {r["label"]: r for _, _, _, r in rows}
+        table = []
+        for t in threads:
+            here = by_case.get(t["label"])
+            ratio = f"{t['s_per_motion'] / here['s_per_motion']:.2f}" if here else ""
+            c = t["case"]
+            table.append([f"{c['model']}, {c['frames']} frames, batch {c['batch']}: {Case(**c).switches()}",
+                          f"{t['waiting']}, {t['threads']} thread{'s' if t['threads'] > 1 else ''}", t["repeats"],
+                          fmt_ci(t["s_per_motion"], t["s_per_motion_ci95"]), ratio])
+        out += ["### Thread settings", "",
+                f"The last row of each batch-1 ladder again, in a fresh process with other OpenMP settings (this run: "
+                f"{describe_openmp_wait()}, {info['threads']} threads). Sleeping idle threads (PASSIVE) must be "
+                "woken for every operator, which on a quiet machine costs more than the second thread gains.", "",
+                markdown_table(["configuration", "OpenMP waiting, threads", "runs", "s / motion (95% CI)",
+                                "× this run's time"], table), ""]
     for c in cold or []:
         st = c["stages"]
         out += [f"Cold start ({c['model']}, {c['precision']}, {c['weights']}): a new Python process to its first "
@@ -527,6 +590,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--no-write", action="store_true", help="print only")
     p.add_argument("--list", action="store_true", help="print the configurations that would be timed, and exit")
     p.add_argument("--json", type=Path, default=None, help="also write the raw results as JSON here")
+    p.add_argument("--one-case", default=None, help=argparse.SUPPRESS)  # JSON of a Case; see one_case
     args = p.parse_args(argv)
     for name in ("threads", "repeats", "min_repeats"):
         if getattr(args, name) < 1:
@@ -563,9 +627,11 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import torch
     from tqdm import tqdm
 
+    if args.one_case is not None:
+        return one_case(args)
     torch.set_num_threads(args.threads)
-    command = "OMP_WAIT_POLICY={} python benchmarks/generation.py {}".format(
-        os.environ.get("OMP_WAIT_POLICY", ""), shlex.join(sys.argv[1:] if argv is None else list(argv))).strip()
+    command = " ".join([*(f"{k}={v}" for k, v in USER_OPENMP.items()), "python benchmarks/generation.py",
+                        shlex.join(sys.argv[1:] if argv is None else list(argv))]).strip()
     if args.compare:
         rows_plan = [r for r in compare_plan(args.compile, args.full) if r[1].model in args.models]
         if args.quick:
@@ -608,7 +674,13 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if args.cold or args.compare:
         precisions = ["fp32"] if args.quick else ["fp32", "bf16"]
         cold = [bench_cold_start("dip", 120, args.threads, p, 1 if args.quick else 3) for p in precisions]
-    report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start, cold=cold)
+    threads = []
+    if args.compare and not args.quick:
+        last = [c for k, (_, c, _, _) in enumerate(results) if c.batch == 1
+                and (k + 1 == len(results) or results[k + 1][2] is None)]
+        threads = bench_thread_settings(last, args.repeats)
+    report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start, cold=cold,
+                           threads=threads)
     print(f"## {section}\n\n{report}")
     if target is not None:
         replace_section(target, section, report)
@@ -616,6 +688,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if args.json is not None:
         args.json.write_text(json.dumps({"machine": info, "command": command, "ceilings": ceilings,
                                          "text_encoder": text, "bf16_copy_s": copies, "cold_start": cold,
+                                         "thread_settings": threads,
                                          "rows": [{"table": t, "base": b.label() if b else None, **r}
                                                   for t, _, b, r in results]}, indent=1, default=str))
     return 0

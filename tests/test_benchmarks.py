@@ -12,6 +12,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from trustmotion.paths import REPO_ROOT
+from trustmotion.runtime import describe_openmp_wait
 from trustmotion.train.synthetic import HashTextEncoder
 
 sys.path.insert(0, str(REPO_ROOT))
@@ -127,7 +128,7 @@ def test_plan_covers_the_table_and_switches_change_one_thing():
                                                for t, c, _ in generation.plan(full=True)}
     for table, case, base in rows:
         if table == "switches":
-            keys = ("precision", "cache_text", "sdpa", "compile", "packed")
+            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused")
             diff = [k for k in keys if getattr(case, k) != getattr(base, k)]
             assert len(diff) == 1 and (case.model, case.batch, case.frames) == (base.model, base.batch, base.frames)
             assert case.label() != base.label()
@@ -142,17 +143,22 @@ def test_compare_ladder_adds_one_means_per_row():
     rows = generation.compare_plan(compile_=True)
     starts = [c for _, c, b in rows if b is None]
     assert {(c.model, c.batch) for c in starts} == {("dip_default", 1), ("dip_paper", 1), ("mdm_paper", 1),
-                                                     ("dip_default", 32)}
+                                                     ("dip_default", 32), ("dip_paper", 32), ("mdm_paper", 32)}
     for c in starts:
-        assert c.precision == "fp32" and not c.sdpa and not c.cache_text
+        if c.batch == 1 or c.model == "dip_default":
+            assert c.precision == "fp32" and not c.sdpa and not c.cache_text
+        else:  # paper-size batch 32 starts at plain bf16 (fp32 rungs take minutes; --full has them)
+            assert c.precision == "bf16" and not c.packed and c.sdpa
+    full_starts = [c for _, c, b in generation.compare_plan(full=True) if b is None]
+    assert all(c.precision == "fp32" for c in full_starts)
     for _, case, prev in rows:
         if prev is not None:
-            keys = ("precision", "cache_text", "sdpa", "compile", "packed")
+            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused")
             diff = [k for k in keys if getattr(case, k) != getattr(prev, k)]
             assert len(diff) == 1 and case.label() != prev.label(), (case, prev)
     ends = [c for k, (_, c, _) in enumerate(rows) if k + 1 == len(rows) or rows[k + 1][2] is None]
     assert all(c.precision == "bf16" and c.sdpa and (c.cache_text or c.arch == "mdm") for c in ends)
-    assert all(c.packed_weights or c.compile for c in ends)
+    assert all((c.packed_weights and c.fused) or c.compile for c in ends)
 
 
 def test_report_of_one_repetition_on_a_tiny_model():
@@ -176,7 +182,7 @@ def test_report_of_one_repetition_on_a_tiny_model():
     info = common.machine_info()
     report = generation.format_report(info, "python benchmarks/generation.py --x", ceilings, rows, None, {}, 1.0)
     assert "`python benchmarks/generation.py --x`" in report and info["cpu"] in report
-    assert f"OMP_WAIT_POLICY={info['OMP_WAIT_POLICY']}" in report and "threads" in report
+    assert f"OpenMP waiting: {describe_openmp_wait()}" in report and "threads" in report
     lines = [ln for ln in report.splitlines() if ln.startswith("| dip_tiny")]
     assert len(lines) == 2 and "(1 run)" in lines[0]
     speedup = float(lines[1].rstrip(" |").rsplit("|", 1)[1])

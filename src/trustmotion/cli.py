@@ -11,13 +11,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import os
 import sys
 from collections.abc import Sequence
 
-# Idle OpenMP threads sleep instead of spinning: on a busy 2-core machine spinning threads made a
-# generation 14x slower (96 s vs 7 s). Set before torch is first imported.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+from trustmotion.runtime import choose_openmp_wait
+
+# before torch is first imported: `generate` spins briefly on a quiet machine, everything else sleeps
+choose_openmp_wait(interactive=len(sys.argv) > 1 and sys.argv[1] == "generate")
 
 from trustmotion import __version__  # noqa: E402
 from trustmotion.errors import TrustmotionError  # noqa: E402

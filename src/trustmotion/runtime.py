@@ -1,0 +1,44 @@
+"""OpenMP thread waiting, chosen before torch loads (its OpenMP runtime reads the setting once).
+
+Measured on the 2-core machine (benchmarks/RESULTS.md, "Thread settings"): between two small operators
+an idle OpenMP thread that sleeps (``OMP_WAIT_POLICY=PASSIVE``) takes so long to wake on a quiet machine
+that batch-1 generation is ~2x slower than with threads that spin briefly; but on a busy machine
+spinning threads fight the other processes for the cores (a generation took 14x longer). So
+interactive commands (``generate``) spin briefly (``GOMP_SPINCOUNT``, tens of microseconds) when the
+machine has a core to spare, and sleep otherwise; batch commands (training, evaluation), whose operators
+are large, always sleep. A setting the user made is never changed.
+"""
+
+from __future__ import annotations
+
+import os
+
+# libgomp spin iterations before sleeping: ~tens of microseconds, enough to bridge the gap between two
+# operators of one forward pass, short enough to cost little when the thread is really idle
+SHORT_SPIN = "30000"
+
+
+def choose_openmp_wait(interactive: bool) -> str:
+    """Set the OpenMP wait policy for this process (unless the user set one); returns what is in effect."""
+    if "OMP_WAIT_POLICY" in os.environ or "GOMP_SPINCOUNT" in os.environ:
+        return describe_openmp_wait()
+    if interactive and _spare_core():
+        os.environ["GOMP_SPINCOUNT"] = SHORT_SPIN
+    else:
+        os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    return describe_openmp_wait()
+
+
+def describe_openmp_wait() -> str:
+    parts = [f"{k}={os.environ[k]}" for k in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT") if k in os.environ]
+    return ", ".join(parts) or "OpenMP default (libgomp: spin, then sleep)"
+
+
+def _spare_core() -> bool:
+    """Whether the last minute's load average leaves more than one core idle (room for a second thread)."""
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return False
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return load < cores - 1
