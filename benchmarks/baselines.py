@@ -57,12 +57,17 @@ def report(results: dict[str, dict[str, Any]], command: str) -> str:
             + ("(met)." if fid <= goal["fid"] else f"(missed by {fid / goal['fid']:.1f}×).")
         )
     c = first["config"]
-    mm = (f"MultiModality over the first {c['mm_reps_used']} repetitions ({c['mm_texts']} texts × "
-          f"{c['mm_generations']} generations)" if c.get("mm_reps_used") else "MultiModality off")  # fmt: skip
+    def mm_of(c: dict[str, Any]) -> str:
+        if not c.get("mm_reps_used"):
+            return "off"
+        return (f"over the first {c['mm_reps_used']} repetitions ({c['mm_texts']} texts × "
+                f"{c['mm_generations']} generations)")
+
+    mm = "MultiModality " + "; ".join(f"{name}: {mm_of(res['config'])}" for name, res in results.items())
     lines = [
         f"Reproduce: {command}", "",
         f"Split `{c.get('split')}` of `{c.get('data')}` ({c['n_samples']} samples), repetitions per row in the "
-        f"table, mean ± 95% interval; evaluator `{Path(str(c.get('evaluator'))).name}`; {next(iter(results))}: {mm}. "
+        f"table, mean ± 95% interval; evaluator `{Path(str(c.get('evaluator'))).name}`; {mm}. "
         "FID(real train, real test) "
         f"= {first['fid_real_train_vs_test']:.3f}. s / rep is the wall time of one repetition (generation + "
         "evaluation; the first repetitions, which include MultiModality, take longer) on the shared 2-core "

@@ -86,7 +86,7 @@ class Case:
     sdpa: bool = True
     compile: bool = False
     packed: bool = True  # bf16 only: linear weights pre-packed for oneDNN (models.packed)
-    fused: bool = True  # packed only: GELU and residual sums as post-ops of the products
+    fused: bool = False  # packed only: GELU and residual sums as post-ops of the products (a switch)
 
     @property
     def packed_weights(self) -> bool:
@@ -152,7 +152,7 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
         switches.append(("switches", replace(b, sdpa=False), b))
         if b.precision == "bf16":
             switches.append(("switches", replace(b, packed=False), b))
-            switches.append(("switches", replace(b, fused=False), b))
+            switches.append(("switches", replace(b, fused=True), b))
         if compile_ and t.batch == 1 and (full or t.model == "dip_default"):  # ~30-60 s of compiling each
             switches.append(("switches", replace(b, compile=True), b))
     # cheap rows first: a run cut short still leaves every batch-1 number
@@ -162,13 +162,14 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
 def compare_plan(compile_: bool = False, full: bool = False) -> list[tuple[str, Case, Case | None]]:
     """Issue 7's ``--compare`` ladder: per target, from fp32 with explicit attention and no text K/V cache,
     each row adds one means to the row above (SDPA, K/V cache, bf16 autocast, bf16 weights, packed bf16
-    weights, fused post-ops, compile). The paper-size batch-32 targets start at plain bf16 weights (their
+    weights, compile). The paper-size batch-32 targets start at plain bf16 weights (their
     fp32 rungs take minutes each; ``full`` runs them whole)."""
     targets = [Case("dip_default", 1, 120), Case("dip_paper", 1), Case("mdm_paper", 1), Case("dip_default", 32),
                Case("dip_paper", 32), Case("mdm_paper", 32)]
     rows: list[tuple[str, Case, Case | None]] = []
+    fused: list[tuple[str, Case, Case | None]] = []
     for t in targets:
-        rung = replace(t, cache_text=False, sdpa=False, packed=False, fused=False)
+        rung = replace(t, cache_text=False, sdpa=False, packed=False)
         ladder = [rung, replace(rung, sdpa=True)]
         if t.arch == "dip":
             ladder.append(replace(ladder[-1], cache_text=True))
@@ -176,11 +177,13 @@ def compare_plan(compile_: bool = False, full: bool = False) -> list[tuple[str, 
         if t.batch > 1 and t.model != "dip_default" and not full:
             ladder = ladder[-1:]
         ladder.append(replace(ladder[-1], packed=True))
-        ladder.append(replace(ladder[-1], fused=True))
         if compile_ and (t.batch == 1 or full):
             ladder.append(replace(ladder[-1], compile=True))
         rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
-    return rows
+        if t.batch == 1 or t.model == "dip_default":  # a means measured but not kept: beside its base row
+            packed = next(c for c in reversed(ladder) if c.packed_weights)
+            fused.append(("switches", replace(packed, fused=True), packed))
+    return rows + fused
 
 
 # ------------------------------------------------------------------------------------------------- models
@@ -676,8 +679,9 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         cold = [bench_cold_start("dip", 120, args.threads, p, 1 if args.quick else 3) for p in precisions]
     threads = []
     if args.compare and not args.quick:
-        last = [c for k, (_, c, _, _) in enumerate(results) if c.batch == 1
-                and (k + 1 == len(results) or results[k + 1][2] is None)]
+        ladders = [(c, b) for t, c, b, _ in results if t == "compare"]
+        last = [c for k, (c, _) in enumerate(ladders) if c.batch == 1
+                and (k + 1 == len(ladders) or ladders[k + 1][1] is None)]
         threads = bench_thread_settings(last, args.repeats)
     report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start, cold=cold,
                            threads=threads)

@@ -140,7 +140,10 @@ def test_plan_covers_the_table_and_switches_change_one_thing():
 
 
 def test_compare_ladder_adds_one_means_per_row():
-    rows = generation.compare_plan(compile_=True)
+    plan = generation.compare_plan(compile_=True)
+    rows = [r for r in plan if r[0] == "compare"]
+    side = [r for r in plan if r[0] == "switches"]  # the fused post-ops: measured beside the packed rung
+    assert side and all(c.fused and not b.fused and c.packed_weights and b.packed_weights for _, c, b in side)
     starts = [c for _, c, b in rows if b is None]
     assert {(c.model, c.batch) for c in starts} == {("dip_default", 1), ("dip_paper", 1), ("mdm_paper", 1),
                                                      ("dip_default", 32), ("dip_paper", 32), ("mdm_paper", 32)}
@@ -158,7 +161,7 @@ def test_compare_ladder_adds_one_means_per_row():
             assert len(diff) == 1 and case.label() != prev.label(), (case, prev)
     ends = [c for k, (_, c, _) in enumerate(rows) if k + 1 == len(rows) or rows[k + 1][2] is None]
     assert all(c.precision == "bf16" and c.sdpa and (c.cache_text or c.arch == "mdm") for c in ends)
-    assert all((c.packed_weights and c.fused) or c.compile for c in ends)
+    assert all((c.packed_weights and not c.fused) or c.compile for c in ends)  # the default bf16 path
 
 
 def test_report_of_one_repetition_on_a_tiny_model():
@@ -215,7 +218,7 @@ def test_quick_run_end_to_end(tmp_path, capsys):
 def test_list_prints_the_plan_without_timing(capsys):
     assert generation.main(["--list", "--compare"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == len(generation.compare_plan()) and all(ln.startswith("compare") for ln in lines)
+    assert len(lines) == len(generation.compare_plan()) and all(ln.startswith(("compare", "switches")) for ln in lines)
 
 
 def test_cold_start_runs_a_fresh_process_to_its_first_motion():

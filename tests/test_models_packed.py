@@ -1,8 +1,8 @@
-"""Pre-packed bf16 linear weights with fused GELU / residual post-ops, used by bf16 generation.
+"""Pre-packed bf16 linear weights (used by bf16 generation) and their optional fused post-ops.
 
-Packing alone changes the weight layout, not the arithmetic (bit-identical on one thread); the fused
-post-ops apply GELU and the residual sum to the fp32 accumulator instead of a bf16-rounded output, so
-they are checked against fp32 arithmetic on the same bf16 inputs instead."""
+Packing changes the weight layout, not the arithmetic (bit-identical on one thread); the fused post-ops
+(``fuse=True``) apply GELU and the residual sum to the fp32 accumulator instead of a bf16-rounded output,
+so they are checked against fp32 arithmetic on the same bf16 inputs instead."""
 
 from __future__ import annotations
 
@@ -66,15 +66,19 @@ def test_bf16_copy_packs_every_linear_and_leaves_the_original():
     fast = bf16_inference_copy(model)
     assert sum(isinstance(m, PackedLinear) for m in fast.modules()) == n_linear > 0
     assert not any(isinstance(m, nn.Linear) for m in fast.modules())
-    # every feed-forward's GELU moved into its first product
     ffs = [m for m in fast.modules() if isinstance(m, FeedForward)]
+    assert ffs and all(f.fc1.act == "none" and isinstance(f.act, nn.GELU) for f in ffs)  # not fused by default
+    fused = bf16_inference_copy(model, fuse=True)
+    # with fuse=True every feed-forward's GELU moves into its first product
+    ffs = [m for m in fused.modules() if isinstance(m, FeedForward)]
     assert ffs and all(f.fc1.act == "gelu" and isinstance(f.act, nn.Identity) for f in ffs)
+    assert all(m.fuses_add for m in fused.modules() if isinstance(m, PackedLinear))
     assert next(model.parameters()).dtype == torch.float32  # the original is untouched
 
 
 @needs_packing
 @pytest.mark.parametrize("arch", ["dip_default", "mdm_default"])
-def test_packed_denoiser_is_as_close_to_fp32_as_unpacked_bf16(arch, one_thread):
+def test_packed_denoiser_gives_the_unpacked_bf16_numbers_and_fused_is_as_close_to_fp32(arch, one_thread):
     torch.manual_seed(0)
     model = build_model(load_config(arch)).eval()
     b, n = 2, 60
@@ -90,11 +94,13 @@ def test_packed_denoiser_is_as_close_to_fp32_as_unpacked_bf16(arch, one_thread):
     with torch.inference_mode():
         ref = as_denoiser(model, precision="bf16", pack_weights=False)(x, t, cond)
         fast = as_denoiser(model, precision="bf16")(x, t, cond)
+        fused = as_denoiser(bf16_inference_copy(model, fuse=True), precision="bf16")(x, t, cond)
         fp32 = as_denoiser(model)(x, t, cond)
-    err_fused, err_plain = (fast - fp32).abs().mean(), (ref - fp32).abs().mean()
-    assert err_fused <= 1.1 * err_plain  # fewer bf16 roundings: no further from fp32 than plain bf16
+    assert torch.equal(ref, fast)  # packing changes the weight layout, not the arithmetic
     assert (fast - fp32).abs().max() < 0.1 * fp32.abs().max()
-    assert not torch.equal(ref, fast)  # the fused post-ops are in use
+    err_fused, err_plain = (fused - fp32).abs().mean(), (ref - fp32).abs().mean()
+    assert err_fused <= 1.1 * err_plain  # fewer bf16 roundings: no further from fp32 than plain bf16
+    assert not torch.equal(ref, fused)  # the fused post-ops are in use
 
 
 @pytest.fixture
@@ -108,7 +114,7 @@ def one_thread():
 
 
 @needs_packing
-def test_bundled_generator_bf16_packed_matches_unpacked(one_thread):
+def test_bundled_generator_bf16_packed_equals_unpacked(one_thread):
     from trustmotion.pipeline import bundled_path, load_generator
 
     a = load_generator("dip", precision="bf16")
@@ -117,10 +123,7 @@ def test_bundled_generator_bf16_packed_matches_unpacked(one_thread):
     assert bundled_path("dip") == a.path
     fa = a.generate(["a person waves with the right hand"], [50], seed=3).features[0]
     fb = b.generate(["a person waves with the right hand"], [50], seed=3).features[0]
-    fp = load_generator("dip").generate(["a person waves with the right hand"], [50], seed=3).features[0]
-    # same seed and sampler: packed-and-fused stays as close to fp32 as plain bf16 does
-    assert np.abs(fa - fp).mean() <= 1.25 * np.abs(fb - fp).mean()
-    assert np.abs(fa - fb).mean() < 0.1 * np.abs(fp).mean()
+    np.testing.assert_array_equal(fa, fb)
 
 
 def test_pack_linears_is_a_no_op_without_support(monkeypatch):

@@ -77,9 +77,9 @@ def _cast_cond(cond: dict[str, Any], dtype: torch.dtype) -> dict[str, Any]:
     return {k: (v.to(dtype) if isinstance(v, Tensor) and v.is_floating_point() else v) for k, v in cond.items()}
 
 
-def bf16_inference_copy(model: nn.Module, pack_weights: bool = True, fuse: bool = True) -> nn.Module:
+def bf16_inference_copy(model: nn.Module, pack_weights: bool = True, fuse: bool = False) -> nn.Module:
     """A bf16 copy of ``model`` for sampling, its linear weights pre-packed unless ``pack_weights`` is false
-    (with GELU and residual sums fused into them unless ``fuse`` is false; models.packed)."""
+    (and GELU and residual sums fused into them with ``fuse``; models.packed)."""
     from trustmotion.models.packed import pack_linears
 
     out = copy.deepcopy(model).to(torch.bfloat16).eval()
@@ -96,7 +96,7 @@ class ModelDenoiser:
     ``precision``: ``fp32``; ``bf16-autocast`` (weights stay fp32, matmuls run in bf16 under autocast);
     ``bf16`` (a bf16 *copy* of the model, inputs cast to bf16: fastest on CPUs with AMX/AVX512-BF16, but
     later changes to the original model are not seen by this denoiser). ``pack_weights``: the bf16 copy's
-    linear weights are pre-packed for oneDNN, with GELU and residual sums as post-ops (models.packed).
+    linear weights are pre-packed for oneDNN (models.packed; the same bf16 products, less time per call).
     """
 
     def __init__(self, model: nn.Module, cache_text: bool = True, precision: str = "fp32",

@@ -64,11 +64,12 @@ class PackedLinear(nn.Module):
         return f"in_features={self.in_features}, out_features={self.out_features}, bf16 packed{act}"
 
 
-def pack_linears(model: nn.Module, rows_hint: int = 128, fuse: bool = True) -> int:
+def pack_linears(model: nn.Module, rows_hint: int = 128, fuse: bool = False) -> int:
     """Replace every ``nn.Linear`` of a bf16 inference copy by a ``PackedLinear`` in place; returns how many.
 
-    ``fuse``: feed-forward GELUs and residual sums become post-ops of the products before them (the
-    packed-only path, ``fuse=False``, is kept for the speed benchmark's ladder).
+    ``fuse``: feed-forward GELUs and residual sums become post-ops of the products before them. Off by
+    default: on this CPU it measured no faster than packing alone (benchmarks/RESULTS.md, switches) and it
+    changes the rounding of the bf16 path that the evaluation protocol measured.
 
     Does nothing (returns 0) where ``packing_supported()`` is false, so callers can always call it.
     """
