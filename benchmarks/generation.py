@@ -22,7 +22,6 @@ import copy
 import json
 import math
 import os
-import shlex
 import subprocess
 import sys
 import time
@@ -34,14 +33,14 @@ from typing import Any
 if __package__ in (None, ""):  # run as a script: make `benchmarks.common` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from trustmotion.runtime import choose_openmp_wait, describe_openmp_wait  # noqa: E402
+from trustmotion.runtime import OPENMP_VARS, choose_openmp_wait, describe_openmp_wait  # noqa: E402
 
-OPENMP_VARS = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
 USER_OPENMP = {k: os.environ[k] for k in OPENMP_VARS if k in os.environ}  # for the reproduce line
 # before torch loads: the OpenMP waiting `trustmotion generate` would choose on this machine now
 choose_openmp_wait(interactive=True)
 
 from benchmarks.common import (  # noqa: E402
+    command_line,
     fmt_ci,
     machine_info,
     markdown_table,
@@ -416,8 +415,7 @@ def bf16_copy_seconds(loaded: Loaded, repeats: int = 3) -> float:
     return min(time_calls(lambda: bf16_inference_copy(loaded.model), repeats))
 
 
-THREAD_SETTINGS = (("OMP_WAIT_POLICY=PASSIVE", {"OMP_WAIT_POLICY": "PASSIVE"}, 2),
-                   ("OMP_WAIT_POLICY=PASSIVE", {"OMP_WAIT_POLICY": "PASSIVE"}, 1))
+THREAD_SETTINGS = (({"OMP_WAIT_POLICY": "PASSIVE"}, 2), ({"OMP_WAIT_POLICY": "PASSIVE"}, 1))
 
 
 def bench_thread_settings(cases: Sequence[Case], repeats: int = 5) -> list[dict[str, Any]]:
@@ -425,7 +423,8 @@ def bench_thread_settings(cases: Sequence[Case], repeats: int = 5) -> list[dict[
     when torch loads, so they cannot change inside this run)."""
     out = []
     for case in cases:
-        for label, extra, threads in THREAD_SETTINGS:
+        for extra, threads in THREAD_SETTINGS:
+            label = ", ".join(f"{k}={v}" for k, v in extra.items())
             env = {k: v for k, v in os.environ.items() if k not in OPENMP_VARS} | extra
             argv = [sys.executable, str(Path(__file__).resolve()), "--one-case", json.dumps(asdict(case)),
                     "--threads", str(threads), "--repeats", str(repeats)]
@@ -528,10 +527,9 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
         out += [f"Text encoder (MiniLM, not in the times above): load {text['load_s']:.1f} s; encoding 1 prompt "
                 f"{fmt_ci(m1 * 1e3, h1 * 1e3)} ms, 32 prompts {fmt_ci(m32 * 1e3, h32 * 1e3)} ms.", ""]
     if threads:
-        by_case = {r["label"]: r for _, _, _, r in rows}
         table = []
         for t in threads:
-            here = by_case.get(t["label"])
+            here = by_label.get(t["label"])
             ratio = f"{t['s_per_motion'] / here['s_per_motion']:.2f}" if here else ""
             c = t["case"]
             table.append([f"{c['model']}, {c['frames']} frames, batch {c['batch']}: {Case(**c).switches()}",
@@ -633,8 +631,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if args.one_case is not None:
         return one_case(args)
     torch.set_num_threads(args.threads)
-    command = " ".join([*(f"{k}={v}" for k, v in USER_OPENMP.items()), "python benchmarks/generation.py",
-                        shlex.join(sys.argv[1:] if argv is None else list(argv))]).strip()
+    command = " ".join([*(f"{k}={v}" for k, v in USER_OPENMP.items()), command_line("generation.py", argv)])
     if args.compare:
         rows_plan = [r for r in compare_plan(args.compile, args.full) if r[1].model in args.models]
         if args.quick:

@@ -68,6 +68,7 @@ def test_bf16_copy_packs_every_linear_and_leaves_the_original():
     assert not any(isinstance(m, nn.Linear) for m in fast.modules())
     ffs = [m for m in fast.modules() if isinstance(m, FeedForward)]
     assert ffs and all(f.fc1.act == "none" and isinstance(f.act, nn.GELU) for f in ffs)  # not fused by default
+    assert not any(m.fuses_add for m in fast.modules() if isinstance(m, PackedLinear))
     fused = bf16_inference_copy(model, fuse=True)
     # with fuse=True every feed-forward's GELU moves into its first product
     ffs = [m for m in fused.modules() if isinstance(m, FeedForward)]

@@ -16,11 +16,13 @@ import os
 # libgomp spin iterations before sleeping: ~tens of microseconds, enough to bridge the gap between two
 # operators of one forward pass, short enough to cost little when the thread is really idle
 SHORT_SPIN = "30000"
+# the settings libgomp reads at start-up that this module chooses between (and never overrides)
+OPENMP_VARS = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
 
 
 def choose_openmp_wait(interactive: bool) -> str:
     """Set the OpenMP wait policy for this process (unless the user set one); returns what is in effect."""
-    if "OMP_WAIT_POLICY" in os.environ or "GOMP_SPINCOUNT" in os.environ:
+    if any(k in os.environ for k in OPENMP_VARS):
         return describe_openmp_wait()
     if interactive and _spare_core():
         os.environ["GOMP_SPINCOUNT"] = SHORT_SPIN
@@ -30,7 +32,7 @@ def choose_openmp_wait(interactive: bool) -> str:
 
 
 def describe_openmp_wait() -> str:
-    parts = [f"{k}={os.environ[k]}" for k in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT") if k in os.environ]
+    parts = [f"{k}={os.environ[k]}" for k in OPENMP_VARS if k in os.environ]
     return ", ".join(parts) or "OpenMP default (libgomp: spin, then sleep)"
 
 

@@ -38,13 +38,12 @@ class PackedLinear(nn.Module):
     (exact); both it and the residual sum run as oneDNN post-ops on the fp32 accumulator, saving a pass
     over the output each (and one bf16 rounding)."""
 
-    fuses_add = True  # attention.linear_add passes the residual in
-
-    def __init__(self, linear: nn.Linear, rows_hint: int = 128, act: str = "none") -> None:
+    def __init__(self, linear: nn.Linear, rows_hint: int = 128, act: str = "none", fuse_add: bool = False) -> None:
         super().__init__()
         if act not in ("none", "gelu"):
             raise ValueError(f"PackedLinear: act must be 'none' or 'gelu', got {act!r}")
         self.in_features, self.out_features, self.act = linear.in_features, linear.out_features, act
+        self.fuses_add = fuse_add  # attention.linear_add then passes the residual in
         w = linear.weight.detach().to(torch.bfloat16)
         self.weight = torch.ops.mkldnn._reorder_linear_weight(w, rows_hint)
         self.bias = None if linear.bias is None else linear.bias.detach().to(torch.bfloat16)
@@ -79,17 +78,14 @@ def pack_linears(model: nn.Module, rows_hint: int = 128, fuse: bool = False) -> 
 
     model.eval().requires_grad_(False)
     n = 0
-    fusable = [m for m in model.modules() if isinstance(m, FeedForward) and isinstance(m.act, nn.GELU)]
-    for ff in fusable if fuse else []:
-        if ff.act.approximate == "none":  # fc1 and its GELU become one product
-            ff.fc1, ff.act = PackedLinear(ff.fc1, rows_hint, act="gelu"), nn.Identity()
+    for ff in [m for m in model.modules() if isinstance(m, FeedForward)] if fuse else []:
+        if isinstance(ff.act, nn.GELU) and ff.act.approximate == "none":  # fc1 and its GELU: one product
+            ff.fc1, ff.act = PackedLinear(ff.fc1, rows_hint, act="gelu", fuse_add=True), nn.Identity()
             n += 1
     for parent in list(model.modules()):
         for name, child in list(parent.named_children()):
             if isinstance(child, nn.Linear):
-                layer = PackedLinear(child, rows_hint)
-                layer.fuses_add = fuse
-                setattr(parent, name, layer)
+                setattr(parent, name, PackedLinear(child, rows_hint, fuse_add=fuse))
                 n += 1
     return n
 
