@@ -10,6 +10,12 @@ one generator configuration: the bundled generator, with or without ReAlign's re
     python benchmarks/realign.py table5 --model dip --mu 30 --eta 30 --rm-reward runs/reward_rm --reps 20
     python benchmarks/realign.py table6 --model dip --mu 30 --eta 30 --guidance 1 2.5 7.5 --reps 20
 
+A 20-repetition row costs about an hour on a 2-core CPU, so a table can be filled over several runs (or
+in parallel lanes): ``--only NAME ...`` runs those rows, ``--json`` keeps each finished row with the
+setting it was measured in, and ``--reuse FILE ...`` takes rows from earlier JSON files whose row and
+setting (model, precision, split, samples, repetitions, seed, evaluator) match exactly. The report lists the
+rows still missing; ``--report-only`` writes it from the reused rows without running anything.
+
 Selection rule (``select``): among the rows whose FID interval is not above the unguided row's (mean minus
 half-width at most the unguided mean plus half-width), the one with the highest R@3, ties broken by
 MM-Dist. Results go to ``benchmarks/RESULTS.md`` (one section per mode and model) with the command.
@@ -58,29 +64,85 @@ class Row:
         return self.text_weight != 0.0 or self.motion_weight != 0.0
 
 
-def select_rows(mus: Sequence[float], etas: Sequence[float], reward: str | None) -> list[Row]:
+ALL_STEPS = (0.0, 1.0)
+
+
+def steps_label(step_range: tuple[float, float]) -> str:
+    return "" if tuple(step_range) == ALL_STEPS else f", steps {step_range[0]:g}:{step_range[1]:g}"
+
+
+def select_rows(mus: Sequence[float], etas: Sequence[float], reward: str | None,
+                step_ranges: Sequence[tuple[float, float]] = (ALL_STEPS,)) -> list[Row]:  # fmt: skip
     rows = [Row("no ReAlign")]
-    rows += [Row(f"μ={m:g}, η={e:g}", m, e, reward) for m in mus for e in etas if m != 0.0 or e != 0.0]
+    rows += [Row(f"μ={m:g}, η={e:g}{steps_label(r)}", m, e, reward, step_range=tuple(r))
+             for m in mus for e in etas if m != 0.0 or e != 0.0 for r in step_ranges]  # fmt: skip
     return rows
 
 
-def table5_rows(mu: float, eta: float, reward: str | None, rm_reward: str | None) -> list[Row]:
+def table5_rows(mu: float, eta: float, reward: str | None, rm_reward: str | None,
+                step_range: tuple[float, float] = ALL_STEPS) -> list[Row]:  # fmt: skip
     """The paper's Table 5 ablation: T2M only, M2M only, both; with the step-aware reward and with RM."""
     rows = [Row("baseline (no ReAlign)")]
+    r = tuple(step_range)
     for label, path in (("step-aware", reward), ("RM (no step awareness)", rm_reward)):
         if label.startswith("RM") and rm_reward is None:
             continue
-        rows += [Row(f"T2M, {label}", mu, 0.0, path), Row(f"M2M, {label}", 0.0, eta, path),
-                 Row(f"T2M + M2M, {label}", mu, eta, path)]  # fmt: skip
+        rows += [Row(f"T2M, {label}", mu, 0.0, path, step_range=r), Row(f"M2M, {label}", 0.0, eta, path, step_range=r),
+                 Row(f"T2M + M2M, {label}", mu, eta, path, step_range=r)]  # fmt: skip
     return rows
 
 
-def table6_rows(mu: float, eta: float, guidances: Sequence[float], reward: str | None) -> list[Row]:
+def table6_rows(mu: float, eta: float, guidances: Sequence[float], reward: str | None,
+                step_range: tuple[float, float] = ALL_STEPS) -> list[Row]:  # fmt: skip
     """The paper's Table 6: classifier-free guidance scales, each without and with ReAlign."""
     rows = []
     for g in guidances:
-        rows += [Row(f"CFG {g:g}", guidance=g), Row(f"CFG {g:g} + ReAlign", mu, eta, reward, guidance=g)]
+        rows += [Row(f"CFG {g:g}", guidance=g),
+                 Row(f"CFG {g:g} + ReAlign", mu, eta, reward, guidance=g, step_range=tuple(step_range))]
     return rows
+
+
+# ----------------------------------------------------------------------------------- rows kept across runs
+def row_key(row: dict[str, Any], setting: dict[str, Any]) -> str:
+    """What makes two measured rows the same measurement: the row's configuration (not its display name)
+    and the setting it was measured in."""
+    conf = {k: v for k, v in row.items() if k != "name"}
+    conf["step_range"] = [float(x) for x in conf.get("step_range", ALL_STEPS)]
+    return json.dumps([conf, setting], sort_keys=True, default=float)
+
+
+def load_results(path: Path) -> list[dict[str, Any]]:
+    """The measured rows of a ``--json`` file (final or partial)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise TrustmotionError(f"{path}: not a readable results file ({exc})") from None
+    rows = data.get("results") if isinstance(data, dict) else None
+    if not isinstance(rows, list):
+        raise TrustmotionError(f"{path}: not a realign.py results file (no 'results' list)")
+    return [r for r in rows if isinstance(r, dict) and isinstance(r.get("row"), dict)]
+
+
+def merge_results(prior: Sequence[dict[str, Any]], done: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """A store's rows after a run: every earlier row kept unless the run re-measured it (same row, same
+    setting), then the run's rows."""
+    fresh = {row_key(r["row"], r.get("setting")) for r in done}
+    return [r for r in prior if row_key(r["row"], r.get("setting")) not in fresh] + list(done)
+
+
+def table_results(rows: Sequence[Row], measured: Sequence[dict[str, Any]], setting: dict[str, Any]
+                  ) -> tuple[list[dict[str, Any]], list[str]]:  # fmt: skip
+    """The table's rows in order, from whichever run measured them (named as the table names them), and
+    the names of the rows no run has measured yet."""
+    by_key = {row_key(r["row"], r.get("setting")): r for r in measured}
+    keys = [row_key(asdict(r), setting) for r in rows]
+    done = [{**by_key[k], "row": asdict(r)} for r, k in zip(rows, keys, strict=True) if k in by_key]
+    return done, [r.name for r, k in zip(rows, keys, strict=True) if k not in by_key]
+
+
+def load_reusable(files: Sequence[Path], setting: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Finished rows of earlier ``--json`` files measured in exactly ``setting``, by ``row_key``."""
+    return {row_key(r["row"], setting): r for f in files for r in load_results(f) if r.get("setting") == setting}
 
 
 # ------------------------------------------------------------------------------------------------ running
@@ -107,20 +169,26 @@ def make_generate(gen: Any, row: Row, realigns: dict[Any, Any], index_data: Path
 
 def run_rows(rows: Sequence[Row], gen: Any, evaluator: Any, samples: Sequence[Any], reps: int, seed: int,
              index_data: Path | None, progress: bool = True,
-             on_row: Callable[[list[dict[str, Any]]], None] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+             on_row: Callable[[list[dict[str, Any]]], None] | None = None,
+             setting: dict[str, Any] | None = None) -> list[dict[str, Any]]:  # fmt: skip
     """One protocol run per row; ``on_row(results so far)`` after each (a long run keeps what it finished)."""
+    import torch
+
     from trustmotion.eval.protocol import ProtocolConfig, run_protocol
 
     realigns: dict[Any, Any] = {}
     out = []
     for row in rows:
+        if progress:
+            print(f"row {row.name} ({time.strftime('%H:%M:%S')})", file=sys.stderr)
         generate = make_generate(gen, row, realigns, index_data)
         t0 = time.time()
         cfg = ProtocolConfig(reps=reps, seed=seed, multimodality=False)
         result = run_protocol(evaluator, samples, generate, cfg, progress=progress)
         gen_s = result["config"]["generation_seconds_per_rep"]
         out.append({"row": asdict(row), "generated": result["rows"]["generated"], "real": result["rows"]["real"],
-                    "seconds": time.time() - t0, "s_per_motion": gen_s / len(samples)})  # fmt: skip
+                    "seconds": time.time() - t0, "s_per_motion": gen_s / len(samples),
+                    "threads": torch.get_num_threads(), "setting": setting})  # fmt: skip
         if progress:
             g = result["rows"]["generated"]
             print(f"{row.name}: R@3 {g['r_precision_top3']['mean']:.3f} FID {g['fid']['mean']:.3f} "
@@ -146,19 +214,24 @@ def cell(v: dict[str, float | None]) -> str:
 
 
 def report(mode: str, results: Sequence[dict[str, Any]], command: str, machine: dict[str, Any],
-           info: dict[str, Any]) -> str:  # fmt: skip
-    head = ["configuration", *(h for _, h in COLUMNS), "s / motion"]
+           info: dict[str, Any], missing: Sequence[str] = ()) -> str:  # fmt: skip
+    threads = {r.get("threads") for r in results}
+    per_row = len(threads) > 1  # rows from lanes with other thread counts: say which, beside their time
+    head = ["configuration", *(h for _, h in COLUMNS), "s / motion" + (" (threads)" if per_row else "")]
     rows = [["Real", *(cell(results[0]["real"][k]) for k, _ in COLUMNS), ""]]
-    rows += [[r["row"]["name"], *(cell(r["generated"][k]) for k, _ in COLUMNS), round(r["s_per_motion"], 3)]
+    rows += [[r["row"]["name"], *(cell(r["generated"][k]) for k, _ in COLUMNS),
+              f"{r['s_per_motion']:.3f}" + (f" ({r.get('threads')})" if per_row else "")]
              for r in results]  # fmt: skip
     lines = [f"Reproduce: `{command}`", "",
              f"Machine: {machine['cpu']}, {machine['logical_cpus']} logical CPUs, torch {machine['torch']}, "
              f"{machine['threads']} threads, load average {machine['load_average']}, {machine['date_utc']}.", "",
              f"Generator {info['generator']}; split `{info['split']}` ({info['n']} samples), {info['reps']} "
              f"repetitions (mean ± 95% interval), MultiModality off; evaluator `{info['evaluator']}`; "
-             f"{info['seconds'] / 60:.0f} min in all.", "",
+             f"{info['seconds'] / 60:.0f} min in all{info.get('realign', '')}.", "",
              markdown_table(head, rows), ""]  # fmt: skip
-    if mode == "select":
+    if missing:
+        lines += ["Not run yet (the table is incomplete): " + "; ".join(missing) + ".", ""]
+    if mode == "select" and not (results[0]["row"].get("text_weight") or results[0]["row"].get("motion_weight")):
         best = choose(results)
         lines += [f"Chosen on {info['split']}: **{best['row']['name']}** (highest R@3 whose FID interval is not "
                   "above the unguided row's).", ""]  # fmt: skip
@@ -180,9 +253,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--reward", help="step-aware reward bundle or run (default: the bundled one)")
     p.add_argument("--rm-reward", help="reward trained with --no-step-aware, for table5's RM rows")
     p.add_argument("--index-data", type=Path, help="corpus of the M2M retrieval index (default: --data)")
+    p.add_argument("--steps", dest="step_ranges", nargs="+", default=["0:1"], metavar="A:B",
+                   help="guided fraction(s) of the sampling steps (select: one row per range; tables: the first)")
+    p.add_argument("--only", nargs="+", metavar="NAME", help="run only these rows (names as in the table)")
+    p.add_argument("--reuse", type=Path, nargs="+", default=[], metavar="JSON",
+                   help="take finished rows from these earlier --json files when row and setting match")
+    p.add_argument("--report-only", action="store_true", help="run nothing; report the reused rows")
     p.add_argument("--precision", default="bf16", choices=["fp32", "bf16"])
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--results", type=Path, default=RESULTS)
+    p.add_argument("--title", help="section heading in --results (default: from the mode and the model)")
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
 
@@ -191,39 +271,60 @@ def main(argv: Sequence[str] | None = None) -> int:
     from trustmotion.data.humanml3d import load_split
     from trustmotion.eval.commands import DEFAULT_EVALUATOR
     from trustmotion.eval.evaluator import load_evaluator
+    from trustmotion.methods.realign import parse_step_range
     from trustmotion.pipeline import load_generator
 
     torch.set_num_threads(max(1, args.threads))
     split = args.split or ("val" if args.mode == "select" else "test")
+    ranges = [parse_step_range(r) for r in args.step_ranges]
     if args.mode == "select":
-        rows = select_rows(args.mu, args.eta, args.reward)
+        rows = select_rows(args.mu, args.eta, args.reward, ranges)
     elif args.mode == "table5":
-        rows = table5_rows(args.mu[0], args.eta[0], args.reward, args.rm_reward)
+        rows = table5_rows(args.mu[0], args.eta[0], args.reward, args.rm_reward, ranges[0])
     else:
-        rows = table6_rows(args.mu[0], args.eta[0], args.guidance, args.reward)
+        rows = table6_rows(args.mu[0], args.eta[0], args.guidance, args.reward, ranges[0])
+    unknown = sorted(set(args.only or ()) - {r.name for r in rows})
+    if unknown:
+        raise TrustmotionError(f"--only: no row named {unknown[0]!r} in {args.mode} (rows: "
+                               + "; ".join(r.name for r in rows) + ")")
     gen = load_generator(args.model, precision=args.precision)
     evaluator = load_evaluator(DEFAULT_EVALUATOR)
     samples = load_split(args.data, split, progress=True)
     if args.limit is not None:
         samples = samples[: args.limit]
-    t0 = time.time()
+    setting = {"model": args.model, "generator": gen.path.name, "precision": args.precision, "split": split,
+               "n": len(samples), "reps": args.reps, "seed": args.seed, "evaluator": DEFAULT_EVALUATOR.name}
+    reusable = load_reusable(args.reuse, setting)
+    wanted = set(args.only) if args.only else {r.name for r in rows}
+    todo = [] if args.report_only else [r for r in rows
+                                        if r.name in wanted and row_key(asdict(r), setting) not in reusable]
 
-    def save_partial(done: list[dict[str, Any]]) -> None:
+    # --json is a store: rows it already holds (any setting) are kept, a re-measured row replaces its own
+    prior = load_results(args.json) if args.json and args.json.is_file() else []
+
+    def store(done: list[dict[str, Any]], **extra: Any) -> None:
         if args.json:
-            args.json.write_text(json.dumps({"partial": True, "results": done}, indent=2, default=float) + "\n")
+            merged = merge_results(prior, done)
+            args.json.write_text(json.dumps({**extra, "results": merged}, indent=2, default=float) + "\n")
 
-    results = run_rows(rows, gen, evaluator, samples, args.reps, args.seed, args.index_data or args.data,
-                       on_row=save_partial)
+    new = run_rows(todo, gen, evaluator, samples, args.reps, args.seed, args.index_data or args.data,
+                   on_row=lambda done: store(done, partial=True), setting=setting)
+    results, missing = table_results(rows, [*reusable.values(), *new], setting)
+    if not results:
+        raise TrustmotionError("no rows measured or reused: nothing to report")
     command = command_line("realign.py", argv)
     info = {"generator": f"{gen.path.name} ({gen.arch}, {args.precision})", "split": split, "n": len(samples),
-            "reps": args.reps, "evaluator": DEFAULT_EVALUATOR.name, "seconds": time.time() - t0}  # fmt: skip
-    text = report(args.mode, results, command, machine_info(), info)
+            "reps": args.reps, "evaluator": DEFAULT_EVALUATOR.name,
+            "seconds": sum(r["seconds"] for r in results)}  # fmt: skip
+    if args.mode != "select":
+        info["realign"] = (f"; ReAlign rows at μ = {args.mu[0]:g}, η = {args.eta[0]:g}, guided steps "
+                           f"{ranges[0][0]:g}:{ranges[0][1]:g}")
+    text = report(args.mode, results, command, machine_info(), info, missing)
     print(text)
     title = {"select": "ReAlign scale selection", "table5": "ReAlign Table 5", "table6": "ReAlign Table 6"}
-    replace_section(args.results, f"{title[args.mode]} ({gen.arch})", text)
+    replace_section(args.results, args.title or f"{title[args.mode]} ({gen.arch})", text)
     print(f"wrote {args.results}", file=sys.stderr)
-    if args.json:
-        args.json.write_text(json.dumps({"info": info, "results": results}, indent=2, default=float) + "\n")
+    store(new, info=info, table=[r["row"]["name"] for r in results], missing=missing)
     return 0
 
 

@@ -42,3 +42,62 @@ def test_choose_takes_the_best_r3_whose_fid_is_not_worse():
         "cpu": "x", "logical_cpus": 2, "torch": "2", "threads": 2, "load_average": "0", "date_utc": "now"},
         {"generator": "g", "split": "val", "n": 10, "reps": 3, "evaluator": "e", "seconds": 60})
     assert "**mild**" in text and "| hacked | 0.750 ± 0.010 | 0.850 ± 0.010 | 0.950 ± 0.010 | 9.000 ± 0.500" in text
+
+
+SETTING = {"model": "dip", "generator": "g.safetensors", "precision": "bf16", "split": "test", "n": 588,
+           "reps": 20, "seed": 0, "evaluator": "e"}
+
+
+def _measured(row, setting=SETTING, fid=5.0):
+    from dataclasses import asdict
+
+    return {**_result(row.name, 0.8, fid, 0.1), "row": asdict(row), "setting": setting, "seconds": 60.0}
+
+
+def test_a_row_is_reused_only_in_the_same_setting(tmp_path):
+    import json
+
+    t2m, m2m = bench.table5_rows(300.0, 100.0, None, None)[1:3]
+    other = {**SETTING, "reps": 2}
+    f = tmp_path / "a.json"
+    f.write_text(json.dumps({"partial": True, "results": [_measured(t2m), _measured(m2m, other)]}))
+    found = bench.load_reusable([f], SETTING)
+    assert list(found) == [bench.row_key(_measured(t2m)["row"], SETTING)]
+    renamed = {**_measured(t2m)["row"], "name": "another label"}  # the display name is not part of the key
+    assert bench.row_key(renamed, SETTING) in found
+    later = bench.Row("T2M, step-aware", 300.0, 0.0, None, step_range=(0.5, 1.0))  # other guided steps
+    assert bench.row_key(_measured(later)["row"], SETTING) not in found
+    (tmp_path / "bad.json").write_text("[1, 2]")
+    try:
+        bench.load_reusable([tmp_path / "bad.json"], SETTING)
+    except bench.TrustmotionError as exc:
+        assert "no 'results' list" in str(exc)
+    else:
+        raise AssertionError("a file without results was accepted")
+
+
+def test_a_store_keeps_earlier_rows_and_replaces_only_a_remeasured_one():
+    base, t2m = bench.table5_rows(300.0, 100.0, None, None)[:2]
+    prior = [_measured(base, fid=8.0), _measured(t2m, fid=7.0), _measured(t2m, {**SETTING, "reps": 2}, fid=6.0)]
+    merged = bench.merge_results(prior, [_measured(t2m, fid=6.5)])
+    assert [(r["row"]["name"], r["setting"]["reps"], r["generated"]["fid"]["mean"]) for r in merged] == [
+        ("baseline (no ReAlign)", 20, 8.0), ("T2M, step-aware", 2, 6.0), ("T2M, step-aware", 20, 6.5)]
+
+
+def test_the_report_lists_missing_rows_and_per_row_threads():
+    rows = bench.table5_rows(300.0, 100.0, None, None)
+    lane_b = {**_measured(rows[1]), "threads": 2}
+    lane_b["row"] = {**lane_b["row"], "name": "old label"}
+    done, missing = bench.table_results(rows, [lane_b, {**_measured(rows[0]), "threads": 1}], SETTING)
+    assert [r["row"]["name"] for r in done] == ["baseline (no ReAlign)", "T2M, step-aware"]  # table order, names
+    text = bench.report("table5", done, "python benchmarks/realign.py table5", {
+        "cpu": "x", "logical_cpus": 2, "torch": "2", "threads": 2, "load_average": "0", "date_utc": "now"},
+        {"generator": "g", "split": "test", "n": 588, "reps": 20, "evaluator": "e", "seconds": 120}, missing)
+    assert "Not run yet (the table is incomplete): M2M, step-aware; T2M + M2M, step-aware." in text
+    assert "| s / motion (threads) |" in text and "| 0.100 (1) |" in text and "| 0.100 (2) |" in text
+
+
+def test_select_names_rows_by_their_guided_steps():
+    rows = bench.select_rows([300.0], [0.0], None, [(0.0, 1.0), (0.5, 1.0)])
+    assert [r.name for r in rows] == ["no ReAlign", "μ=300, η=0", "μ=300, η=0, steps 0.5:1"]
+    assert rows[2].step_range == (0.5, 1.0)
