@@ -294,7 +294,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         samples = samples[: args.limit]
     setting = {"model": args.model, "generator": gen.path.name, "precision": args.precision, "split": split,
                "n": len(samples), "reps": args.reps, "seed": args.seed, "evaluator": DEFAULT_EVALUATOR.name}
-    reusable = load_reusable(args.reuse, setting)
+    # `--json F --reuse F` resumes a table; F does not exist yet on the first run
+    reusable = load_reusable([f for f in args.reuse if f != args.json or f.is_file()], setting)
     wanted = set(args.only) if args.only else {r.name for r in rows}
     todo = [] if args.report_only else [r for r in rows
                                         if r.name in wanted and row_key(asdict(r), setting) not in reusable]
