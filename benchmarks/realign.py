@@ -103,11 +103,16 @@ def table6_rows(mu: float, eta: float, guidances: Sequence[float], reward: str |
 
 
 # ----------------------------------------------------------------------------------- rows kept across runs
-def row_key(row: dict[str, Any], setting: dict[str, Any]) -> str:
+def row_key(row: dict[str, Any], setting: dict[str, Any] | None) -> str:
     """What makes two measured rows the same measurement: the row's configuration (not its display name)
-    and the setting it was measured in."""
+    and the setting it was measured in. Guidance None is the generator's default (``setting["guidance"]``),
+    so Table 5's baseline and Table 6's row at the default scale are one measurement."""
     conf = {k: v for k, v in row.items() if k != "name"}
     conf["step_range"] = [float(x) for x in conf.get("step_range", ALL_STEPS)]
+    if conf.get("guidance") is None and setting is not None:
+        conf["guidance"] = setting.get("guidance")
+    if conf.get("guidance") is not None:
+        conf["guidance"] = float(conf["guidance"])
     return json.dumps([conf, setting], sort_keys=True, default=float)
 
 
@@ -293,7 +298,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.limit is not None:
         samples = samples[: args.limit]
     setting = {"model": args.model, "generator": gen.path.name, "precision": args.precision, "split": split,
-               "n": len(samples), "reps": args.reps, "seed": args.seed, "evaluator": DEFAULT_EVALUATOR.name}
+               "n": len(samples), "reps": args.reps, "seed": args.seed, "evaluator": DEFAULT_EVALUATOR.name,
+               "guidance": gen.default_guidance}  # fmt: skip
     # `--json F --reuse F` resumes a table; F does not exist yet on the first run
     reusable = load_reusable([f for f in args.reuse if f != args.json or f.is_file()], setting)
     wanted = set(args.only) if args.only else {r.name for r in rows}

@@ -45,7 +45,7 @@ def test_choose_takes_the_best_r3_whose_fid_is_not_worse():
 
 
 SETTING = {"model": "dip", "generator": "g.safetensors", "precision": "bf16", "split": "test", "n": 588,
-           "reps": 20, "seed": 0, "evaluator": "e"}
+           "reps": 20, "seed": 0, "evaluator": "e", "guidance": 7.5}
 
 
 def _measured(row, setting=SETTING, fid=5.0):
@@ -101,3 +101,15 @@ def test_select_names_rows_by_their_guided_steps():
     rows = bench.select_rows([300.0], [0.0], None, [(0.0, 1.0), (0.5, 1.0)])
     assert [r.name for r in rows] == ["no ReAlign", "μ=300, η=0", "μ=300, η=0, steps 0.5:1"]
     assert rows[2].step_range == (0.5, 1.0)
+
+
+def test_the_default_guidance_scale_is_one_measurement_across_tables():
+    from dataclasses import asdict
+
+    base = bench.table5_rows(300.0, 100.0, None, None)[0]
+    cfg = bench.table6_rows(300.0, 100.0, [2.5, 7.5], None)
+    keys = [bench.row_key(asdict(r), SETTING) for r in cfg]
+    assert bench.row_key(asdict(base), SETTING) == keys[2]  # "CFG 7.5" is the baseline at the default 7.5
+    assert len(set(keys)) == 4
+    both = bench.table5_rows(300.0, 100.0, None, None)[3]  # T2M + M2M at the default scale = CFG 7.5 + ReAlign
+    assert bench.row_key(asdict(both), SETTING) == keys[3]
