@@ -176,7 +176,7 @@ def compare_plan(compile_: bool = False, full: bool = False) -> list[tuple[str, 
         if t.batch > 1 and t.model != "dip_default" and not full:
             ladder = ladder[-1:]
         ladder.append(replace(ladder[-1], packed=True))
-        if compile_ and (t.batch == 1 or full):
+        if compile_:
             ladder.append(replace(ladder[-1], compile=True))
         rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
         if t.batch == 1 or t.model == "dip_default":  # a means measured but not kept: beside its base row
@@ -213,16 +213,19 @@ def load_model(name: str, seed: int = 0) -> Loaded:
 
 
 def motion_flops(model: Any, frames: int, steps: int, *, n_tokens: int = 0, guided: bool = True,
-                 cache_text: bool = True) -> int:
+                 cache_text: bool = True, attention_only: bool = False) -> int:
     """Counted FLOPs of generating one motion of ``frames`` frames (guidance doubles every forward).
 
     MDM: ``steps`` forwards over all frames. DiP: ceil(frames / chunk) autoregressive chunks of ``steps``
     forwards each; with the text K/V cache the text projection and K/V run once per chunk, not per step.
+    ``attention_only``: just the attention products' share (``attention_flops``).
     """
     g = 2 if guided else 1
     if model.arch == "mdm":
-        return steps * model.forward_flops(frames, batch=g)
+        return steps * (model.attention_flops if attention_only else model.forward_flops)(frames, batch=g)
     chunks = math.ceil(frames / model.chunk_len)
+    if attention_only:
+        return chunks * steps * model.attention_flops(n_tokens, batch=g)
     cached = model.forward_flops(n_tokens, batch=g, cached_text=True)
     if cache_text:
         text = model.forward_flops(n_tokens, batch=g) - cached
@@ -244,6 +247,11 @@ def case_model(loaded: Loaded, case: Case) -> Any:
     if case.precision == "bf16":  # converted once per case, as the pipeline's Generator does at load
         model = bf16_inference_copy(model, pack_weights=case.packed_weights, fuse=case.fused)
     if case.compile:
+        import torch._inductor.config as inductor_config
+
+        # the weights are constants at inference: freezing lets inductor fold and pre-pack them for oneDNN
+        # (what PackedLinear does by hand); without it compiled bf16 re-lays-out every weight per call
+        inductor_config.freezing = True
         model = torch.compile(model)
     return model
 
@@ -322,6 +330,42 @@ def bench_case(loaded: Loaded, case: Case, enc: Any, ceilings: dict[str, float],
         "gflop_per_motion": flops / 1e9, "gflops": gflops, "pct_of_ceiling": 100.0 * gflops / ceiling,
         "warmup_s": warmup, "finite": bool(torch.isfinite(out[-1]).all()),
     }
+
+
+OP_KINDS = (("products", ("linear", "addmm", "aten::mm", "bmm", "matmul")),
+            ("attention kernel", ("scaled_dot_product",)), ("layer norm", ("layer_norm",)))  # fmt: skip
+
+
+def op_kind(name: str) -> str:
+    return next((kind for kind, keys in OP_KINDS if any(k in name for k in keys)), "other operators")
+
+
+def time_breakdown(loaded: Loaded, case: Case, enc: Any, steps: int = 1) -> dict[str, Any]:
+    """Where one generation's time goes: torch.profiler's self time per kind of operator (products,
+    the attention kernel, layer norm, the rest) over a ``steps``-step generation after a warm-up, and the
+    GFLOP/s of the products and of the attention kernel on their own counted FLOPs."""
+    from torch.profiler import ProfilerActivity, profile
+
+    model = case_model(loaded, case)
+    run = make_runner(loaded, case, enc, steps=steps, model=model)
+    run()
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        t0 = time.perf_counter()
+        run()
+        wall = time.perf_counter() - t0
+    seconds: dict[str, float] = {kind: 0.0 for kind, _ in OP_KINDS}
+    seconds["other operators"] = 0.0
+    for e in prof.key_averages():
+        seconds[op_kind(e.key)] += e.self_cpu_time_total / 1e6
+    seconds["outside operators"] = max(0.0, wall - sum(seconds.values()))
+    n_tokens = int(enc.tokens.shape[1])
+    total = case.batch * motion_flops(loaded.model, case.frames, steps, n_tokens=n_tokens, cache_text=case.cache_text)
+    attention = case.batch * motion_flops(loaded.model, case.frames, steps, n_tokens=n_tokens, attention_only=True)
+    return {"label": case.label(), "case": asdict(case), "steps": steps, "wall_s": wall, "seconds": seconds,
+            "share": {k: v / wall for k, v in seconds.items()},
+            "products_gflops": (total - attention) / max(seconds["products"], 1e-12) / 1e9,
+            "attention_gflops": attention / max(seconds["attention kernel"], 1e-12) / 1e9,
+            "attention_flop_share": attention / total}
 
 
 def bench_text_encoder(repeats: int) -> dict[str, Any]:
@@ -492,7 +536,8 @@ def row_order(c: Case) -> tuple:
 def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[str, Any]],
                   rows: list[tuple[str, Case, Case | None, dict[str, Any]]], text: dict[str, Any] | None,
                   copies: dict[str, float], wall_s: float, planned: int | None = None,
-                  cold: list[dict[str, Any]] | None = None, threads: list[dict[str, Any]] | None = None) -> str:
+                  cold: list[dict[str, Any]] | None = None, threads: list[dict[str, Any]] | None = None,
+                  breakdown: list[dict[str, Any]] | None = None) -> str:
     """The Markdown section: how it was produced, the ceilings, the tables and what the columns mean."""
     by_label = {r["label"]: r for _, _, _, r in rows}
     out = [f"Produced by `{command}` ({wall_s / 60:.1f} min) on {info['date_utc']}.", ""]
@@ -541,6 +586,19 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
                 "woken for every operator, which on a quiet machine costs more than the second thread gains.", "",
                 markdown_table(["configuration", "OpenMP waiting, threads", "runs", "s / motion (95% CI)",
                                 "× this run's time"], table), ""]
+    if breakdown:
+        kinds = [k for k, _ in OP_KINDS] + ["other operators", "outside operators"]
+        table = [[f"{b['case']['model']}, {b['case']['frames']} frames, batch {b['case']['batch']}: "
+                  f"{Case(**b['case']).switches()}", f"{100 * b['attention_flop_share']:.1f}",
+                  *(f"{100 * b['share'][k]:.0f}" for k in kinds), f"{b['products_gflops']:.0f}",
+                  f"{b['attention_gflops']:.0f}"] for b in breakdown]  # fmt: skip
+        out += ["### Where the time goes at batch 32", "",
+                "One profiled generation (1 sampling step per chunk, after a warm-up) of the packed bf16 rung of "
+                "each paper-size batch-32 ladder: torch.profiler's self time per kind of operator, as % of the wall "
+                "time, and the GFLOP/s of the products and of the attention kernel on their own counted FLOPs "
+                "(the ceiling of this run is the bf16 square-matmul rate above).", "",
+                markdown_table(["configuration", "attention % of FLOPs", *(f"{k} % of time" for k in kinds),
+                                "products GFLOP/s", "attention GFLOP/s"], table), ""]  # fmt: skip
     for c in cold or []:
         st = c["stages"]
         out += [f"Cold start ({c['model']}, {c['precision']}, {c['weights']}): a new Python process to its first "
@@ -674,14 +732,16 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if args.cold or args.compare:
         precisions = ["fp32"] if args.quick else ["fp32", "bf16"]
         cold = [bench_cold_start("dip", 120, args.threads, p, 1 if args.quick else 3) for p in precisions]
-    threads = []
+    threads, breakdown = [], []
     if args.compare and not args.quick:
         ladders = [(c, b) for t, c, b, _ in results if t == "compare"]
         last = [c for k, (c, _) in enumerate(ladders) if c.batch == 1
                 and (k + 1 == len(ladders) or ladders[k + 1][1] is None)]
         threads = bench_thread_settings(last, args.repeats)
+        ends = [c for c, _ in ladders if c.batch > 1 and c.model != "dip_default" and c.packed_weights]
+        breakdown = [time_breakdown(loaded[c.model], c, encodings[c.batch]) for c in ends]
     report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start, cold=cold,
-                           threads=threads)
+                           threads=threads, breakdown=breakdown)
     print(f"## {section}\n\n{report}")
     if target is not None:
         replace_section(target, section, report)
@@ -689,7 +749,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if args.json is not None:
         args.json.write_text(json.dumps({"machine": info, "command": command, "ceilings": ceilings,
                                          "text_encoder": text, "bf16_copy_s": copies, "cold_start": cold,
-                                         "thread_settings": threads,
+                                         "thread_settings": threads, "time_breakdown": breakdown,
                                          "rows": [{"table": t, "base": b.label() if b else None, **r}
                                                   for t, _, b, r in results]}, indent=1, default=str))
     return 0

@@ -126,6 +126,8 @@ def test_analytic_flops_match_torch_counter():
         m(x, t, {"pooled": cond["pooled"]})
     counted = counter.get_total_flops()
     assert abs(m.forward_flops(60) - counted) / counted < 0.01, (m.forward_flops(60), counted)
+    by_op = counter.get_flop_counts()["Global"]  # the attention products are the batched matmuls here
+    assert m.attention_flops(60) == sum(v for op, v in by_op.items() if "bmm" in str(op)) > 0
 
 
 @torch.no_grad()
