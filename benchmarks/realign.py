@@ -211,6 +211,20 @@ def choose(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return max(ok, key=lambda r: (r["generated"]["r_precision_top3"]["mean"], -r["generated"]["mm_dist"]["mean"]))
 
 
+def whole_table_args(argv: Sequence[str]) -> list[str]:
+    """The arguments that measure every row at once: ``argv`` without ``--only``, ``--reuse`` (and their
+    values) and ``--report-only``, for the report's reproduce line when a table was filled run by run."""
+    out, skipping = [], False
+    for a in argv:
+        if a.startswith("--"):
+            skipping = a.split("=", 1)[0] in ("--only", "--reuse")
+            if skipping or a == "--report-only":
+                continue
+        if not skipping:
+            out.append(a)
+    return out
+
+
 # ------------------------------------------------------------------------------------------------- report
 def cell(v: dict[str, float | None]) -> str:
     if v["mean"] is None:
@@ -319,7 +333,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     results, missing = table_results(rows, [*reusable.values(), *new], setting)
     if not results:
         raise TrustmotionError("no rows measured or reused: nothing to report")
-    command = command_line("realign.py", argv)
+    command = command_line("realign.py", whole_table_args(sys.argv[1:] if argv is None else list(argv)))
     info = {"generator": f"{gen.path.name} ({gen.arch}, {args.precision})", "split": split, "n": len(samples),
             "reps": args.reps, "evaluator": DEFAULT_EVALUATOR.name,
             "seconds": sum(r["seconds"] for r in results)}  # fmt: skip

@@ -113,3 +113,9 @@ def test_the_default_guidance_scale_is_one_measurement_across_tables():
     assert len(set(keys)) == 4
     both = bench.table5_rows(300.0, 100.0, None, None)[3]  # T2M + M2M at the default scale = CFG 7.5 + ReAlign
     assert bench.row_key(asdict(both), SETTING) == keys[3]
+
+
+def test_the_reproduce_line_measures_the_whole_table():
+    argv = ["table5", "--mu", "1000", "--only", "T2M, step-aware", "M2M, step-aware", "--reps", "20",
+            "--reuse", "a.json", "b.json", "--report-only", "--json", "a.json"]
+    assert bench.whole_table_args(argv) == ["table5", "--mu", "1000", "--reps", "20", "--json", "a.json"]
