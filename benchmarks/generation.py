@@ -581,8 +581,9 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
                           f"{t['waiting']}, {t['threads']} thread{'s' if t['threads'] > 1 else ''}", t["repeats"],
                           fmt_ci(t["s_per_motion"], t["s_per_motion_ci95"]), ratio])
         out += ["### Thread settings", "",
-                f"The last row of each batch-1 ladder again, in a fresh process with other OpenMP settings (this run: "
-                f"{describe_openmp_wait()}, {info['threads']} threads). Sleeping idle threads (PASSIVE) must be "
+                "The packed bf16 row of each batch-1 ladder (the default path) again, in a fresh process with "
+                f"other OpenMP settings (this run: {describe_openmp_wait()}, {info['threads']} threads). Sleeping "
+                "idle threads (PASSIVE) must be "
                 "woken for every operator, which on a quiet machine costs more than the second thread gains.", "",
                 markdown_table(["configuration", "OpenMP waiting, threads", "runs", "s / motion (95% CI)",
                                 "× this run's time"], table), ""]
@@ -735,9 +736,9 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     threads, breakdown = [], []
     if args.compare and not args.quick:
         ladders = [(c, b) for t, c, b, _ in results if t == "compare"]
-        last = [c for k, (c, _) in enumerate(ladders) if c.batch == 1
-                and (k + 1 == len(ladders) or ladders[k + 1][1] is None)]
-        threads = bench_thread_settings(last, args.repeats)
+        # the default (packed bf16, not compiled) rung of each batch-1 ladder: what `generate` runs
+        defaults = [c for c, _ in ladders if c.batch == 1 and c.packed_weights and not c.fused]
+        threads = bench_thread_settings(defaults, args.repeats)
         ends = [c for c, _ in ladders if c.batch > 1 and c.model != "dip_default" and c.packed_weights]
         breakdown = [time_breakdown(loaded[c.model], c, encodings[c.batch]) for c in ends]
     report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start, cold=cold,
