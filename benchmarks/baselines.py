@@ -7,6 +7,13 @@
 Writes the "Generator baselines" section of benchmarks/RESULTS.md: the Real row, one row per generator (mean ±
 95% interval over the repetitions), the wall time per repetition, and the issue's targets (generated R@3 at
 least 0.85 × the real R@3, FID at most 3 × FID(real train, real test)) with the factor each row is off by.
+
+Issue 7's quality check of a speed switch (two results of the same generator, with and without it):
+
+    python benchmarks/baselines.py --section "Generation quality: bf16 vs fp32 (dip)" --overlap \
+        --result fp32=benchmarks/results/dip_fp32_test20.json --result bf16=benchmarks/results/dip_bf16_test20.json
+
+``--overlap`` adds, per metric, whether the two rows' 95% intervals overlap.
 """
 
 from __future__ import annotations
@@ -81,6 +88,26 @@ def report(results: dict[str, dict[str, Any]], command: str) -> str:
     return "\n".join(lines)
 
 
+def overlap_lines(results: dict[str, dict[str, Any]]) -> list[str]:
+    """Per metric of two results: their means, intervals and whether the intervals overlap."""
+    (na, a), (nb, b) = list(results.items())
+    out, apart = [], []
+    for key, head in COLUMNS:
+        va, vb = a["rows"]["generated"][key], b["rows"]["generated"][key]
+        if va["mean"] is None or vb["mean"] is None:
+            continue
+        gap, room = abs(va["mean"] - vb["mean"]), (va["ci95"] or 0.0) + (vb["ci95"] or 0.0)
+        ok = gap <= room
+        if not ok:
+            apart.append(head.split()[0])
+        out.append(f"- {head.split()[0]}: {na} {cell(va)}, {nb} {cell(vb)}: |Δ| {gap:.3f} "
+                   f"{'≤' if ok else '>'} {room:.3f} (sum of the half-widths): "
+                   f"{'intervals overlap' if ok else 'intervals apart'}.")
+    verdict = ("All metrics within each other's 95% intervals." if not apart
+               else "Outside each other's intervals: " + ", ".join(apart) + ".")
+    return [f"Quality check ({na} vs {nb}): {verdict}", "", *out, ""]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--result", action="append", required=True, metavar="NAME=JSON",
@@ -88,6 +115,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--command", default="see the commands in benchmarks/baselines.py's docstring",
                    help="how the JSON files were made (printed above the table)")
     p.add_argument("--results", type=Path, default=RESULTS)
+    p.add_argument("--section", default=SECTION, help=f"heading to write (default {SECTION!r})")
+    p.add_argument("--overlap", action="store_true", help="two results: say per metric whether the 95%% "
+                   "intervals overlap (a speed switch's quality check)")
     args = p.parse_args(argv)
     results = {}
     for item in args.result:
@@ -98,9 +128,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             results[name] = json.loads(Path(path).read_text())
         except (OSError, json.JSONDecodeError) as exc:
             sys.exit(f"error: {path}: {exc}")
+    if args.overlap and len(results) != 2:
+        sys.exit("error: --overlap compares exactly two --result files")
     text = report(results, args.command)
+    if args.overlap:
+        text += "\n" + "\n".join(overlap_lines(results))
     print(text)
-    replace_section(args.results, SECTION, text)
+    replace_section(args.results, args.section, text)
     print(f"wrote {args.results}", file=sys.stderr)
     return 0
 

@@ -40,3 +40,20 @@ def test_main_writes_the_section(tmp_path):
     assert baselines.main(["--result", f"A={path}", "--results", str(out)]) == 0
     text = out.read_text()
     assert "## Other\n\nkept" in text and "## Generator baselines" in text
+
+
+def test_overlap_says_which_metrics_moved(tmp_path):
+    a, b = _result(0.90, 5.00), _result(0.915, 5.01)  # R@3 and FID within the intervals
+    b["rows"]["generated"]["mm_dist"] = _metric(5.5)  # 0.5 apart with half-widths 0.01 + 0.01
+    lines = baselines.overlap_lines({"fp32": a, "bf16": b})
+    assert lines[0] == "Quality check (fp32 vs bf16): Outside each other's intervals: MM-Dist."
+    assert "- R@3: fp32 0.900 ± 0.010, bf16 0.915 ± 0.010: |Δ| 0.015 ≤ 0.020 (sum of the half-widths): " \
+           "intervals overlap." in lines
+    pa, pb = tmp_path / "a.json", tmp_path / "b.json"
+    pa.write_text(json.dumps(a))
+    pb.write_text(json.dumps(_result(0.90, 5.0)))
+    out = tmp_path / "RESULTS.md"
+    assert baselines.main(["--result", f"fp32={pa}", "--result", f"bf16={pb}", "--overlap", "--section", "Q",
+                           "--results", str(out)]) == 0
+    text = out.read_text()
+    assert "## Q" in text and "All metrics within each other's 95% intervals." in text
