@@ -29,6 +29,7 @@ if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import markdown_table, replace_section  # noqa: E402
+from benchmarks.common import metric_cell as cell  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SECTION = "Generator baselines"
@@ -36,10 +37,6 @@ COLUMNS = (("r_precision_top1", "R@1 ↑"), ("r_precision_top2", "R@2 ↑"), ("r
            ("fid", "FID ↓"), ("mm_dist", "MM-Dist ↓"), ("diversity", "Diversity →"),
            ("multimodality", "MModality ↑"))  # fmt: skip
 R3_FACTOR, FID_FACTOR = 0.85, 3.0
-
-
-def cell(v: dict[str, float | None]) -> str:
-    return "-" if v["mean"] is None else f"{v['mean']:.3f} ± {v['ci95']:.3f}"
 
 
 def targets(result: dict[str, Any]) -> dict[str, float]:

@@ -39,6 +39,7 @@ if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import command_line, machine_info  # noqa: E402
+from benchmarks.common import metric_cell as cell  # noqa: E402
 from trustmotion.errors import TrustmotionError  # noqa: E402
 from trustmotion.eval.protocol import ProtocolConfig, RepDraw, draw_rep, run_protocol  # noqa: E402
 from trustmotion.eval.sampling import SampleLike  # noqa: E402
@@ -254,10 +255,6 @@ def overlaps(a: dict, b: dict) -> bool:
 
 
 # ------------------------------------------------------------------ the report
-def cell(v: dict) -> str:
-    return f"{v['mean']:.3f} ± {v['ci95']:.3f}"
-
-
 def table(rows: dict[str, dict]) -> str:
     head = "| Row | " + " | ".join(h for _, h in COLUMNS) + " |"
     sep = "|---|" + "---:|" * len(COLUMNS)

@@ -44,6 +44,7 @@ if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import command_line, machine_info, markdown_table, replace_section  # noqa: E402
+from benchmarks.common import metric_cell as cell  # noqa: E402
 from trustmotion.errors import TrustmotionError  # noqa: E402
 
 DEFAULT_DATA = Path("/work/corpus/bandai")
@@ -230,12 +231,6 @@ def whole_table_args(argv: Sequence[str]) -> list[str]:
 
 
 # ------------------------------------------------------------------------------------------------- report
-def cell(v: dict[str, float | None]) -> str:
-    if v["mean"] is None:
-        return "-"
-    return f"{v['mean']:.3f} ± {v['ci95']:.3f}"
-
-
 def report(mode: str, results: Sequence[dict[str, Any]], command: str, machine: dict[str, Any],
            info: dict[str, Any], missing: Sequence[str] = ()) -> str:  # fmt: skip
     threads = {r.get("threads") for r in results}

@@ -98,6 +98,9 @@ def test_mean_ci_is_students_t_interval():
     assert m1 == 0.5 and math.isnan(h1)
     assert common.fmt_ci(1.2345, 0.0512) == "1.23 ± 0.05"
     assert common.fmt_ci(0.5, math.nan) == "0.500 (1 run)"
+    # protocol metric cells: MultiModality off is a dash, not a crash on None
+    assert common.metric_cell({"mean": 0.92014, "ci95": 0.00418}) == "0.920 ± 0.004"
+    assert common.metric_cell({"mean": None, "ci95": None}) == "-"
 
 
 def test_markdown_table_and_section_replacement(tmp_path):
