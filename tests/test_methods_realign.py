@@ -16,6 +16,7 @@ from trustmotion.diffusion.schedule import cosine_schedule, q_sample, respace
 from trustmotion.errors import TrustmotionError
 from trustmotion.methods import realign_index
 from trustmotion.methods.realign import (
+    DEFAULT_TEXT_WEIGHT,
     ReAlign,
     ReAlignConfig,
     ReAlignGuide,
@@ -276,12 +277,18 @@ def test_cli_generate_with_realign(gens, corpus, tmp_path, capsys, monkeypatch):
     base = ["generate", "a person walks forward", "--model", str(gens["dip"].path), "--seconds", "2",
             "--video", "none", "--json"]
     args = base + ["--out", str(tmp_path / "a"), "--realign", "--reward", str(reward_file),
-                   "--reward-index-data", str(corpus), "--realign-steps", "0.5:1", "--realign-text-weight", "2"]
+                   "--reward-index-data", str(corpus), "--realign-steps", "0.5:1", "--realign-text-weight", "2",
+                   "--realign-motion-weight", "1"]
     assert main(args) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["realign"]["step_range"] == [0.5, 1.0] and info["realign"]["guided_steps"] == 2
     assert info["realign"]["text_weight"] == 2.0 and len(info["realign"]["retrieved"]["0"]) == 1
     assert len(list((tmp_path / "cache").glob("realign-index-*.safetensors"))) == 1
+    # bare --realign: val's weights (text only), so no retrieval index and no corpus are needed
+    assert main(base + ["--out", str(tmp_path / "d"), "--realign", "--reward", str(reward_file)]) == 0
+    info = json.loads(capsys.readouterr().out)["realign"]
+    assert (info["text_weight"], info["motion_weight"]) == (DEFAULT_TEXT_WEIGHT, 0.0) == (3000.0, 0.0)
+    assert info["guided_steps"] > 0 and not info["retrieved"]
     for extra, msg in [(["--realign-steps", "1:0"], "--realign-steps"),
                        (["--reward", str(tmp_path / "none.safetensors")], "reward model not found")]:
         assert main(base + ["--out", str(tmp_path / "b"), "--realign", "--reward", str(reward_file), *extra]) == 2
@@ -294,8 +301,8 @@ def test_cli_generate_with_realign(gens, corpus, tmp_path, capsys, monkeypatch):
 def test_from_files_finds_the_reward_models_training_corpus(corpus, tmp_path):
     bare = save_reward_model(tiny_reward(), tmp_path / "bare.safetensors")
     with pytest.raises(TrustmotionError, match="pass --reward-index-data DIR"):
-        ReAlign.from_files(bare, cache=tmp_path)
+        ReAlign.from_files(bare, config=ReAlignConfig(motion_weight=1.0), cache=tmp_path)
     assert ReAlign.from_files(bare, config=ReAlignConfig(motion_weight=0.0), cache=tmp_path).index is None
     trained = save_reward_model(tiny_reward(), tmp_path / "trained.safetensors", {"data": {"root": str(corpus)}})
-    ra = ReAlign.from_files(trained, cache=tmp_path / "cache")
+    ra = ReAlign.from_files(trained, config=ReAlignConfig(motion_weight=1.0), cache=tmp_path / "cache")
     assert len(ra.index) == 20 and len(list((tmp_path / "cache").glob("*.json"))) == 1

@@ -36,9 +36,9 @@ def add_realign_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("ReAlign (reward-guided sampling)")
     g.add_argument("--realign", action="store_true", help="guide sampling with the step-aware reward model")
     g.add_argument("--realign-text-weight", type=float, default=None, metavar="MU",
-                   help="text-to-motion reward weight mu (default 1; the paper gives none: to be chosen on val)")
+                   help="text-to-motion reward weight mu (default 3000, chosen on val for the bundled DiP)")
     g.add_argument("--realign-motion-weight", type=float, default=None, metavar="ETA",
-                   help="motion-to-motion reward weight eta (default 1; 0 needs no retrieval index)")
+                   help="motion-to-motion reward weight eta (default 0; above 0 needs the retrieval index)")
     g.add_argument("--realign-steps", default=None, metavar="A:B",
                    help="fraction of the sampling steps guided, 0 = first (noisiest) to 1 = last (default 0:1)")
     g.add_argument("--reward", type=Path, default=None, metavar="PATH",

@@ -40,10 +40,12 @@ from torch import Tensor
 
 from trustmotion.errors import TrustmotionError
 
-# The paper gives no values for μ, η or a step range; these are the unweighted Eq. 9 over all steps of
-# Algorithm 2, placeholders to be re-chosen on the validation split (issue 5, section 3).
-DEFAULT_TEXT_WEIGHT = 1.0
-DEFAULT_MOTION_WEIGHT = 1.0
+# The paper gives no values for μ, η or a step range. These were chosen on the validation split for the
+# bundled DiP (benchmarks/RESULTS.md, "ReAlign scale selection"): μ = 3000 gave the best R@3 with FID better
+# than unguided (the gain turns by 10000); η > 0 added less than μ alone and needs the retrieval index.
+# MDM has no selection yet and shares them.
+DEFAULT_TEXT_WEIGHT = 3000.0
+DEFAULT_MOTION_WEIGHT = 0.0
 DEFAULT_STEP_RANGE = (0.0, 1.0)
 DEFAULT_REWARD = "reward_default.safetensors"  # in trustmotion/checkpoints once the reward model is bundled
 
