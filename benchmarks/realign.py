@@ -13,8 +13,9 @@ one generator configuration: the bundled generator, with or without ReAlign's re
     python benchmarks/realign.py table6 --model dip --mu 3000 --eta 100 --guidance 1 2.5 7.5 --reps 20 \
         --json runs/table6_dip.json --reuse runs/table6_dip.json runs/table5_dip.json
 
-A 20-repetition row costs about an hour on a 2-core CPU, so a table can be filled over several runs (or
-in parallel lanes): ``--only NAME ...`` runs those rows, ``--json`` keeps each finished row with the
+A 20-repetition ReAlign row on DiP's test split takes 35–40 min on a 2-core CPU (unguided: 21), so a
+table can be filled over several runs (or in parallel lanes): ``--only NAME ...`` runs those rows, ``--json``
+keeps each finished row with the
 setting it was measured in, and ``--reuse FILE ...`` takes rows from earlier JSON files whose row and
 setting (model, generator file, precision, split, samples, repetitions, seed, evaluator, the
 generator's default guidance scale) match exactly. The report lists the

@@ -42,12 +42,13 @@ from trustmotion.errors import TrustmotionError
 
 # The paper gives no values for μ, η or a step range. These were chosen on the validation split for the
 # bundled DiP (benchmarks/RESULTS.md, "ReAlign scale selection"): μ = 3000 gave the best R@3 with FID better
-# than unguided (the gain turns by 10000); η > 0 added less than μ alone and needs the retrieval index.
+# than unguided (the gain turns by 10000); at μ = 3000, η = 1000 and 3000 lowered R@3, so the text reward
+# alone (no retrieval index needed).
 # MDM has no selection yet and shares them.
 DEFAULT_TEXT_WEIGHT = 3000.0
 DEFAULT_MOTION_WEIGHT = 0.0
 DEFAULT_STEP_RANGE = (0.0, 1.0)
-DEFAULT_REWARD = "reward_default.safetensors"  # in trustmotion/checkpoints once the reward model is bundled
+DEFAULT_REWARD = "reward_default.safetensors"  # the bundled step-aware reward, in trustmotion/checkpoints
 
 
 @dataclass
