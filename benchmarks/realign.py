@@ -7,10 +7,11 @@ one generator configuration: the bundled generator, with or without ReAlign's re
     # 1. choose μ (text weight) and η (motion weight) on the validation split
     python benchmarks/realign.py select --model dip --mu 0 10 30 100 --eta 0 30 --reps 3
     # 2. Table 5 (T2M / M2M / both, step-aware on and off) and Table 6 (CFG × ReAlign) on test, at the
-    #    scales chosen on val (RESULTS.md: μ = 3000 for DiP; η = 100, the grid's M2M value)
+    #    scales chosen on val (RESULTS.md: μ = 3000 and η = 0 for DiP; Table 5's M2M rows need an η > 0:
+    #    100, the first grid's M2M value)
     python benchmarks/realign.py table5 --model dip --mu 3000 --eta 100 --rm-reward runs/reward_rm --reps 20 \
         --json runs/table5_dip.json --reuse runs/table5_dip.json [--only "T2M, step-aware"]
-    python benchmarks/realign.py table6 --model dip --mu 3000 --eta 100 --guidance 1 2.5 7.5 --reps 20 \
+    python benchmarks/realign.py table6 --model dip --mu 3000 --eta 0 --guidance 1 2.5 7.5 --reps 20 \
         --json runs/table6_dip.json --reuse runs/table6_dip.json runs/table5_dip.json
 
 A 20-repetition ReAlign row on DiP's test split takes 35–40 min on a 2-core CPU (unguided: 21), so a
