@@ -17,6 +17,7 @@ from trustmotion.errors import TrustmotionError
 from trustmotion.methods import realign_index
 from trustmotion.methods.realign import (
     DEFAULT_TEXT_WEIGHT,
+    DEFAULT_TEXT_WEIGHTS,
     ReAlign,
     ReAlignConfig,
     ReAlignGuide,
@@ -134,6 +135,12 @@ def test_step_range_parsing_and_config_errors():
         ReAlignConfig(text_weight=math.nan)
     cfg = ReAlignConfig(step_range=(0.5, 1.0))
     assert [cfg.guided(k, 10) for k in range(10)] == [False] * 5 + [True] * 5
+    # val's weights per generator: MDM's gain turns at a smaller μ than DiP's; overrides keep the rest
+    assert ReAlignConfig.for_generator("dip") == ReAlignConfig() and DEFAULT_TEXT_WEIGHTS["dip"] == 3000.0
+    mdm = ReAlignConfig.for_generator("mdm", step_range=(0.5, 1.0))
+    assert (mdm.text_weight, mdm.motion_weight, mdm.step_range) == (1000.0, 0.0, (0.5, 1.0))
+    with pytest.raises(TrustmotionError, match="no chosen weights for a 'tmr' generator"):
+        ReAlignConfig.for_generator("tmr")
 
 
 # ------------------------------------------------------------------------------------------ guidance
@@ -289,6 +296,11 @@ def test_cli_generate_with_realign(gens, corpus, tmp_path, capsys, monkeypatch):
     info = json.loads(capsys.readouterr().out)["realign"]
     assert (info["text_weight"], info["motion_weight"]) == (DEFAULT_TEXT_WEIGHT, 0.0) == (3000.0, 0.0)
     assert info["guided_steps"] > 0 and not info["retrieved"]
+    # ... and MDM's own: the weights follow the generator, not the default one
+    mdm = ["generate", "a person walks forward", "--model", str(gens["mdm"].path), "--seconds", "2", "--video", "none",
+           "--json", "--out", str(tmp_path / "m"), "--realign", "--reward", str(reward_file)]
+    assert main(mdm) == 0
+    assert json.loads(capsys.readouterr().out)["realign"]["text_weight"] == DEFAULT_TEXT_WEIGHTS["mdm"] == 1000.0
     for extra, msg in [(["--realign-steps", "1:0"], "--realign-steps"),
                        (["--reward", str(tmp_path / "none.safetensors")], "reward model not found")]:
         assert main(base + ["--out", str(tmp_path / "b"), "--realign", "--reward", str(reward_file), *extra]) == 2

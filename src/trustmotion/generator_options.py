@@ -36,7 +36,7 @@ def add_realign_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("ReAlign (reward-guided sampling)")
     g.add_argument("--realign", action="store_true", help="guide sampling with the step-aware reward model")
     g.add_argument("--realign-text-weight", type=float, default=None, metavar="MU",
-                   help="text-to-motion reward weight mu (default 3000, chosen on val for the bundled DiP)")
+                   help="text-to-motion reward weight mu (default: chosen on val, 3000 for DiP, 1000 for MDM)")
     g.add_argument("--realign-motion-weight", type=float, default=None, metavar="ETA",
                    help="motion-to-motion reward weight eta (default 0; above 0 needs the retrieval index)")
     g.add_argument("--realign-steps", default=None, metavar="A:B",
@@ -47,8 +47,9 @@ def add_realign_arguments(p: argparse.ArgumentParser) -> None:
                    help="corpus whose train split is the retrieval database (default: the reward's training corpus)")
 
 
-def realign_from_args(args: argparse.Namespace):  # noqa: ANN201 - trustmotion.methods.realign.ReAlign or None
-    """The ReAlign object the switches ask for, or None without --realign (other switches then refused)."""
+def realign_from_args(args: argparse.Namespace, arch: str = "dip"):  # noqa: ANN201 - ReAlign or None
+    """The ReAlign object the switches ask for, or None without --realign (other switches then refused);
+    weights not given are val's choice for the generator architecture ``arch``."""
     from trustmotion.errors import TrustmotionError
 
     extra = [name for name in ("realign_text_weight", "realign_motion_weight", "realign_steps", "reward",
@@ -57,20 +58,12 @@ def realign_from_args(args: argparse.Namespace):  # noqa: ANN201 - trustmotion.m
         if extra:
             raise TrustmotionError(f"--{extra[0].replace('_', '-')} needs --realign")
         return None
-    from trustmotion.methods.realign import (
-        DEFAULT_MOTION_WEIGHT,
-        DEFAULT_STEP_RANGE,
-        DEFAULT_TEXT_WEIGHT,
-        ReAlign,
-        ReAlignConfig,
-        parse_step_range,
-    )
+    from trustmotion.methods.realign import ReAlign, ReAlignConfig, parse_step_range
 
-    config = ReAlignConfig(
-        text_weight=DEFAULT_TEXT_WEIGHT if args.realign_text_weight is None else args.realign_text_weight,
-        motion_weight=DEFAULT_MOTION_WEIGHT if args.realign_motion_weight is None else args.realign_motion_weight,
-        step_range=DEFAULT_STEP_RANGE if args.realign_steps is None else parse_step_range(args.realign_steps),
-    )
+    given = {"text_weight": args.realign_text_weight, "motion_weight": args.realign_motion_weight,
+             "step_range": None if args.realign_steps is None else parse_step_range(args.realign_steps)}
+    given = {k: v for k, v in given.items() if v is not None}
+    config = ReAlignConfig(**given) if "text_weight" in given else ReAlignConfig.for_generator(arch, **given)
     return ReAlign.from_files(args.reward, args.reward_index_data, config, progress=True)
 
 
@@ -82,7 +75,7 @@ def generator_from_args(args: argparse.Namespace):  # noqa: ANN201 - (Generator,
 
     check_generator_arguments(args)
     gen = load_generator(str(args.model), precision=args.precision)
-    realign = realign_from_args(args)
+    realign = realign_from_args(args, gen.arch)
     run = gen.generate if realign is None else (lambda *a, **k: realign.generate(gen, *a, **k))
     return gen, run, realign
 

@@ -40,12 +40,13 @@ from torch import Tensor
 
 from trustmotion.errors import TrustmotionError
 
-# The paper gives no values for μ, η or a step range. These were chosen on the validation split for the
-# bundled DiP (benchmarks/RESULTS.md, "ReAlign scale selection"): μ = 3000 gave the best R@3 with FID better
-# than unguided (the gain turns by 10000); at μ = 3000, η = 1000 and 3000 lowered R@3, so the text reward
-# alone (no retrieval index needed).
-# MDM has no selection yet and shares them.
-DEFAULT_TEXT_WEIGHT = 3000.0
+# The paper gives no values for μ, η or a step range. These were chosen on the validation split for each
+# bundled generator (benchmarks/RESULTS.md, "ReAlign scale selection"). DiP: μ = 3000 gave the best R@3 with
+# FID better than unguided (the gain turns by 10000); at μ = 3000, η = 1000 and 3000 lowered R@3, so the text
+# reward alone (no retrieval index needed). MDM (50 guided steps against DiP's 10 per chunk) turns earlier:
+# μ = 1000 beat 300 and 3000. η = 0 for both.
+DEFAULT_TEXT_WEIGHTS = {"dip": 3000.0, "mdm": 1000.0}
+DEFAULT_TEXT_WEIGHT = DEFAULT_TEXT_WEIGHTS["dip"]  # ReAlignConfig()'s: the default generator is DiP
 DEFAULT_MOTION_WEIGHT = 0.0
 DEFAULT_STEP_RANGE = (0.0, 1.0)
 DEFAULT_REWARD = "reward_default.safetensors"  # the bundled step-aware reward, in trustmotion/checkpoints
@@ -70,6 +71,14 @@ class ReAlignConfig:
             raise TrustmotionError(f"--realign-steps must satisfy 0 <= a < b <= 1, got {a}:{b}")
         if self.context_frames is not None and self.context_frames < 0:
             raise TrustmotionError(f"context_frames must be >= 0, got {self.context_frames}")
+
+    @classmethod
+    def for_generator(cls, arch: str, **overrides: Any) -> ReAlignConfig:
+        """Val's choice for a generator architecture ("dip" or "mdm"), with any field overridden."""
+        if arch not in DEFAULT_TEXT_WEIGHTS:
+            raise TrustmotionError(f"ReAlign has no chosen weights for a {arch!r} generator "
+                                   f"(known: {', '.join(DEFAULT_TEXT_WEIGHTS)}); pass --realign-text-weight")
+        return cls(**{"text_weight": DEFAULT_TEXT_WEIGHTS[arch], **overrides})
 
     @property
     def active(self) -> bool:
@@ -238,7 +247,8 @@ class ReAlignGuide:
 
 # ------------------------------------------------------------------------------------------ with a Generator
 class ReAlign:
-    """A reward model (+ retrieval index) and scales, applied to any ``trustmotion.pipeline.Generator``."""
+    """A reward model (+ retrieval index) and scales, applied to any ``trustmotion.pipeline.Generator``.
+    Without a config the scales are DiP's val choice; pass ``ReAlignConfig.for_generator(gen.arch)`` for MDM's."""
 
     def __init__(self, reward: Any, config: ReAlignConfig | None = None, index: Any = None) -> None:
         self.reward, self.config, self.index = reward.eval(), config or ReAlignConfig(), index
@@ -310,5 +320,6 @@ def default_reward_path() -> Path:
 
 
 __all__ = ["ReAlign", "ReAlignConfig", "ReAlignGuide", "parse_step_range", "to_reward_space", "rewards",
-           "combined_reward", "default_reward_path", "DEFAULT_TEXT_WEIGHT", "DEFAULT_MOTION_WEIGHT",
+           "combined_reward", "default_reward_path", "DEFAULT_TEXT_WEIGHT", "DEFAULT_TEXT_WEIGHTS",
+           "DEFAULT_MOTION_WEIGHT",
            "DEFAULT_STEP_RANGE"]
