@@ -44,7 +44,7 @@ from trustmotion.errors import TrustmotionError
 # bundled generator (benchmarks/RESULTS.md, "ReAlign scale selection"). DiP: μ = 3000 gave the best R@3 with
 # FID better than unguided (the gain turns by 10000); at μ = 3000, η = 1000 and 3000 lowered R@3, so the text
 # reward alone (no retrieval index needed). MDM (50 guided steps against DiP's 10 per chunk) turns earlier:
-# μ = 1000 beat 300 and 3000. η = 0 for both.
+# μ = 1000 beat 300 and 3000, and η = 100 / 1000 added nothing / lowered R@3 there. η = 0 for both.
 DEFAULT_TEXT_WEIGHTS = {"dip": 3000.0, "mdm": 1000.0}
 DEFAULT_TEXT_WEIGHT = DEFAULT_TEXT_WEIGHTS["dip"]  # ReAlignConfig()'s: the default generator is DiP
 DEFAULT_MOTION_WEIGHT = 0.0
