@@ -15,11 +15,10 @@ one generator configuration: the bundled generator, with or without ReAlign's re
         --json runs/table6_dip.json --reuse runs/table6_dip.json runs/table5_dip.json
 
 A 20-repetition ReAlign row on DiP's test split takes 35–40 min on a 2-core CPU (unguided: 21), so a
-table can be filled over several runs (or in parallel lanes): ``--only NAME ...`` runs those rows, ``--json``
-keeps each finished row with the
-setting it was measured in, and ``--reuse FILE ...`` takes rows from earlier JSON files whose row and
-setting (model, generator file, precision, split, samples, repetitions, seed, evaluator, the
-generator's default guidance scale) match exactly. The report lists the
+table can be filled over several runs (or in parallel lanes): ``--only NAME ...`` runs those rows,
+``--json`` keeps each finished row with the setting it was measured in, and ``--reuse FILE ...`` takes
+rows from earlier JSON files whose row and setting (model, generator file, precision, split, samples,
+repetitions, seed, evaluator, the generator's default guidance scale) match exactly. The report lists the
 rows still missing; ``--report-only`` writes it from the reused rows without running anything.
 
 Selection rule (``select``): among the rows whose FID interval is not above the unguided row's (mean minus

@@ -141,6 +141,7 @@ def test_step_range_parsing_and_config_errors():
     assert (mdm.text_weight, mdm.motion_weight, mdm.step_range) == (1000.0, 0.0, (0.5, 1.0))
     with pytest.raises(TrustmotionError, match="no chosen weights for a 'tmr' generator"):
         ReAlignConfig.for_generator("tmr")
+    assert ReAlignConfig.for_generator("tmr", text_weight=5.0).text_weight == 5.0  # a given μ needs no choice
 
 
 # ------------------------------------------------------------------------------------------ guidance

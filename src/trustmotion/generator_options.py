@@ -47,7 +47,7 @@ def add_realign_arguments(p: argparse.ArgumentParser) -> None:
                    help="corpus whose train split is the retrieval database (default: the reward's training corpus)")
 
 
-def realign_from_args(args: argparse.Namespace, arch: str = "dip"):  # noqa: ANN201 - ReAlign or None
+def realign_from_args(args: argparse.Namespace, arch: str):  # noqa: ANN201 - ReAlign or None
     """The ReAlign object the switches ask for, or None without --realign (other switches then refused);
     weights not given are val's choice for the generator architecture ``arch``."""
     from trustmotion.errors import TrustmotionError
@@ -63,8 +63,8 @@ def realign_from_args(args: argparse.Namespace, arch: str = "dip"):  # noqa: ANN
     given = {"text_weight": args.realign_text_weight, "motion_weight": args.realign_motion_weight,
              "step_range": None if args.realign_steps is None else parse_step_range(args.realign_steps)}
     given = {k: v for k, v in given.items() if v is not None}
-    config = ReAlignConfig(**given) if "text_weight" in given else ReAlignConfig.for_generator(arch, **given)
-    return ReAlign.from_files(args.reward, args.reward_index_data, config, progress=True)
+    return ReAlign.from_files(args.reward, args.reward_index_data, ReAlignConfig.for_generator(arch, **given),
+                              progress=True)
 
 
 

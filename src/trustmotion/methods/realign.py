@@ -74,11 +74,12 @@ class ReAlignConfig:
 
     @classmethod
     def for_generator(cls, arch: str, **overrides: Any) -> ReAlignConfig:
-        """Val's choice for a generator architecture ("dip" or "mdm"), with any field overridden."""
-        if arch not in DEFAULT_TEXT_WEIGHTS:
+        """Val's choice for a generator architecture ("dip" or "mdm"), with any field overridden (any
+        architecture when ``text_weight`` is given)."""
+        if "text_weight" not in overrides and arch not in DEFAULT_TEXT_WEIGHTS:
             raise TrustmotionError(f"ReAlign has no chosen weights for a {arch!r} generator "
                                    f"(known: {', '.join(DEFAULT_TEXT_WEIGHTS)}); pass --realign-text-weight")
-        return cls(**{"text_weight": DEFAULT_TEXT_WEIGHTS[arch], **overrides})
+        return cls(**{"text_weight": DEFAULT_TEXT_WEIGHTS.get(arch), **overrides})
 
     @property
     def active(self) -> bool:
@@ -321,5 +322,4 @@ def default_reward_path() -> Path:
 
 __all__ = ["ReAlign", "ReAlignConfig", "ReAlignGuide", "parse_step_range", "to_reward_space", "rewards",
            "combined_reward", "default_reward_path", "DEFAULT_TEXT_WEIGHT", "DEFAULT_TEXT_WEIGHTS",
-           "DEFAULT_MOTION_WEIGHT",
-           "DEFAULT_STEP_RANGE"]
+           "DEFAULT_MOTION_WEIGHT", "DEFAULT_STEP_RANGE"]
