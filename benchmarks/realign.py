@@ -179,7 +179,7 @@ def make_generate(gen: Any, row: Row, realigns: dict[Any, Any], index_data: Path
 
 
 def run_rows(rows: Sequence[Row], gen: Any, evaluator: Any, samples: Sequence[Any], reps: int, seed: int,
-             index_data: Path | None, progress: bool = True,
+             index_data: Path | None, progress: bool = True, length_sorted: bool = False,
              on_row: Callable[[list[dict[str, Any]]], None] | None = None,
              setting: dict[str, Any] | None = None) -> list[dict[str, Any]]:  # fmt: skip
     """One protocol run per row; ``on_row(results so far)`` after each (a long run keeps what it finished)."""
@@ -194,7 +194,7 @@ def run_rows(rows: Sequence[Row], gen: Any, evaluator: Any, samples: Sequence[An
             print(f"row {row.name} ({time.strftime('%H:%M:%S')})", file=sys.stderr)
         generate = make_generate(gen, row, realigns, index_data)
         t0 = time.time()
-        cfg = ProtocolConfig(reps=reps, seed=seed, multimodality=False)
+        cfg = ProtocolConfig(reps=reps, seed=seed, multimodality=False, length_sorted=length_sorted)
         result = run_protocol(evaluator, samples, generate, cfg, progress=progress)
         gen_s = result["config"]["generation_seconds_per_rep"]
         out.append({"row": asdict(row), "generated": result["rows"]["generated"], "real": result["rows"]["real"],
@@ -246,7 +246,8 @@ def report(mode: str, results: Sequence[dict[str, Any]], command: str, machine: 
              f"{machine['threads']} threads, load average {machine['load_average']}, {machine['date_utc']}.", "",
              f"Generator {info['generator']}; split `{info['split']}` ({info['n']} samples), {info['reps']} "
              f"repetitions (mean ± 95% interval), MultiModality off; evaluator `{info['evaluator']}`; "
-             f"{info['seconds'] / 60:.0f} min in all{info.get('realign', '')}.", "",
+             f"{info['seconds'] / 60:.0f} min in all{info.get('realign', '')}"
+             f"{'; prompts batched in order of length' if info.get('length_sorted') else ''}.", "",
              markdown_table(head, rows), ""]  # fmt: skip
     if missing:
         lines += ["Not run yet (the table is incomplete): " + "; ".join(missing) + ".", ""]
@@ -280,6 +281,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--report-only", action="store_true", help="run nothing; report the reused rows")
     p.add_argument("--precision", default="bf16", choices=["fp32", "bf16"])
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--sort-lengths", action="store_true",
+                   help="batch prompts in order of length (faster, other noise draws: rows are kept apart)")
     p.add_argument("--results", type=Path, default=RESULTS)
     p.add_argument("--title", help="section heading in --results (default: from the mode and the model)")
     p.add_argument("--json", type=Path)
@@ -314,6 +317,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     setting = {"model": args.model, "generator": gen.path.name, "precision": args.precision, "split": split,
                "n": len(samples), "reps": args.reps, "seed": args.seed, "evaluator": DEFAULT_EVALUATOR.name,
                "guidance": gen.default_guidance}  # fmt: skip
+    if args.sort_lengths:  # only when set, so rows measured before the option still match their setting
+        setting["length_sorted"] = True
     # `--json F --reuse F` resumes a table; F does not exist yet on the first run
     reusable = load_reusable([f for f in args.reuse if f != args.json or f.is_file()], setting)
     wanted = set(args.only) if args.only else {r.name for r in rows}
@@ -329,14 +334,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.json.write_text(json.dumps({**extra, "results": merged}, indent=2, default=float) + "\n")
 
     new = run_rows(todo, gen, evaluator, samples, args.reps, args.seed, args.index_data or args.data,
-                   on_row=lambda done: store(done, partial=True), setting=setting)
+                   length_sorted=args.sort_lengths, on_row=lambda done: store(done, partial=True), setting=setting)
     results, missing = table_results(rows, [*reusable.values(), *new], setting)
     if not results:
         raise TrustmotionError("no rows measured or reused: nothing to report")
     command = command_line("realign.py", whole_table_args(sys.argv[1:] if argv is None else list(argv)))
     info = {"generator": f"{gen.path.name} ({gen.arch}, {args.precision})", "split": split, "n": len(samples),
             "reps": args.reps, "evaluator": DEFAULT_EVALUATOR.name,
-            "seconds": sum(r["seconds"] for r in results)}  # fmt: skip
+            "seconds": sum(r["seconds"] for r in results), "length_sorted": args.sort_lengths}  # fmt: skip
     if args.mode != "select":
         info["realign"] = (f"; ReAlign rows at μ = {args.mu[0]:g}, η = {args.eta[0]:g}, guided steps "
                            f"{ranges[0][0]:g}:{ranges[0][1]:g}")

@@ -95,6 +95,11 @@ def test_the_report_lists_missing_rows_and_per_row_threads():
         {"generator": "g", "split": "test", "n": 588, "reps": 20, "evaluator": "e", "seconds": 120}, missing)
     assert "Not run yet (the table is incomplete): M2M, step-aware; T2M + M2M, step-aware." in text
     assert "| s / motion (threads) |" in text and "| 0.100 (1) |" in text and "| 0.100 (2) |" in text
+    assert "in order of length" not in text
+    info = {"generator": "g", "split": "test", "n": 588, "reps": 20, "evaluator": "e", "seconds": 120,
+            "length_sorted": True}  # fmt: skip
+    machine = {"cpu": "x", "logical_cpus": 2, "torch": "2", "threads": 2, "load_average": "0", "date_utc": "now"}
+    assert "; prompts batched in order of length." in bench.report("table5", done, "cmd", machine, info)
 
 
 def test_select_names_rows_by_their_guided_steps():

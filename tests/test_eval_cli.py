@@ -91,3 +91,24 @@ def test_evaluate_with_a_plugged_generator(checkpoint, corpus, monkeypatch, tmp_
     assert res["config"]["n_samples"] == 16 and res["config"]["where"] == "unsafe=true"  # kick: 8 captions × 2
     assert res["config"]["generator"] == "noise" and res["fid_real_train_vs_test"] is not None
     assert res["rows"]["generated"]["multimodality"]["mean"] > 0
+
+
+def test_evaluate_sort_lengths_batches_prompts_by_length(checkpoint, corpus, monkeypatch, tmp_path, capsys):
+    import trustmotion.generator_options as options
+
+    seen: list[list[int]] = []
+
+    def evaluation_generator(args):
+        def generate(texts, lengths, seed):
+            seen.append(list(lengths))
+            return [np.zeros((n, 263), np.float32) + len(t) for t, n in zip(texts, lengths, strict=True)]
+
+        return generate
+
+    monkeypatch.setattr(options, "evaluation_generator", evaluation_generator)
+    out = tmp_path / "sorted.json"
+    rc = main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "1", "--batch", "8",
+               "--no-multimodality", "--no-train-fid", "--sort-lengths", "--json", str(out)])  # fmt: skip
+    assert rc == 0 and json.loads(out.read_text())["config"]["length_sorted"] is True
+    flat = [n for call in seen for n in call]
+    assert len(seen) > 1 and all(len(c) <= 8 for c in seen) and flat == sorted(flat) and len(set(flat)) > 1

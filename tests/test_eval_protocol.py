@@ -192,3 +192,29 @@ def test_mm_reps_limits_multimodality_to_the_first_repetitions(trained, test_set
     assert mm["mean"] > 0 and mm["ci95"] == 0.0  # one repetition: no spread
     with pytest.raises(TrustmotionError, match="--mm-reps"):
         run_protocol(trained, test_set, noise, ProtocolConfig(**{**SMALL, "mm_reps": 0}), progress=False)
+
+
+def test_length_sorted_batches_return_motions_in_prompt_order(trained, test_set):
+    gen = oracle(test_set[::2])  # one clip per caption: a motion depends on its prompt and length only
+    calls = {False: [], True: []}
+
+    def make(sort):
+        def generate(texts, lengths, seed):
+            calls[sort].append(list(zip(texts, lengths, strict=True)))
+            return gen(texts, lengths, 0)
+
+        return generate
+
+    cfg = dict(reps=2, multimodality=False, diversity_times=50, generate_batch=16)
+    plain = run_protocol(trained, test_set, make(False), ProtocolConfig(**cfg), progress=False)
+    done = run_protocol(trained, test_set, make(True), ProtocolConfig(**cfg, length_sorted=True), progress=False)
+    # a motion put back at the wrong index would change R-precision, FID and MM-Dist
+    assert done["rows"] == plain["rows"] and done["config"]["length_sorted"] is True
+    per_rep = len(test_set) // 16
+    for rep in range(2):
+        plain_rep = calls[False][rep * per_rep : (rep + 1) * per_rep]
+        sorted_rep = calls[True][rep * per_rep : (rep + 1) * per_rep]
+        assert sorted(sum(sorted_rep, [])) == sorted(sum(plain_rep, []))  # the same prompts, reordered
+        flat = [n for chunk in sorted_rep for _, n in chunk]
+        assert flat == sorted(flat)  # chunks in order of length, so each is padded to a nearby length
+        assert len({n for _, n in sum(plain_rep, [])}) > 1  # the draw mixes lengths, so the order matters

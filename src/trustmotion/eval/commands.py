@@ -64,6 +64,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--no-multimodality", action="store_true", help="skip MultiModality (saves 3000 "
                     "generations per repetition)")  # fmt: skip
     ev.add_argument("--batch", type=int, default=64, help="prompts per generator call (default 64)")
+    ev.add_argument("--sort-lengths", action="store_true", help="batch prompts in order of length: each batch "
+                    "is padded to a nearby length (faster; other noise draws than the default order)")
     ev.add_argument("--no-train-fid", action="store_true", help="skip FID(real train, real test)")
     ev.add_argument("--json", type=Path, metavar="OUT", help="write the JSON result to OUT")
     ev.set_defaults(handler=_evaluate)
@@ -185,7 +187,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     train = None if args.no_train_fid or args.split == "train" else load_split(args.data, "train")
     cfg = ProtocolConfig(reps=args.reps, seed=args.seed, mm_texts=args.mm_texts,
                          mm_generations=args.mm_generations, mm_reps=args.mm_reps,
-                         multimodality=not args.no_multimodality, generate_batch=args.batch)  # fmt: skip
+                         multimodality=not args.no_multimodality, generate_batch=args.batch,
+                         length_sorted=args.sort_lengths)  # fmt: skip
     info = {"split": args.split, "data": str(args.data), "subset": args.subset, "where": args.where,
             "evaluator": str(evaluator_path), "model": str(args.model),
             "generator": getattr(generate, "description", None)}  # fmt: skip

@@ -64,6 +64,9 @@ class ProtocolConfig:
     multimodality: bool = True
     generate_batch: int = 64
     shorten_prob: float = 1.0 / 3.0
+    # batch prompts of similar length (each batch is padded to its longest motion): the same per-prompt
+    # distribution at about 0.6x MDM's compute; off by default so earlier results reproduce exactly
+    length_sorted: bool = False
 
 
 # ------------------------------------------------------------------ subsets
@@ -142,15 +145,23 @@ def draw_rep(samples: Sequence[SampleLike], rng: np.random.Generator, shorten_pr
 
 
 def call_generator(generate: Generator, prompts: list[str], lengths: list[int], seed: int,
-                   batch: int) -> tuple[list[np.ndarray], int]:  # fmt: skip
-    """All motions, in chunks of ``batch`` (chunk c gets seed + c); returns (motions, length mismatches)."""
-    motions: list[np.ndarray] = []
+                   batch: int, length_sorted: bool = False) -> tuple[list[np.ndarray], int]:  # fmt: skip
+    """All motions, in chunks of ``batch`` (chunk c gets seed + c); returns (motions, length mismatches).
+
+    ``length_sorted``: chunks hold prompts in order of length (stable), so a chunk is padded to a nearby
+    length rather than to the longest of a random draw; motions come back in the order of ``prompts``.
+    """
+    order = np.argsort(lengths, kind="stable") if length_sorted else np.arange(len(prompts))
+    placed: list[np.ndarray | None] = [None] * len(prompts)
     for c, i in enumerate(range(0, len(prompts), batch)):
-        p, n = prompts[i : i + batch], lengths[i : i + batch]
+        idx = order[i : i + batch]
+        p, n = [prompts[k] for k in idx], [lengths[k] for k in idx]
         out = generate(p, n, seed + c)
         if len(out) != len(p):
             raise TrustmotionError(f"generator returned {len(out)} motions for {len(p)} prompts")
-        motions.extend(out)
+        for k, m in zip(idx, out, strict=True):
+            placed[k] = m
+    motions: list[np.ndarray] = placed  # type: ignore[assignment]  # every index is filled above
     mismatches = 0
     for k, (m, n) in enumerate(zip(motions, lengths, strict=True)):
         arr = np.asarray(m)
@@ -237,7 +248,8 @@ def run_protocol(
         if generate is not None:
             g0 = time.time()
             seed = cfg.seed * 1_000_003 + rep * 10_007
-            motions, bad = call_generator(generate, draw.prompts, draw.lengths, seed, cfg.generate_batch)
+            motions, bad = call_generator(generate, draw.prompts, draw.lengths, seed, cfg.generate_batch,
+                                          cfg.length_sorted)
             mismatches += bad
             rows["generated"] = _row_metrics(text, ref, evaluator.embed_motions(motions), pool, div_times, rng)
             if do_mm and rep < mm_reps:
