@@ -213,6 +213,17 @@ def test_guide_refuses_a_foreign_schedule(gens):
         guide(torch.zeros(2, 40, 263), torch.full((2,), 5), 3, torch.zeros(2, 40, 263))
 
 
+def test_realign_without_a_config_takes_each_generators_val_choice(gens):
+    ra = ReAlign(tiny_reward())  # one object for both generators
+    for arch in ("dip", "mdm"):
+        ra.generate(gens[arch], PROMPTS, [40, 40], seed=0)
+        assert ra.config_for(gens[arch]) == ReAlignConfig.for_generator(arch)
+        assert ra.last_guide.config.text_weight == DEFAULT_TEXT_WEIGHTS[arch] and ra.last_guide.trace
+    assert DEFAULT_TEXT_WEIGHTS["dip"] != DEFAULT_TEXT_WEIGHTS["mdm"] and ra.config is None
+    given = ReAlign(tiny_reward(), ReAlignConfig(text_weight=5.0, motion_weight=0.0))
+    assert given.config_for(gens["mdm"]).text_weight == 5.0  # a given config wins for any generator
+
+
 # ------------------------------------------------------------------------------------------ the index
 def test_index_is_built_once_cached_on_disk_and_reused(corpus, tmp_path, monkeypatch, gens):
     reward = tiny_reward()

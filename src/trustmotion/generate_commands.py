@@ -58,7 +58,8 @@ def _generate(args: argparse.Namespace) -> int:
         info = {"paths": paths, "timings": timings, "model": str(gen.path), "frames": n_frames,
                 "texts": batch.texts}
         if realign is not None:
-            cfg, guide = realign.config, realign.last_guide
+            guide = realign.last_guide
+            cfg = guide.config  # the scales this call used
             info["realign"] = {"text_weight": cfg.text_weight, "motion_weight": cfg.motion_weight,
                                "step_range": list(cfg.step_range), "guided_steps": len(guide.trace),
                                "retrieved": {str(k): v for k, v in guide.retrieved.items()}}

@@ -91,7 +91,7 @@ def evaluation_generator(args: argparse.Namespace) -> Callable[[list[str], list[
     parts = [f"{gen.path.name} ({gen.arch}, step {gen.step})", f"guidance {args.guidance or gen.default_guidance}",
              f"steps {args.steps or gen.default_steps}", args.sampler, args.precision]
     if realign is not None:
-        c = realign.config
+        c = realign.config_for(gen)
         parts.append(f"ReAlign mu={c.text_weight} eta={c.motion_weight} steps={c.step_range}")
     generate.description = ", ".join(parts)  # type: ignore[attr-defined]
     return generate

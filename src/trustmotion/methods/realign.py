@@ -249,10 +249,11 @@ class ReAlignGuide:
 # ------------------------------------------------------------------------------------------ with a Generator
 class ReAlign:
     """A reward model (+ retrieval index) and scales, applied to any ``trustmotion.pipeline.Generator``.
-    Without a config the scales are DiP's val choice; pass ``ReAlignConfig.for_generator(gen.arch)`` for MDM's."""
+    Without a config each call takes its generator's val choice (``ReAlignConfig.for_generator(gen.arch)``);
+    the scales a call used are in ``last_guide.config``."""
 
     def __init__(self, reward: Any, config: ReAlignConfig | None = None, index: Any = None) -> None:
-        self.reward, self.config, self.index = reward.eval(), config or ReAlignConfig(), index
+        self.reward, self.config, self.index = reward.eval(), config, index
         self.reward.requires_grad_(False)  # gradients are wanted w.r.t. the motion only
         self.last_guide: ReAlignGuide | None = None
 
@@ -265,13 +266,12 @@ class ReAlign:
         from trustmotion.methods.realign_index import file_sha256, load_or_build_index
         from trustmotion.reward.model import BUNDLE_NAME, load_reward_model
 
-        config = config or ReAlignConfig()
         path = default_reward_path() if reward_path is None else Path(reward_path)
         if not path.exists():
             raise TrustmotionError(f"--reward {path}: reward model not found")
         reward, reward_config = load_reward_model(path)
         index = None
-        if config.motion_weight != 0.0:
+        if config is not None and config.motion_weight != 0.0:  # the val choices all have η = 0
             if index_data is None:
                 root = (reward_config.get("data") or {}).get("root")
                 if not root or not Path(root).is_dir():
@@ -282,6 +282,10 @@ class ReAlign:
             index = load_or_build_index(reward, index_data, model_hash=file_sha256(file) if file.is_file() else None,
                                         folder=cache, progress=progress)
         return cls(reward, config, index)
+
+    def config_for(self, gen: Any) -> ReAlignConfig:
+        """The scales a call on ``gen`` uses: the given config, else the generator's val choice."""
+        return self.config if self.config is not None else ReAlignConfig.for_generator(gen.arch)
 
     def hook(self, gen: Any, prompts: Sequence[str | Sequence[str]], lengths: Sequence[int],
              steps: int | None = None) -> ReAlignGuide:  # fmt: skip
@@ -300,7 +304,7 @@ class ReAlign:
             p = int(gen.model.prefix_len)
             prefix = gen.rest_pose.float().expand(len(clean), p, gen.rest_pose.shape[0]).clone()
         return ReAlignGuide(self.reward, clean, schedule=schedule, gen_mean=gen.mean, gen_std=gen.std,
-                            encode=gen.encoder.encode, config=self.config, index=self.index,
+                            encode=gen.encoder.encode, config=self.config_for(gen), index=self.index,
                             lengths=None if prefix is not None else lengths, prefix=prefix)
 
     def generate(self, gen: Any, prompts: Sequence[str | Sequence[str]], lengths: Sequence[int], *,
