@@ -20,6 +20,10 @@ table can be filled over several runs (or in parallel lanes): ``--only NAME ...`
 rows from earlier JSON files whose row and setting (model, generator file, precision, split, samples,
 repetitions, seed, evaluator, the generator's default guidance scale) match exactly. The report lists the
 rows still missing; ``--report-only`` writes it from the reused rows without running anything.
+``--chunk-reps K`` stores a row every K repetitions (with each repetition's values), so a run stopped
+mid-row resumes after its last stored piece. The pieces use a whole run's draws and seeds; their numbers
+agree with one whole run up to rounding (text embeddings are cached per process, so a caption's embedding
+depends on the batch it was first encoded in: FID 41.777 against 41.784 in a 16-sample check).
 
 Selection rule (``select``): among the rows whose FID interval is not above the unguided row's (mean minus
 half-width at most the unguided mean plus half-width), the one with the highest R@3, ties broken by
@@ -178,34 +182,81 @@ def make_generate(gen: Any, row: Row, realigns: dict[Any, Any], index_data: Path
     return generate
 
 
+def reps_done(entry: dict[str, Any]) -> int | None:
+    """Repetitions a stored row holds: those of its ``per_rep`` record; None (all) for a row stored whole."""
+    per_rep = entry.get("per_rep")
+    return None if per_rep is None else len(per_rep["reps"])
+
+
+def is_complete(entry: dict[str, Any]) -> bool:
+    done = reps_done(entry)
+    return done is None or done >= int((entry.get("setting") or {}).get("reps", done))
+
+
+def join_piece(entry: dict[str, Any] | None, result: dict[str, Any], seconds: float, row: Row, n: int,
+               threads: int, setting: dict[str, Any] | None) -> dict[str, Any]:  # fmt: skip
+    """A stored row after one more piece of repetitions (``result`` from ``run_protocol``): the pieces'
+    per-repetition values joined and summarised as one run of them all would be."""
+    from trustmotion.eval.protocol import summarise
+
+    new = result["per_rep"]
+    if entry is None:
+        per_rep = new
+    else:
+        old = entry["per_rep"]
+        per_rep = {"reps": old["reps"] + new["reps"], "generation_seconds": old["generation_seconds"]
+                   + new["generation_seconds"], **{side: {k: old[side][k] + new[side][k] for k in new[side]}
+                                                   for side in ("real", "generated")}}  # fmt: skip
+    gen_s = sum(per_rep["generation_seconds"]) / len(per_rep["generation_seconds"])
+    return {"row": asdict(row), "generated": summarise(per_rep["generated"]), "real": summarise(per_rep["real"]),
+            "seconds": (entry["seconds"] if entry else 0.0) + seconds, "s_per_motion": gen_s / n,
+            "threads": threads, "setting": setting, "per_rep": per_rep}  # fmt: skip
+
+
+def progress_note(entry: dict[str, Any] | None, reps: int) -> str:
+    """`` (K of N repetitions stored)`` for a row stored in pieces, else nothing."""
+    return "" if entry is None else f" ({reps_done(entry)} of {reps} repetitions stored)"
+
+
 def run_rows(rows: Sequence[Row], gen: Any, evaluator: Any, samples: Sequence[Any], reps: int, seed: int,
              index_data: Path | None, progress: bool = True, length_sorted: bool = False,
              on_row: Callable[[list[dict[str, Any]]], None] | None = None,
-             setting: dict[str, Any] | None = None) -> list[dict[str, Any]]:  # fmt: skip
-    """One protocol run per row; ``on_row(results so far)`` after each (a long run keeps what it finished)."""
+             setting: dict[str, Any] | None = None, chunk_reps: int | None = None,
+             started: dict[str, dict[str, Any]] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+    """One protocol run per row, in pieces of ``chunk_reps`` repetitions (None: all at once), a row in
+    ``started`` (by ``row_key``) resumed after its stored repetitions; ``on_row(results so far)`` after
+    each piece, so a stopped run keeps every piece it finished."""
     import torch
 
     from trustmotion.eval.protocol import ProtocolConfig, run_protocol
 
+    if chunk_reps is not None and chunk_reps < 1:
+        raise TrustmotionError(f"--chunk-reps must be at least 1, got {chunk_reps}")
     realigns: dict[Any, Any] = {}
-    out = []
+    out: list[dict[str, Any]] = []
     for row in rows:
+        key = row_key(asdict(row), setting)
+        entry = (started or {}).get(key)
         if progress:
             print(f"row {row.name} ({time.strftime('%H:%M:%S')})", file=sys.stderr)
         generate = make_generate(gen, row, realigns, index_data)
-        t0 = time.time()
-        cfg = ProtocolConfig(reps=reps, seed=seed, multimodality=False, length_sorted=length_sorted)
-        result = run_protocol(evaluator, samples, generate, cfg, progress=progress)
-        gen_s = result["config"]["generation_seconds_per_rep"]
-        out.append({"row": asdict(row), "generated": result["rows"]["generated"], "real": result["rows"]["real"],
-                    "seconds": time.time() - t0, "s_per_motion": gen_s / len(samples),
-                    "threads": torch.get_num_threads(), "setting": setting})  # fmt: skip
-        if progress:
-            g = result["rows"]["generated"]
-            print(f"{row.name}: R@3 {g['r_precision_top3']['mean']:.3f} FID {g['fid']['mean']:.3f} "
-                  f"MM-Dist {g['mm_dist']['mean']:.3f} ({gen_s / len(samples):.3f} s/motion)", file=sys.stderr)
-        if on_row is not None:
-            on_row(out)
+        first = 0 if entry is None else (reps_done(entry) or reps)  # started rows are stored in pieces
+        while first < reps:
+            stop = reps if chunk_reps is None else min(reps, first + chunk_reps)
+            t0 = time.time()
+            cfg = ProtocolConfig(reps=reps, seed=seed, multimodality=False, length_sorted=length_sorted,
+                                 rep_range=(first, stop))  # fmt: skip
+            result = run_protocol(evaluator, samples, generate, cfg, progress=progress)
+            entry = join_piece(entry, result, time.time() - t0, row, len(samples), torch.get_num_threads(), setting)
+            out = [e for e in out if row_key(e["row"], e.get("setting")) != key] + [entry]
+            if progress:
+                g = entry["generated"]
+                print(f"{row.name} ({stop} of {reps} repetitions): R@3 {g['r_precision_top3']['mean']:.3f} FID "
+                      f"{g['fid']['mean']:.3f} MM-Dist {g['mm_dist']['mean']:.3f} "
+                      f"({entry['s_per_motion']:.3f} s/motion)", file=sys.stderr)  # fmt: skip
+            if on_row is not None:
+                on_row(out)
+            first = stop
     return out
 
 
@@ -223,7 +274,7 @@ def whole_table_args(argv: Sequence[str]) -> list[str]:
     out, skipping = [], False
     for a in argv:
         if a.startswith("--"):
-            skipping = a.split("=", 1)[0] in ("--only", "--reuse")
+            skipping = a.split("=", 1)[0] in ("--only", "--reuse", "--chunk-reps")
             if skipping or a == "--report-only":
                 continue
         if not skipping:
@@ -279,6 +330,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--reuse", type=Path, nargs="+", default=[], metavar="JSON",
                    help="take finished rows from these earlier --json files when row and setting match")
     p.add_argument("--report-only", action="store_true", help="run nothing; report the reused rows")
+    p.add_argument("--chunk-reps", type=int, metavar="K", help="store each row every K repetitions, so a "
+                   "stopped run resumes (with --json F --reuse F) after its last stored piece")
     p.add_argument("--precision", default="bf16", choices=["fp32", "bf16"])
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--sort-lengths", action="store_true",
@@ -320,7 +373,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.sort_lengths:  # only when set, so rows measured before the option still match their setting
         setting["length_sorted"] = True
     # `--json F --reuse F` resumes a table; F does not exist yet on the first run
-    reusable = load_reusable([f for f in args.reuse if f != args.json or f.is_file()], setting)
+    stored = load_reusable([f for f in args.reuse if f != args.json or f.is_file()], setting)
+    reusable = {k: r for k, r in stored.items() if is_complete(r)}
+    started = {k: r for k, r in stored.items() if not is_complete(r)}  # resumed after their repetitions
     wanted = set(args.only) if args.only else {r.name for r in rows}
     todo = [] if args.report_only else [r for r in rows
                                         if r.name in wanted and row_key(asdict(r), setting) not in reusable]
@@ -334,10 +389,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.json.write_text(json.dumps({**extra, "results": merged}, indent=2, default=float) + "\n")
 
     new = run_rows(todo, gen, evaluator, samples, args.reps, args.seed, args.index_data or args.data,
-                   length_sorted=args.sort_lengths, on_row=lambda done: store(done, partial=True), setting=setting)
-    results, missing = table_results(rows, [*reusable.values(), *new], setting)
+                   length_sorted=args.sort_lengths, on_row=lambda done: store(done, partial=True), setting=setting,
+                   chunk_reps=args.chunk_reps, started=started)
+    pieces = {row_key(r["row"], setting): r for r in [*started.values(), *new] if not is_complete(r)}
+    results, missing = table_results(rows, [*reusable.values(), *(r for r in new if is_complete(r))], setting)
+    missing = [name + progress_note(pieces.get(row_key(asdict(r), setting)), args.reps)
+               for r in rows for name in missing if r.name == name]
     if not results:
-        raise TrustmotionError("no rows measured or reused: nothing to report")
+        raise TrustmotionError("no rows measured or reused: nothing to report"
+                               + (f" (stored in part: {'; '.join(m for m in missing if 'stored)' in m)})"
+                                  if pieces else ""))
     command = command_line("realign.py", whole_table_args(sys.argv[1:] if argv is None else list(argv)))
     info = {"generator": f"{gen.path.name} ({gen.arch}, {args.precision})", "split": split, "n": len(samples),
             "reps": args.reps, "evaluator": DEFAULT_EVALUATOR.name,

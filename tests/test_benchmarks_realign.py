@@ -124,3 +124,53 @@ def test_the_reproduce_line_measures_the_whole_table():
     argv = ["table5", "--mu", "1000", "--only", "T2M, step-aware", "M2M, step-aware", "--reps", "20",
             "--reuse", "a.json", "b.json", "--report-only", "--json", "a.json"]
     assert bench.whole_table_args(argv) == ["table5", "--mu", "1000", "--reps", "20", "--json", "a.json"]
+
+
+def test_a_row_stored_in_pieces_resumes_to_the_whole_runs_numbers(tmp_path):
+    import types
+
+    import numpy as np
+    import torch
+
+    from trustmotion.eval.evaluator import EvaluatorConfig, load_evaluator
+    from trustmotion.eval.synthetic import synthetic_samples
+    from trustmotion.eval.train_evaluator import TrainConfig, train_evaluator
+
+    torch.set_num_threads(1)
+
+    class Noise:  # a generator object as make_generate calls it
+        def generate(self, texts, lengths, seed, guidance=None):
+            rng = np.random.default_rng(seed)
+            return types.SimpleNamespace(features=[rng.normal(size=(n, 263)).astype(np.float32) for n in lengths])
+
+    path = tmp_path / "ev.safetensors"
+    cfg = EvaluatorConfig(text_hidden=16, motion_conv=16, motion_hidden=16, embed_dim=16, dropout=0.0)
+    train_evaluator(synthetic_samples(1, 0), synthetic_samples(1, 1), path, cfg,
+                    TrainConfig(epochs=1, batch_size=16, threads=1), progress=False)  # fmt: skip
+    evaluator = load_evaluator(path)
+    samples, row, setting = synthetic_samples(1, 7), bench.Row("baseline (no ReAlign)"), {**SETTING, "reps": 3}
+    args = (Noise(), evaluator, samples, 3, 0, None)
+    whole = bench.run_rows([row], *args, progress=False, setting=setting)[0]
+    assert whole["per_rep"]["reps"] == [0, 1, 2] and bench.is_complete(whole)
+
+    class Stop(Exception):
+        pass
+
+    stored = []
+
+    def stop_after_first_piece(done):
+        stored.append(done[-1])
+        raise Stop  # the run is killed after storing its first piece
+
+    try:
+        bench.run_rows([row], *args, progress=False, setting=setting, chunk_reps=1, on_row=stop_after_first_piece)
+    except Stop:
+        pass
+    piece = stored[-1]
+    assert bench.reps_done(piece) == 1 and not bench.is_complete(piece)
+    assert bench.progress_note(piece, 3) == " (1 of 3 repetitions stored)"
+    key = bench.row_key(piece["row"], setting)
+    resumed = bench.run_rows([row], *args, progress=False, setting=setting, chunk_reps=2, started={key: piece})[0]
+    assert resumed["per_rep"]["reps"] == [0, 1, 2] and bench.is_complete(resumed)
+    assert resumed["generated"] == whole["generated"] and resumed["real"] == whole["real"]
+    assert bench.is_complete(_measured(row))  # a row stored whole (no per-repetition record) is complete

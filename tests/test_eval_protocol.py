@@ -17,6 +17,7 @@ from trustmotion.eval.protocol import (
     parse_where,
     run_protocol,
     select_samples,
+    summarise,
     write_result,
 )
 from trustmotion.eval.sampling import crop_window
@@ -82,7 +83,8 @@ def test_protocol_result_shape_and_oracle_vs_noise(trained, test_set):
     good = run_protocol(trained, test_set, oracle(test_set), ProtocolConfig(**SMALL), train_samples=train,
                         info={"split": "test"}, progress=False)  # fmt: skip
     bad = run_protocol(trained, test_set, noise, ProtocolConfig(**SMALL), progress=False)
-    assert set(good) == {"rows", "fid_real_train_vs_test", "config"}
+    assert set(good) == {"rows", "fid_real_train_vs_test", "config", "per_rep"}
+    assert good["per_rep"]["reps"] == [0, 1, 2] and len(good["per_rep"]["generated"]["fid"]) == 3
     for result in (good, bad):
         for row in ("real", "generated"):
             assert set(result["rows"][row]) == set(METRICS)
@@ -218,3 +220,18 @@ def test_length_sorted_batches_return_motions_in_prompt_order(trained, test_set)
         flat = [n for chunk in sorted_rep for _, n in chunk]
         assert flat == sorted(flat)  # chunks in order of length, so each is padded to a nearby length
         assert len({n for _, n in sum(plain_rep, [])}) > 1  # the draw mixes lengths, so the order matters
+
+
+def test_a_run_in_pieces_joins_to_the_whole_run(trained, test_set):
+    cfg = dict(reps=3, multimodality=False, diversity_times=50)
+    whole = run_protocol(trained, test_set, noise, ProtocolConfig(**cfg), progress=False)
+    a = run_protocol(trained, test_set, noise, ProtocolConfig(**cfg, rep_range=(0, 1)), progress=False)
+    b = run_protocol(trained, test_set, noise, ProtocolConfig(**cfg, rep_range=(1, 3)), progress=False)
+    assert a["per_rep"]["reps"] + b["per_rep"]["reps"] == whole["per_rep"]["reps"] == [0, 1, 2]
+    for row in ("real", "generated"):
+        joined = {k: a["per_rep"][row][k] + b["per_rep"][row][k] for k in whole["per_rep"][row]}
+        assert joined == whole["per_rep"][row] and summarise(joined) == whole["rows"][row]
+    assert b["rows"] != whole["rows"]  # a piece alone is not the whole
+    for bad in ((1, 1), (2, 4), (-1, 2)):
+        with pytest.raises(TrustmotionError, match="rep_range"):
+            run_protocol(trained, test_set, noise, ProtocolConfig(**cfg, rep_range=bad), progress=False)

@@ -67,6 +67,9 @@ class ProtocolConfig:
     # batch prompts of similar length (each batch is padded to its longest motion): the same per-prompt
     # distribution at about 0.6x MDM's compute; off by default so earlier results reproduce exactly
     length_sorted: bool = False
+    # (a, b): run repetitions a..b-1 only, for a run resumed in pieces (each repetition's draws and seeds
+    # depend on its index alone, so pieces joined by ``summarise`` equal one whole run); None: all
+    rep_range: tuple[int, int] | None = None
 
 
 # ------------------------------------------------------------------ subsets
@@ -203,7 +206,8 @@ def run_protocol(
     info: dict | None = None,
     progress: bool = True,
 ) -> dict:
-    """The protocol's JSON result: ``{"rows": {"real", "generated"}, "fid_real_train_vs_test", "config"}``.
+    """The protocol's JSON result: ``{"rows": {"real", "generated"}, "fid_real_train_vs_test", "config",
+    "per_rep"}`` (``per_rep``: the repetition indices run and each metric's value per repetition).
 
     With ``generate=None`` only the Real row is computed. ``info`` is merged into ``config`` (split, subset,
     checkpoint names...).
@@ -233,10 +237,13 @@ def run_protocol(
         deviations.append(f"MultiModality over the first {mm_reps} of {cfg.reps} repetitions (its 3,000 "
                           "generations per repetition cost more than the rest of the protocol)")
 
+    first, stop = cfg.rep_range or (0, cfg.reps)
+    if not 0 <= first < stop <= cfg.reps:
+        raise TrustmotionError(f"rep_range must satisfy 0 <= a < b <= reps ({cfg.reps}), got {first}:{stop}")
     values: dict[str, dict[str, list[float]]] = {"real": {}, "generated": {}}
     seconds, gen_seconds, mismatches = [], [], 0
     first_real = None
-    for rep in tqdm(range(cfg.reps), desc="protocol", unit="rep", disable=not progress):
+    for rep in tqdm(range(first, stop), desc="protocol", unit="rep", disable=not progress):
         t0 = time.time()
         rng = np.random.default_rng([cfg.seed, rep])
         draw = draw_rep(samples, rng, cfg.shorten_prob)
@@ -262,14 +269,6 @@ def run_protocol(
                 values[row].setdefault(k, []).append(v)
         seconds.append(time.time() - t0)
 
-    def summarise(row: str) -> dict[str, dict[str, float | None]]:
-        out: dict[str, dict[str, float | None]] = {}
-        for k in METRICS:
-            v = values[row].get(k)
-            m, c = mean_ci(v) if v else (None, None)
-            out[k] = {"mean": m, "ci95": c}
-        return out
-
     train_fid = None
     if train_samples:
         tr = draw_rep(train_samples, np.random.default_rng([cfg.seed, 999_983]), cfg.shorten_prob)
@@ -280,10 +279,21 @@ def run_protocol(
               "generated_length_mismatches": mismatches, "seconds_per_rep": float(np.mean(seconds)),
               "generation_seconds_per_rep": float(np.mean(gen_seconds)) if gen_seconds else None,
               "deviations": deviations, **(info or {})}  # fmt: skip
-    rows_out = {"real": summarise("real")}
+    rows_out = {"real": summarise(values["real"])}
     if generate is not None:
-        rows_out["generated"] = summarise("generated")
-    return {"rows": rows_out, "fid_real_train_vs_test": train_fid, "config": config}
+        rows_out["generated"] = summarise(values["generated"])
+    per_rep = {"reps": list(range(first, stop)), **values, "generation_seconds": gen_seconds}
+    return {"rows": rows_out, "fid_real_train_vs_test": train_fid, "config": config, "per_rep": per_rep}
+
+
+def summarise(values: dict[str, list[float]]) -> dict[str, dict[str, float | None]]:
+    """Mean and 95% interval of each metric over its repetitions' values (None where none were taken)."""
+    out: dict[str, dict[str, float | None]] = {}
+    for k in METRICS:
+        v = values.get(k)
+        m, c = mean_ci(v) if v else (None, None)
+        out[k] = {"mean": m, "ci95": c}
+    return out
 
 
 # ------------------------------------------------------------------ printing
