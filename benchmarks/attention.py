@@ -6,13 +6,12 @@ the attention kernel at 61 GFLOP/s. This measures whether another kernel would d
 generators use (classifier-free guidance doubles the batch; 4 heads): DiP attends over 60 frames (20 prefix +
 40 chunk) and a text memory of about 24 slots, MDM over 197 tokens, plus a sweep of lengths.
 
-    python benchmarks/attention.py [--repeats 30] [--results benchmarks/RESULTS.md]
+    python benchmarks/attention.py [--repeats 30] [--generation-repeats 4] [--results benchmarks/RESULTS.md]
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,10 +28,12 @@ from benchmarks.common import (  # noqa: E402
     fmt_ci,
     machine_info,
     markdown_table,
+    matmul_ceiling,
     mean_ci,
     replace_section,
     time_calls,
 )
+from trustmotion.models.attention import batched_attention  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 # (name, batch × heads split as batch and heads, query length, key length, head dim, key padding mask)
@@ -44,22 +45,6 @@ SHAPES = [("DiP paper self-attention, batch 1", 2, 4, 60, 60, 128, False),
           ("DiP default self-attention, batch 32", 64, 4, 60, 60, 64, False),
           ("MDM paper self-attention, batch 32", 64, 4, 197, 197, 128, True),
           *((f"self-attention over {n}, batch 32", 64, 4, n, n, 128, True) for n in (80, 100, 120, 150))]  # fmt: skip
-
-
-def explicit_attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = None) -> Tensor:
-    """softmax(QKᵀ/√d)V as two batched products; scores are added to the mask's -inf in the first product
-    and the softmax runs in fp32 (bf16's is slower here and rounds the weights)."""
-    b, h, lq, d = q.shape
-    lk = k.shape[2]
-    q3, k3, v3 = q.reshape(b * h, lq, d), k.reshape(b * h, lk, d), v.reshape(b * h, lk, d)
-    if mask is None:
-        scores = torch.bmm(q3, k3.transpose(1, 2)) * (1.0 / math.sqrt(d))
-    else:
-        add = torch.zeros(mask.shape, dtype=q.dtype).masked_fill(~mask, float("-inf"))
-        scores = torch.baddbmm(add.expand(b, h, lq, lk).reshape(b * h, lq, lk), q3, k3.transpose(1, 2),
-                               alpha=1.0 / math.sqrt(d))  # fmt: skip
-    weights = scores.float().softmax(-1).to(v.dtype)
-    return torch.bmm(weights, v3).reshape(b, h, lq, d)
 
 
 def inputs(b: int, h: int, lq: int, lk: int, d: int, masked: bool, seed: int = 0
@@ -79,7 +64,7 @@ def measure(shape: tuple, repeats: int) -> list:
     ref = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)  # fp32
     qb, kb, vb = q.bfloat16(), k.bfloat16(), v.bfloat16()
     kernels = {"sdpa": lambda: F.scaled_dot_product_attention(qb, kb, vb, attn_mask=mask),
-               "explicit": lambda: explicit_attention(qb, kb, vb, mask)}  # fmt: skip
+               "explicit": lambda: batched_attention(qb, kb, vb, mask)}  # fmt: skip
     flop = 2 * 2 * b * h * lq * lk * d
     row: list = [name, b * h, lq, lk, d, "yes" if masked else "no"]
     means = {}
@@ -93,15 +78,46 @@ def measure(shape: tuple, repeats: int) -> list:
     return row
 
 
+# (model, frames): the batch-32 generations where the kernel "auto" takes the batched products
+GENERATIONS = (("dip_paper", 196), ("dip_default", 196))
+
+
+def end_to_end(repeats: int) -> tuple[list[list], float]:
+    """Batch-32 bf16 generation (packed weights, K/V cache, SDPA) with and without the kernel "auto",
+    timed by ``benchmarks.generation.bench_case``; rows and the bf16 matmul ceiling measured beside them."""
+    from dataclasses import replace
+
+    from benchmarks.generation import Case, bench_case, encode_batch, load_model
+    from trustmotion.text.encoder import TextEncoder
+
+    ceiling = matmul_ceiling("bf16")["gflops"]
+    enc = encode_batch(TextEncoder(), 32)
+    rows = []
+    for model, frames in GENERATIONS:
+        loaded = load_model(model)
+        base = Case(model, 32, frames, precision="bf16")
+        res = {c.short_kernel: bench_case(loaded, c, enc, {"fp32": ceiling, "bf16": ceiling}, repeats, repeats, 0.0)
+               for c in (base, replace(base, short_kernel=True))}  # fmt: skip
+        for on, r in res.items():
+            rows.append([f"{model}, {frames} frames, batch 32: {Case(**r['case']).switches()}", r["weights"],
+                         r["repeats"], fmt_ci(r["s_per_motion"], r["s_per_motion_ci95"]), round(r["gflops"]),
+                         round(r["pct_of_ceiling"], 1), f"{res[False]['s_per_motion'] / r['s_per_motion']:.2f}"
+                         if on else ""])  # fmt: skip
+    return rows, ceiling
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--results", type=Path, default=RESULTS)
+    p.add_argument("--generation-repeats", type=int, default=4, help="timed batch-32 generations per row "
+                   "of the end-to-end table (0: kernels only)")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     with torch.inference_mode():
         rows = [measure(s, args.repeats) for s in SHAPES]
+    e2e = end_to_end(args.generation_repeats) if args.generation_repeats > 0 else None
     mi = machine_info()
     head = ["shape", "batch × heads", "Lq", "Lk", "head dim", "key mask", "SDPA ms", "SDPA GFLOP/s", "SDPA max err",
             "explicit ms", "explicit GFLOP/s", "explicit max err", "SDPA time / explicit"]  # fmt: skip
@@ -111,9 +127,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"load average {mi['load_average']}, {mi['date_utc']}.", "",
         f"bf16 inputs; ms = mean ± 95% interval over {args.repeats} calls after 3 warm-up calls; GFLOP/s on the "
         "two products' FLOPs (4·B·H·Lq·Lk·d); max err = largest absolute difference from fp32 SDPA on the same "
-        "inputs (unit-variance Q, K, V). 'explicit' = `benchmarks.attention.explicit_attention`: QKᵀ by "
+        "inputs (unit-variance Q, K, V). 'explicit' = `trustmotion.models.attention.batched_attention`: QKᵀ by "
         "(b)addbmm with the mask as -inf, fp32 softmax, then ·V.", "",
         markdown_table(head, rows), ""])  # fmt: skip
+    if e2e is not None:
+        e2e_rows, ceiling = e2e
+        text += "\n".join([
+            "", f"End to end: batch-32 generation (CFG on, the config's steps), s / motion = mean ± 95% interval "
+            f"over {args.generation_repeats} generations after a 1-step warm-up; % of the bf16 matmul ceiling "
+            f"measured in this run ({ceiling:.0f} GFLOP/s); FLOPs counted as in 'Generation speed (compare)'.", "",
+            markdown_table(["configuration", "weights", "runs", "s / motion (95% CI)", "GFLOP/s", "% of ceiling",
+                            "× vs SDPA"], e2e_rows), ""])  # fmt: skip
     print(text)
     replace_section(args.results, "Attention kernels at the generators' shapes (issue 7)", text)
     print(f"wrote {args.results}", file=sys.stderr)

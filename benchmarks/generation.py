@@ -86,6 +86,7 @@ class Case:
     compile: bool = False
     packed: bool = True  # bf16 only: linear weights pre-packed for oneDNN (models.packed)
     fused: bool = False  # packed only: GELU and residual sums as post-ops of the products (a switch)
+    short_kernel: bool = False  # attention kernel "auto": batched products where SDPA is slow (models.attention)
 
     @property
     def packed_weights(self) -> bool:
@@ -105,6 +106,8 @@ class Case:
         if self.arch == "dip":
             parts.append("K/V cache" if self.cache_text else "no K/V cache")
         parts.append("SDPA" if self.sdpa else "explicit attention")
+        if self.short_kernel:
+            parts.append("short-sequence attention kernel")
         if self.compile:
             parts.append("compiled")
         return ", ".join(parts)
@@ -152,6 +155,8 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
         if b.precision == "bf16":
             switches.append(("switches", replace(b, packed=False), b))
             switches.append(("switches", replace(b, fused=True), b))
+            if t.arch == "dip" and t.batch > 1:  # the kernel "auto" picks only at many (batch × head) rows
+                switches.append(("switches", replace(b, short_kernel=True), b))
         if compile_ and t.batch == 1 and (full or t.model == "dip_default"):  # ~30-60 s of compiling each
             switches.append(("switches", replace(b, compile=True), b))
     # cheap rows first: a run cut short still leaves every batch-1 number
@@ -176,6 +181,8 @@ def compare_plan(compile_: bool = False, full: bool = False) -> list[tuple[str, 
         if t.batch > 1 and t.model != "dip_default" and not full:
             ladder = ladder[-1:]
         ladder.append(replace(ladder[-1], packed=True))
+        if t.arch == "dip" and t.batch > 1:
+            ladder.append(replace(ladder[-1], short_kernel=True))
         if compile_:
             ladder.append(replace(ladder[-1], compile=True))
         rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
@@ -237,13 +244,14 @@ def case_model(loaded: Loaded, case: Case) -> Any:
     """The module handed to the generation function: a copy when a switch changes it."""
     import torch
 
-    from trustmotion.models.attention import set_record_attention
+    from trustmotion.models.attention import set_attention_kernel, set_record_attention
     from trustmotion.models.build import bf16_inference_copy
 
     model = loaded.model
-    if not case.sdpa or case.compile:
+    if not case.sdpa or case.compile or case.short_kernel:
         model = copy.deepcopy(model)
         set_record_attention(model, not case.sdpa)
+        set_attention_kernel(model, "auto" if case.short_kernel else "sdpa")
     if case.precision == "bf16":  # converted once per case, as the pipeline's Generator does at load
         model = bf16_inference_copy(model, pack_weights=case.packed_weights, fuse=case.fused)
     if case.compile:
@@ -530,7 +538,7 @@ def row_order(c: Case) -> tuple:
     model = MODELS.index(c.model) if c.model in MODELS else len(MODELS)
     precision = ("fp32", "bf16-autocast", "bf16").index(c.precision)
     return (model, -c.frames, c.batch, precision, c.packed_weights, c.fused, not c.cache_text, not c.sdpa,
-            c.compile)
+            c.short_kernel, c.compile)
 
 
 def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[str, Any]],

@@ -334,6 +334,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "stopped run resumes (with --json F --reuse F) after its last stored piece")
     p.add_argument("--precision", default="bf16", choices=["fp32", "bf16"])
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--attention", choices=["sdpa", "auto"], default="sdpa", help="attention kernel (models.attention)")
     p.add_argument("--sort-lengths", action="store_true",
                    help="batch prompts in order of length (faster, other noise draws: rows are kept apart)")
     p.add_argument("--results", type=Path, default=RESULTS)
@@ -362,7 +363,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         raise TrustmotionError(f"--only: no row named {unknown[0]!r} in {args.mode} (rows: "
                                + "; ".join(r.name for r in rows) + ")")
-    gen = load_generator(args.model, precision=args.precision)
+    gen = load_generator(args.model, precision=args.precision, attention=args.attention)
     evaluator = load_evaluator(DEFAULT_EVALUATOR)
     samples = load_split(args.data, split, progress=True)
     if args.limit is not None:
@@ -372,6 +373,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                "guidance": gen.default_guidance}  # fmt: skip
     if args.sort_lengths:  # only when set, so rows measured before the option still match their setting
         setting["length_sorted"] = True
+    if args.attention != "sdpa":
+        setting["attention"] = args.attention
     # `--json F --reuse F` resumes a table; F does not exist yet on the first run
     stored = load_reusable([f for f in args.reuse if f != args.json or f.is_file()], setting)
     reusable = {k: r for k, r in stored.items() if is_complete(r)}
@@ -400,7 +403,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                + (f" (stored in part: {'; '.join(m for m in missing if 'stored)' in m)})"
                                   if pieces else ""))
     command = command_line("realign.py", whole_table_args(sys.argv[1:] if argv is None else list(argv)))
-    info = {"generator": f"{gen.path.name} ({gen.arch}, {args.precision})", "split": split, "n": len(samples),
+    kernel = f", attention {args.attention}" if args.attention != "sdpa" else ""
+    info = {"generator": f"{gen.path.name} ({gen.arch}, {args.precision}{kernel})", "split": split, "n": len(samples),
             "reps": args.reps, "evaluator": DEFAULT_EVALUATOR.name,
             "seconds": sum(r["seconds"] for r in results), "length_sorted": args.sort_lengths}  # fmt: skip
     if args.mode != "select":

@@ -131,7 +131,7 @@ def test_plan_covers_the_table_and_switches_change_one_thing():
                                                for t, c, _ in generation.plan(full=True)}
     for table, case, base in rows:
         if table == "switches":
-            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused")
+            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused", "short_kernel")
             diff = [k for k in keys if getattr(case, k) != getattr(base, k)]
             assert len(diff) == 1 and (case.model, case.batch, case.frames) == (base.model, base.batch, base.frames)
             assert case.label() != base.label()
@@ -159,12 +159,14 @@ def test_compare_ladder_adds_one_means_per_row():
     assert all(c.precision == "fp32" for c in full_starts)
     for _, case, prev in rows:
         if prev is not None:
-            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused")
+            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused", "short_kernel")
             diff = [k for k in keys if getattr(case, k) != getattr(prev, k)]
             assert len(diff) == 1 and case.label() != prev.label(), (case, prev)
     ends = [c for k, (_, c, _) in enumerate(rows) if k + 1 == len(rows) or rows[k + 1][2] is None]
     assert all(c.precision == "bf16" and c.sdpa and (c.cache_text or c.arch == "mdm") for c in ends)
     assert all((c.packed_weights and not c.fused) or c.compile for c in ends)  # the default bf16 path
+    kernel = {(c.model, c.batch) for _, c, prev in rows if c.short_kernel and not prev.short_kernel}
+    assert kernel == {("dip_default", 32), ("dip_paper", 32)}  # "auto" changes nothing at batch 1 or for MDM
 
 
 def test_report_of_one_repetition_on_a_tiny_model():

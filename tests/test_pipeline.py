@@ -164,3 +164,23 @@ def test_bf16_generator_converts_once_and_stays_close_to_fp32(bundles):
     assert np.corrcoef(za.ravel(), zb.ravel())[0, 1] > 0.99
     with pytest.raises(TrustmotionError, match="precision must be one of"):
         Generator(bundles["dip"], precision="fp8")
+
+
+def test_auto_attention_kernel_generates_what_sdpa_does(bundles, capsys):
+    from trustmotion.cli import main
+    from trustmotion.models.attention import MultiHeadAttention
+
+    sdpa = Generator(bundles["dip"], precision="bf16")
+    auto = Generator(bundles["dip"], precision="bf16", attention="auto")
+    kernels = {m.kernel for m in auto.model.modules() if isinstance(m, MultiHeadAttention)}
+    assert kernels == {"auto"} and sdpa.attention == "sdpa"
+    prompts = ["a person walks forward"] * 20  # with guidance 40 × 2 heads = 80 rows: "auto" takes the products
+    a = np.stack(sdpa.generate(prompts, [60] * 20, seed=3).features)
+    b = np.stack(auto.generate(prompts, [60] * 20, seed=3).features)
+    za, zb = ((x - sdpa.mean.numpy()) / sdpa.std.numpy() for x in (a, b))
+    assert not np.array_equal(za, zb) and np.corrcoef(za.ravel(), zb.ravel())[0, 1] > 0.99
+    with pytest.raises(TrustmotionError, match="attention kernel must be one of"):
+        Generator(bundles["dip"], attention="flash")
+    with pytest.raises(SystemExit):  # argparse refuses an unknown choice (usage + one line)
+        main(["generate", "walk", "--model", str(bundles["dip"]), "--attention", "flash"])
+    assert "invalid choice" in capsys.readouterr().err

@@ -23,6 +23,9 @@ def add_generator_arguments(p: argparse.ArgumentParser, *, model_default: str = 
     g.add_argument("--sampler", choices=["ddpm", "ddim"], default="ddpm")
     g.add_argument("--precision", choices=["fp32", "bf16-autocast", "bf16"], default="fp32",
                    help="bf16 runs a bf16 copy of the network (about 2x faster on CPUs with bf16 support)")
+    g.add_argument("--attention", choices=["sdpa", "auto"], default="sdpa",
+                   help="auto: batched products instead of SDPA where they are faster (bf16, short sequences, "
+                        "large batches; DiP's batched shapes)")
     add_realign_arguments(p)
 
 
@@ -74,7 +77,7 @@ def generator_from_args(args: argparse.Namespace):  # noqa: ANN201 - (Generator,
     from trustmotion.pipeline import load_generator
 
     check_generator_arguments(args)
-    gen = load_generator(str(args.model), precision=args.precision)
+    gen = load_generator(str(args.model), precision=args.precision, attention=args.attention)
     realign = realign_from_args(args, gen.arch)
     run = gen.generate if realign is None else (lambda *a, **k: realign.generate(gen, *a, **k))
     return gen, run, realign
@@ -90,6 +93,8 @@ def evaluation_generator(args: argparse.Namespace) -> Callable[[list[str], list[
 
     parts = [f"{gen.path.name} ({gen.arch}, step {gen.step})", f"guidance {args.guidance or gen.default_guidance}",
              f"steps {args.steps or gen.default_steps}", args.sampler, args.precision]
+    if args.attention != "sdpa":
+        parts.append(f"attention {args.attention}")
     if realign is not None:
         c = realign.config_for(gen)
         parts.append(f"ReAlign mu={c.text_weight} eta={c.motion_weight} steps={c.step_range}")

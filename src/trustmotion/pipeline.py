@@ -171,7 +171,9 @@ def check_prompt(text: str, count_tokens: Callable[[str], int] | None = None) ->
 class Generator:
     """A loaded bundle: ``generate(prompts, lengths, seed=...) -> MotionBatch``."""
 
-    def __init__(self, path: str | Path, *, precision: str = "fp32", pack_weights: bool = True) -> None:
+    def __init__(self, path: str | Path, *, precision: str = "fp32", pack_weights: bool = True,
+                 attention: str = "sdpa") -> None:
+        from trustmotion.models.attention import KERNELS, set_attention_kernel
         from trustmotion.models.build import build_model
         from trustmotion.train.checkpoint import read_weights
 
@@ -194,6 +196,10 @@ class Generator:
             first = str(exc).splitlines()[0]
             raise TrustmotionError(f"{self.path}: weights do not match its config ({first})") from exc
         self.model.eval()
+        if attention not in KERNELS:
+            raise TrustmotionError(f"attention kernel must be one of {', '.join(KERNELS)}, got {attention!r}")
+        self.attention = attention
+        set_attention_kernel(self.model, attention)
         self.mean, self.std, self.rest_pose = stats["mean"], stats["std"], stats["rest_pose"]
         self.arch = self.config["model"]["arch"]
         from trustmotion.models.build import PRECISIONS
@@ -302,18 +308,20 @@ class Generator:
                            prompts=[p if isinstance(p, list) else [p] for p in clean] if per_chunk else None)
 
 
-_LOADED: dict[tuple[str, str, bool], Generator] = {}
+_LOADED: dict[tuple[str, str, bool, str], Generator] = {}
 
 
-def load_generator(model: str = "dip", *, precision: str = "fp32", pack_weights: bool = True) -> Generator:
+def load_generator(model: str = "dip", *, precision: str = "fp32", pack_weights: bool = True,
+                   attention: str = "sdpa") -> Generator:  # fmt: skip
     """The generator of a bundled name ("dip", "mdm") or a bundle path; cached per process.
 
     ``pack_weights``: with ``precision="bf16"``, pre-pack the linear weights for oneDNN (models.packed).
+    ``attention``: "auto" takes batched products instead of SDPA for short bf16 batches (models.attention).
     """
     path = bundled_path(model)
-    key = (str(path.resolve()), precision, bool(pack_weights))
+    key = (str(path.resolve()), precision, bool(pack_weights), attention)
     if key not in _LOADED:
-        _LOADED[key] = Generator(path, precision=precision, pack_weights=pack_weights)
+        _LOADED[key] = Generator(path, precision=precision, pack_weights=pack_weights, attention=attention)
     return _LOADED[key]
 
 

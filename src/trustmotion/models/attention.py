@@ -3,14 +3,39 @@
 ``MultiHeadAttention`` uses ``F.scaled_dot_product_attention`` unless ``record_weights`` is set, in which
 case it computes softmax(QKᵀ/√d) explicitly and keeps the weights (B, heads, Lq, Lk) in ``.weights``
 (SATO's attention loss reads them). Key masks are bool, True = a real key that may be attended.
+
+``kernel = "auto"`` (``set_attention_kernel``) runs ``batched_attention`` instead of SDPA where this CPU's
+SDPA kernel is slow: bf16 inference over at most ``SHORT_KEYS`` keys with many (batch × head) rows, DiP's
+batched shapes (benchmarks/RESULTS.md, "Attention kernels at the generators' shapes"). Off by default.
 """
 
 from __future__ import annotations
 
 import math
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+KERNELS = ("sdpa", "auto")
+SHORT_KEYS = 64  # "auto": at most this many keys ...
+MANY_ROWS = 64  # ... and at least this many batch × head rows (below it SDPA's overhead is smaller)
+
+
+def batched_attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = None) -> Tensor:
+    """softmax(QKᵀ/√d)V as two batched products over (B·H) rows: the mask enters the first product as
+    -inf, the softmax runs in fp32 (bf16's is slower on this CPU and rounds the weights)."""
+    b, h, lq, d = q.shape
+    lk = k.shape[2]
+    q3, k3, v3 = q.reshape(b * h, lq, d), k.reshape(b * h, lk, d), v.reshape(b * h, lk, d)
+    if mask is None:
+        scores = torch.bmm(q3, k3.transpose(1, 2)) * (1.0 / math.sqrt(d))
+    else:
+        add = torch.zeros(mask.shape, dtype=q.dtype, device=q.device).masked_fill(~mask, float("-inf"))
+        scores = torch.baddbmm(add.expand(b, h, lq, lk).reshape(b * h, lq, lk), q3, k3.transpose(1, 2),
+                               alpha=1.0 / math.sqrt(d))  # fmt: skip
+    weights = scores.float().softmax(-1).to(v.dtype)
+    return torch.bmm(weights, v3).reshape(b, h, lq, d)
 
 
 class MultiHeadAttention(nn.Module):
@@ -24,6 +49,7 @@ class MultiHeadAttention(nn.Module):
         self.out = nn.Linear(d_model, d_model)
         self.record_weights = False
         self.weights: Tensor | None = None
+        self.kernel = "sdpa"
 
     def _split(self, x: Tensor) -> Tensor:  # (B, L, d) -> (B, H, L, d/H)
         b, n, d = x.shape
@@ -54,6 +80,9 @@ class MultiHeadAttention(nn.Module):
             w = scores.softmax(-1)
             self.weights = w
             y = F.dropout(w, p, self.training) @ v
+        elif (self.kernel == "auto" and p == 0.0 and q.dtype == torch.bfloat16 and k.shape[2] <= SHORT_KEYS
+              and q.shape[0] * q.shape[1] >= MANY_ROWS):  # fmt: skip
+            y = batched_attention(q, k, v, mask)
         else:
             y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)
         b, h, n, hd = y.shape
@@ -135,4 +164,15 @@ def set_record_attention(model: nn.Module, on: bool = True) -> list[MultiHeadAtt
     return layers
 
 
-__all__ = ["MultiHeadAttention", "FeedForward", "linear_add", "EncoderBlock", "DecoderBlock", "set_record_attention"]
+def set_attention_kernel(model: nn.Module, kernel: str) -> list[MultiHeadAttention]:
+    """Choose the attention kernel ("sdpa" or "auto") of every attention layer of ``model``."""
+    if kernel not in KERNELS:
+        raise ValueError(f"attention kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
+    layers = [m for m in model.modules() if isinstance(m, MultiHeadAttention)]
+    for m in layers:
+        m.kernel = kernel
+    return layers
+
+
+__all__ = ["MultiHeadAttention", "FeedForward", "linear_add", "EncoderBlock", "DecoderBlock", "set_record_attention",
+           "set_attention_kernel", "batched_attention", "KERNELS"]
