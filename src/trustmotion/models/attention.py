@@ -19,7 +19,7 @@ from torch import Tensor, nn
 
 KERNELS = ("sdpa", "auto")
 SHORT_KEYS = 64  # "auto": at most this many keys ...
-MANY_ROWS = 64  # ... and at least this many batch × head rows (below it SDPA's overhead is smaller)
+MANY_ROWS = 32  # ... and at least this many batch × head rows (1.4× at 32 rows, 0.95× at 8: RESULTS.md)
 
 
 def batched_attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = None) -> Tensor:
