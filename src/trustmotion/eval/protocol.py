@@ -65,7 +65,7 @@ class ProtocolConfig:
     generate_batch: int = 64
     shorten_prob: float = 1.0 / 3.0
     # batch prompts of similar length (each batch is padded to its longest motion): the same per-prompt
-    # distribution at about 0.6x MDM's compute; off by default so earlier results reproduce exactly
+    # distribution in half of MDM's time (RESULTS.md); off by default so earlier results reproduce exactly
     length_sorted: bool = False
     # (a, b): run repetitions a..b-1 only, for a run resumed in pieces (each repetition's draws and seeds
     # depend on its index alone, so pieces joined by ``summarise`` equal one whole run); None: all
