@@ -212,7 +212,7 @@ def load_model(name: str, seed: int = 0) -> Loaded:
     arch, size = name.split("_", 1)
     bundle = CHECKPOINT_DIR / BUNDLED[arch] if size == "default" and arch in BUNDLED else None
     if bundle is not None and bundle.is_file():
-        gen = Generator(bundle)
+        gen = Generator(bundle, attention="sdpa")  # each case sets its kernel (case_model)
         return Loaded(name, gen.model.eval(), gen.config, f"bundled {bundle.name}", gen.rest_pose)
     config = load_config(name)
     torch.manual_seed(seed)

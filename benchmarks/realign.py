@@ -334,7 +334,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "stopped run resumes (with --json F --reuse F) after its last stored piece")
     p.add_argument("--precision", default="bf16", choices=["fp32", "bf16"])
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--attention", choices=["sdpa", "auto"], default="sdpa", help="attention kernel (models.attention)")
+    p.add_argument("--attention", choices=["sdpa", "auto"], default="sdpa",
+                   help="attention kernel (default sdpa, as the stored tables were measured; models.attention)")
     p.add_argument("--sort-lengths", action="store_true",
                    help="batch prompts in order of length (faster, other noise draws: rows are kept apart)")
     p.add_argument("--results", type=Path, default=RESULTS)

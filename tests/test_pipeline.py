@@ -170,10 +170,10 @@ def test_auto_attention_kernel_generates_what_sdpa_does(bundles, capsys):
     from trustmotion.cli import main
     from trustmotion.models.attention import MultiHeadAttention
 
-    sdpa = Generator(bundles["dip"], precision="bf16")
-    auto = Generator(bundles["dip"], precision="bf16", attention="auto")
+    sdpa = Generator(bundles["dip"], precision="bf16", attention="sdpa")
+    auto = Generator(bundles["dip"], precision="bf16")  # the default
     kernels = {m.kernel for m in auto.model.modules() if isinstance(m, MultiHeadAttention)}
-    assert kernels == {"auto"} and sdpa.attention == "sdpa"
+    assert kernels == {"auto"} and auto.attention == "auto" and sdpa.attention == "sdpa"
     prompts = ["a person walks forward"] * 20  # with guidance 40 × 2 heads = 80 rows: "auto" takes the products
     a = np.stack(sdpa.generate(prompts, [60] * 20, seed=3).features)
     b = np.stack(auto.generate(prompts, [60] * 20, seed=3).features)

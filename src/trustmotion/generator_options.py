@@ -23,9 +23,9 @@ def add_generator_arguments(p: argparse.ArgumentParser, *, model_default: str = 
     g.add_argument("--sampler", choices=["ddpm", "ddim"], default="ddpm")
     g.add_argument("--precision", choices=["fp32", "bf16-autocast", "bf16"], default="fp32",
                    help="bf16 runs a bf16 copy of the network (about 2x faster on CPUs with bf16 support)")
-    g.add_argument("--attention", choices=["sdpa", "auto"], default="sdpa",
-                   help="auto: batched products instead of SDPA where they are faster (bf16, short sequences, "
-                        "large batches; DiP's batched shapes)")
+    g.add_argument("--attention", choices=["sdpa", "auto"], default="auto",
+                   help="auto (default): batched products instead of SDPA where they are faster (bf16, short "
+                        "sequences, large batches: DiP's batched shapes); sdpa: always SDPA")
     add_realign_arguments(p)
 
 
@@ -93,7 +93,7 @@ def evaluation_generator(args: argparse.Namespace) -> Callable[[list[str], list[
 
     parts = [f"{gen.path.name} ({gen.arch}, step {gen.step})", f"guidance {args.guidance or gen.default_guidance}",
              f"steps {args.steps or gen.default_steps}", args.sampler, args.precision]
-    if args.attention != "sdpa":
+    if args.attention != "auto":
         parts.append(f"attention {args.attention}")
     if realign is not None:
         c = realign.config_for(gen)

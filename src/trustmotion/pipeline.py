@@ -172,7 +172,7 @@ class Generator:
     """A loaded bundle: ``generate(prompts, lengths, seed=...) -> MotionBatch``."""
 
     def __init__(self, path: str | Path, *, precision: str = "fp32", pack_weights: bool = True,
-                 attention: str = "sdpa") -> None:
+                 attention: str = "auto") -> None:
         from trustmotion.models.attention import KERNELS, set_attention_kernel
         from trustmotion.models.build import build_model
         from trustmotion.train.checkpoint import read_weights
@@ -312,11 +312,12 @@ _LOADED: dict[tuple[str, str, bool, str], Generator] = {}
 
 
 def load_generator(model: str = "dip", *, precision: str = "fp32", pack_weights: bool = True,
-                   attention: str = "sdpa") -> Generator:  # fmt: skip
+                   attention: str = "auto") -> Generator:  # fmt: skip
     """The generator of a bundled name ("dip", "mdm") or a bundle path; cached per process.
 
     ``pack_weights``: with ``precision="bf16"``, pre-pack the linear weights for oneDNN (models.packed).
-    ``attention``: "auto" takes batched products instead of SDPA for short bf16 batches (models.attention).
+    ``attention``: "auto" (default) takes batched products instead of SDPA for short bf16 batches, where they
+    are faster with the same quality (models.attention; RESULTS.md); "sdpa" always uses SDPA.
     """
     path = bundled_path(model)
     key = (str(path.resolve()), precision, bool(pack_weights), attention)

@@ -6,7 +6,8 @@ case it computes softmax(QKᵀ/√d) explicitly and keeps the weights (B, heads,
 
 ``kernel = "auto"`` (``set_attention_kernel``) runs ``batched_attention`` instead of SDPA where this CPU's
 SDPA kernel is slow: bf16 inference over at most ``SHORT_KEYS`` keys with many (batch × head) rows, DiP's
-batched shapes (benchmarks/RESULTS.md, "Attention kernels at the generators' shapes"). Off by default.
+batched shapes (benchmarks/RESULTS.md, "Attention kernels at the generators' shapes"). A module is "sdpa"
+until set; the pipeline's Generator sets "auto" (the quality check is in RESULTS.md too).
 """
 
 from __future__ import annotations
