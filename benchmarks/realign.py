@@ -397,8 +397,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    chunk_reps=args.chunk_reps, started=started)
     pieces = {row_key(r["row"], setting): r for r in [*started.values(), *new] if not is_complete(r)}
     results, missing = table_results(rows, [*reusable.values(), *(r for r in new if is_complete(r))], setting)
-    missing = [name + progress_note(pieces.get(row_key(asdict(r), setting)), args.reps)
-               for r in rows for name in missing if r.name == name]
+    keys = {r.name: row_key(asdict(r), setting) for r in rows}
+    missing = [name + progress_note(pieces.get(keys[name]), args.reps) for name in missing]
     if not results:
         raise TrustmotionError("no rows measured or reused: nothing to report"
                                + (f" (stored in part: {'; '.join(m for m in missing if 'stored)' in m)})"
