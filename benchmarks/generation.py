@@ -33,7 +33,12 @@ from typing import Any
 if __package__ in (None, ""):  # run as a script: make `benchmarks.common` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from trustmotion.runtime import OPENMP_VARS, choose_openmp_wait, describe_openmp_wait  # noqa: E402
+from trustmotion.runtime import (  # noqa: E402
+    OPENMP_VARS,
+    choose_openmp_wait,
+    describe_openmp_wait,
+    keep_freed_memory,
+)
 
 USER_OPENMP = {k: os.environ[k] for k in OPENMP_VARS if k in os.environ}  # for the reproduce line
 # before torch loads: the OpenMP waiting `trustmotion generate` would choose on this machine now
@@ -87,6 +92,7 @@ class Case:
     packed: bool = True  # bf16 only: linear weights pre-packed for oneDNN (models.packed)
     fused: bool = False  # packed only: GELU and residual sums as post-ops of the products (a switch)
     short_kernel: bool = False  # attention kernel "auto": batched products where SDPA is slow (models.attention)
+    keep_memory: bool = False  # malloc keeps freed large blocks (runtime.keep_freed_memory): a fresh process
 
     @property
     def packed_weights(self) -> bool:
@@ -110,6 +116,8 @@ class Case:
             parts.append("short-sequence attention kernel")
         if self.compile:
             parts.append("compiled")
+        if self.keep_memory:
+            parts.append("freed memory kept")
         return ", ".join(parts)
 
     def label(self) -> str:
@@ -163,15 +171,18 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
     return [r for r in main + switches if r[1].batch == 1] + [r for r in main + switches if r[1].batch != 1]
 
 
-def compare_plan(compile_: bool = False, full: bool = False) -> list[tuple[str, Case, Case | None]]:
+def compare_plan(compile_: bool = False, full: bool = False, models: Sequence[str] = MODELS,
+                 batches: Sequence[int] = (1, 32)) -> list[tuple[str, Case, Case | None]]:
     """Issue 7's ``--compare`` ladder: per target, from fp32 with explicit attention and no text K/V cache,
     each row adds one means to the row above (SDPA, K/V cache, bf16 autocast, bf16 weights, packed bf16
-    weights, compile). The paper-size batch-32 targets start at plain bf16 weights (their
-    fp32 rungs take minutes each; ``full`` runs them whole)."""
+    weights; at batch 32 the short-sequence attention kernel (DiP), fused post-ops and kept freed memory;
+    compile). The paper-size batch-32 targets start at plain bf16 weights (their fp32 rungs take minutes
+    each; ``full`` runs them whole). ``models`` and ``batches`` choose targets."""
     targets = [Case("dip_default", 1, 120), Case("dip_paper", 1), Case("mdm_paper", 1), Case("dip_default", 32),
                Case("dip_paper", 32), Case("mdm_paper", 32)]
+    targets = [t for t in targets if t.model in models and t.batch in batches]
     rows: list[tuple[str, Case, Case | None]] = []
-    fused: list[tuple[str, Case, Case | None]] = []
+    side: list[tuple[str, Case, Case | None]] = []
     for t in targets:
         rung = replace(t, cache_text=False, sdpa=False, packed=False)
         ladder = [rung, replace(rung, sdpa=True)]
@@ -183,13 +194,17 @@ def compare_plan(compile_: bool = False, full: bool = False) -> list[tuple[str, 
         ladder.append(replace(ladder[-1], packed=True))
         if t.arch == "dip" and t.batch > 1:
             ladder.append(replace(ladder[-1], short_kernel=True))
+        if t.batch > 1:  # switches that pay where activations are large (off by default: RESULTS.md)
+            ladder.append(replace(ladder[-1], fused=True))
+            ladder.append(replace(ladder[-1], keep_memory=True))
         if compile_:
             ladder.append(replace(ladder[-1], compile=True))
         rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
-        if t.batch == 1 or t.model == "dip_default":  # a means measured but not kept: beside its base row
+        if t.batch == 1:  # the batched ladders' last two means, each beside batch 1's default rung
             packed = next(c for c in reversed(ladder) if c.packed_weights)
-            fused.append(("switches", replace(packed, fused=True), packed))
-    return rows + fused
+            side += [("switches", replace(packed, fused=True), packed),
+                     ("switches", replace(packed, keep_memory=True), packed)]
+    return rows + side
 
 
 # ------------------------------------------------------------------------------------------------- models
@@ -470,7 +485,8 @@ def bf16_copy_seconds(loaded: Loaded, repeats: int = 3) -> float:
 THREAD_SETTINGS = (({"OMP_WAIT_POLICY": "PASSIVE"}, 2), ({"OMP_WAIT_POLICY": "PASSIVE"}, 1))
 
 
-def bench_thread_settings(cases: Sequence[Case], repeats: int = 5) -> list[dict[str, Any]]:
+def bench_thread_settings(cases: Sequence[Case], args: argparse.Namespace,
+                          ceilings: dict[str, float]) -> list[dict[str, Any]]:
     """``cases`` re-timed in fresh processes with other OpenMP waiting / thread counts (both are fixed
     when torch loads, so they cannot change inside this run)."""
     out = []
@@ -478,28 +494,43 @@ def bench_thread_settings(cases: Sequence[Case], repeats: int = 5) -> list[dict[
         for extra, threads in THREAD_SETTINGS:
             label = ", ".join(f"{k}={v}" for k, v in extra.items())
             env = {k: v for k, v in os.environ.items() if k not in OPENMP_VARS} | extra
-            argv = [sys.executable, str(Path(__file__).resolve()), "--one-case", json.dumps(asdict(case)),
-                    "--threads", str(threads), "--repeats", str(repeats)]
-            done = subprocess.run(argv, env=env, capture_output=True, text=True, check=False)
-            if done.returncode != 0:
-                raise RuntimeError(f"thread-settings run failed: {done.stderr.strip().splitlines()[-1:]}")
-            r = json.loads(done.stdout.strip().splitlines()[-1])
-            out.append({"case": asdict(case), "label": case.label(), "waiting": label, "threads": threads, **r})
+            r = bench_fresh_process(case, args, ceilings, env=env, threads=threads)
+            keep = ("s_per_motion", "s_per_motion_ci95", "repeats")
+            out.append({"case": asdict(case), "label": case.label(), "waiting": label, "threads": threads,
+                        **{k: r[k] for k in keep}})
     return out
 
 
 def one_case(args: argparse.Namespace) -> int:
-    """``--one-case``: time one configuration and print its seconds per motion as JSON (for subprocesses)."""
+    """``--one-case``: time one configuration and print bench_case's result as JSON (for subprocesses;
+    % of ceiling is the caller's to fill in, from its own run's ceilings)."""
     import torch
 
     from trustmotion.text.encoder import TextEncoder
 
     torch.set_num_threads(args.threads)
     case = Case(**json.loads(args.one_case))
+    if case.keep_memory and not keep_freed_memory():
+        raise RuntimeError("--one-case: this process cannot keep freed memory (not glibc, or MALLOC_* set)")
     r = bench_case(load_model(case.model), case, encode_batch(TextEncoder(), case.batch),
                    {"fp32": 1.0, "bf16": 1.0}, args.repeats, args.min_repeats, args.case_seconds)
-    print(json.dumps({k: r[k] for k in ("s_per_motion", "s_per_motion_ci95", "repeats")}))
+    print(json.dumps(r))
     return 0
+
+
+def bench_fresh_process(case: Case, args: argparse.Namespace, ceilings: dict[str, float],
+                        env: dict[str, str] | None = None, threads: int | None = None) -> dict[str, Any]:
+    """``bench_case`` in a new Python process (settings fixed per process: OpenMP waiting, thread count,
+    malloc's thresholds), with this run's ceilings."""
+    argv = [sys.executable, str(Path(__file__).resolve()), "--one-case", json.dumps(asdict(case)),
+            "--threads", str(threads or args.threads), "--repeats", str(args.repeats),
+            "--min-repeats", str(args.min_repeats), "--case-seconds", str(args.case_seconds)]
+    done = subprocess.run(argv, env=env, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"{case.label()}: fresh-process run failed: {done.stderr.strip().splitlines()[-1:]}")
+    r = json.loads(done.stdout.strip().splitlines()[-1])
+    r["pct_of_ceiling"] = 100.0 * r["gflops"] / ceilings["fp32" if case.precision == "fp32" else "bf16"]
+    return r
 
 
 # ------------------------------------------------------------------------------------------------- report
@@ -538,7 +569,7 @@ def row_order(c: Case) -> tuple:
     model = MODELS.index(c.model) if c.model in MODELS else len(MODELS)
     precision = ("fp32", "bf16-autocast", "bf16").index(c.precision)
     return (model, -c.frames, c.batch, precision, c.packed_weights, c.fused, not c.cache_text, not c.sdpa,
-            c.short_kernel, c.compile)
+            c.short_kernel, c.compile, c.keep_memory)
 
 
 def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[str, Any]],
@@ -628,7 +659,9 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
             "fp32 rows and the bf16 ceiling for bf16 and bf16-autocast rows; × vs base = base time / this time. "
             "Sampling steps: " + ", ".join(f"{m} {s}" for m, s in steps) + ". Text embeddings are precomputed; "
             "'explicit attention' is the softmax(QKᵀ)V path the models use when recording attention weights, "
-            "the alternative to `F.scaled_dot_product_attention`."]
+            "the alternative to `F.scaled_dot_product_attention`; 'freed memory kept': glibc's malloc keeps freed "
+            "large blocks for reuse instead of unmapping them (`trustmotion.runtime.keep_freed_memory`; such a row "
+            "runs in a fresh process of its own, the setting being process-wide)."]
     return "\n".join(out) + "\n"
 
 
@@ -699,13 +732,17 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         return one_case(args)
     torch.set_num_threads(args.threads)
     command = " ".join([*(f"{k}={v}" for k, v in USER_OPENMP.items()), command_line("generation.py", argv)])
+    chosen = set(args.models) != set(MODELS) or set(args.batches) != {1, 32}
     if args.compare:
-        rows_plan = [r for r in compare_plan(args.compile, args.full) if r[1].model in args.models]
+        rows_plan = compare_plan(args.compile, args.full, args.models, args.batches)
         if args.quick:
             rows_plan = [r for r in rows_plan if r[1].model == "dip_default" and r[1].batch == 1]
     else:
         rows_plan = plan(args.quick, args.full, args.compile, args.switch_base, args.models, args.batches)
-    section = f"{SECTION} (compare)" if args.compare else SECTION
+    section = SECTION
+    if args.compare:  # a run of some targets gets a section of its own, so the whole ladder's stays
+        section += " (compare)" if not chosen else (f" (compare: {', '.join(args.models)}; batch "
+                                                    f"{', '.join(map(str, args.batches))})")
     if args.list:
         for table, case, base in rows_plan:
             print(f"{table:9s} {case.label()}" + (f"   (base: {base.label()})" if base else ""))
@@ -729,8 +766,11 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             encodings[case.batch] = encode_batch(encoder, case.batch)
         if case.precision == "bf16" and case.model not in copies:
             copies[case.model] = bf16_copy_seconds(loaded[case.model])
-        r = bench_case(loaded[case.model], case, encodings[case.batch], ceiling_values, args.repeats,
-                       args.min_repeats, args.case_seconds)
+        if case.keep_memory:  # process-wide and one-way: a process of its own
+            r = bench_fresh_process(case, args, ceiling_values)
+        else:
+            r = bench_case(loaded[case.model], case, encodings[case.batch], ceiling_values, args.repeats,
+                           args.min_repeats, args.case_seconds)
         results.append((table, case, base, r))
         tqdm.write(f"{r['label']}: {fmt_ci(r['s_per_motion'], r['s_per_motion_ci95'])} s/motion, "
                    f"{r['gflops']:.0f} GFLOP/s", file=sys.stderr)
@@ -738,7 +778,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             replace_section(target, section, format_report(info, command, ceilings, results, text, copies,
                                                            time.perf_counter() - start, len(rows_plan)))
     cold = []
-    if args.cold or args.compare:
+    if args.cold or (args.compare and not chosen):
         precisions = ["fp32"] if args.quick else ["fp32", "bf16"]
         cold = [bench_cold_start("dip", 120, args.threads, p, 1 if args.quick else 3) for p in precisions]
     threads, breakdown = [], []
@@ -746,8 +786,9 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         ladders = [(c, b) for t, c, b, _ in results if t == "compare"]
         # the default (packed bf16, not compiled) rung of each batch-1 ladder: what `generate` runs
         defaults = [c for c, _ in ladders if c.batch == 1 and c.packed_weights and not c.fused]
-        threads = bench_thread_settings(defaults, args.repeats)
-        ends = [c for c, _ in ladders if c.batch > 1 and c.model != "dip_default" and c.packed_weights]
+        threads = bench_thread_settings(defaults, args, ceiling_values)
+        ends = [c for c, _ in ladders if c.batch > 1 and c.model != "dip_default" and c.packed_weights
+                and not c.fused]
         breakdown = [time_breakdown(loaded[c.model], c, encodings[c.batch]) for c in ends]
     report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start, cold=cold,
                            threads=threads, breakdown=breakdown)

@@ -131,7 +131,7 @@ def test_plan_covers_the_table_and_switches_change_one_thing():
                                                for t, c, _ in generation.plan(full=True)}
     for table, case, base in rows:
         if table == "switches":
-            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused", "short_kernel")
+            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused", "short_kernel", "keep_memory")
             diff = [k for k in keys if getattr(case, k) != getattr(base, k)]
             assert len(diff) == 1 and (case.model, case.batch, case.frames) == (base.model, base.batch, base.frames)
             assert case.label() != base.label()
@@ -145,8 +145,9 @@ def test_plan_covers_the_table_and_switches_change_one_thing():
 def test_compare_ladder_adds_one_means_per_row():
     plan = generation.compare_plan(compile_=True)
     rows = [r for r in plan if r[0] == "compare"]
-    side = [r for r in plan if r[0] == "switches"]  # the fused post-ops: measured beside the packed rung
-    assert side and all(c.fused and not b.fused and c.packed_weights and b.packed_weights for _, c, b in side)
+    side = [r for r in plan if r[0] == "switches"]  # batch 1: fused post-ops, kept memory beside the packed rung
+    assert side and all(c.fused + c.keep_memory == 1 and not (b.fused or b.keep_memory) and c.packed_weights
+                        and b.packed_weights for _, c, b in side)
     starts = [c for _, c, b in rows if b is None]
     assert {(c.model, c.batch) for c in starts} == {("dip_default", 1), ("dip_paper", 1), ("mdm_paper", 1),
                                                      ("dip_default", 32), ("dip_paper", 32), ("mdm_paper", 32)}
@@ -159,14 +160,23 @@ def test_compare_ladder_adds_one_means_per_row():
     assert all(c.precision == "fp32" for c in full_starts)
     for _, case, prev in rows:
         if prev is not None:
-            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused", "short_kernel")
+            keys = ("precision", "cache_text", "sdpa", "compile", "packed", "fused", "short_kernel", "keep_memory")
             diff = [k for k in keys if getattr(case, k) != getattr(prev, k)]
             assert len(diff) == 1 and case.label() != prev.label(), (case, prev)
     ends = [c for k, (_, c, _) in enumerate(rows) if k + 1 == len(rows) or rows[k + 1][2] is None]
     assert all(c.precision == "bf16" and c.sdpa and (c.cache_text or c.arch == "mdm") for c in ends)
-    assert all((c.packed_weights and not c.fused) or c.compile for c in ends)  # the default bf16 path
+    plain = generation.compare_plan()  # without compile rungs
+    ladder = [r for r in plain if r[0] == "compare"]
+    plain_ends = [c for k, (_, c, _) in enumerate(ladder) if k + 1 == len(ladder) or ladder[k + 1][2] is None]
+    assert len(plain_ends) == 6
+    for c in plain_ends:  # batch 1 ends on the default bf16 path; batch 32 adds the batched switches
+        assert c.packed_weights and not c.compile and (c.fused, c.keep_memory) == ((c.batch > 1,) * 2), c
     kernel = {(c.model, c.batch) for _, c, prev in rows if c.short_kernel and not prev.short_kernel}
     assert kernel == {("dip_default", 32), ("dip_paper", 32)}  # "auto" changes nothing at batch 1 or for MDM
+    assert sorted((c.model, c.batch, c.keep_memory) for _, c, _ in side) == sorted(
+        (m, 1, kept) for m in ("dip_default", "dip_paper", "mdm_paper") for kept in (False, True))
+    chosen = generation.compare_plan(models=["mdm_paper"], batches=[32])
+    assert chosen == [r for r in plain if r[1].model == "mdm_paper" and r[1].batch == 32]
 
 
 def test_report_of_one_repetition_on_a_tiny_model():
@@ -255,3 +265,15 @@ def test_cold_start_runs_a_fresh_process_to_its_first_motion():
     text = generation.format_report(common.machine_info(), "cmd", common.matmul_ceilings((64,), 0.01), [], None,
                                     {}, 1.0, cold=[r])
     assert "Cold start (dip, fp32" in text and "40-frame motion" in text
+
+
+def test_kept_memory_cases_run_in_a_fresh_process_with_this_runs_ceilings():
+    args = generation.parse_args(["--threads", "1", "--repeats", "1", "--min-repeats", "1"])
+    case = Case("dip_default", 1, 40, precision="bf16", keep_memory=True)
+    r = generation.bench_fresh_process(case, args, {"fp32": 100.0, "bf16": 400.0})
+    assert r["label"] == case.label() and "freed memory kept" in r["label"] and r["finite"] and r["repeats"] == 1
+    assert r["pct_of_ceiling"] == pytest.approx(100 * r["gflops"] / 400.0)
+    assert r["gflops"] == pytest.approx(r["gflop_per_motion"] / r["s_per_motion"])
+    bad = Case("dip_default", 1, 40, precision="no-such-precision")
+    with pytest.raises(RuntimeError, match="fresh-process run failed"):
+        generation.bench_fresh_process(bad, args, {"fp32": 1.0, "bf16": 1.0})

@@ -1,5 +1,6 @@
 """OpenMP waiting chosen before torch loads: the user's setting wins; generate spins briefly only with a
-core to spare; every other command sleeps idle threads."""
+core to spare; every other command sleeps idle threads. Kept freed memory: no page faults for a repeated
+large allocation once it is on; malloc settings the user made win."""
 
 from __future__ import annotations
 
@@ -55,3 +56,45 @@ def test_cli_sets_the_policy_before_torch_loads():
             "print(os.environ.get('OMP_WAIT_POLICY'), 'torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["PASSIVE", "False"]
+
+
+# a fresh process each (mallopt is process-wide and one-way): page faults of 20 rounds of allocating and
+# freeing an activation-sized buffer (52 MB: batch-32 MDM's fp32 feed-forward output; glibc maps blocks
+# over 32 MB afresh each time whatever its dynamic threshold did) before and after
+FAULTS = """
+import resource, sys, torch
+from trustmotion.runtime import keep_freed_memory
+def faults():
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(20):
+        a = torch.ones(64 * 197, 1024) * 2
+        del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+faults()
+before = faults()
+on = keep_freed_memory()
+faults()
+print(before, on, faults())
+"""
+
+
+def run_faults(**extra: str) -> tuple[int, str, int]:
+    env = {k: v for k, v in os.environ.items() if k not in runtime.MALLOC_VARS and k != "GLIBC_TUNABLES"} | extra
+    out = subprocess.run([sys.executable, "-c", FAULTS], env=env, capture_output=True, text=True, check=True)
+    before, on, after = out.stdout.split()
+    return int(before), on, int(after)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc settings: Linux only")
+def test_kept_freed_memory_stops_the_page_faults_of_large_buffers():
+    before, on, after = run_faults()
+    pages = 64 * 197 * 1024 * 4 // 4096
+    assert on == "True"
+    assert before > 10 * pages  # freed 52 MB blocks went back to the OS and faulted in again each round
+    assert after < pages  # reused from the heap: not one buffer's worth of faults in 20 rounds
+
+
+def test_malloc_settings_of_the_user_win():
+    before, on, after = run_faults(MALLOC_TRIM_THRESHOLD_="131072")
+    assert on == "False" and after > 0
+    assert run_faults(GLIBC_TUNABLES="glibc.malloc.mmap_threshold=131072")[1] == "False"

@@ -1,4 +1,5 @@
-"""OpenMP thread waiting, chosen before torch loads (its OpenMP runtime reads the setting once).
+"""Process-wide run-time settings: OpenMP thread waiting, chosen before torch loads (its OpenMP runtime
+reads the setting once), and whether malloc keeps freed large blocks for reuse (``keep_freed_memory``).
 
 Measured on the 2-core machine (benchmarks/RESULTS.md, "Thread settings"): between two small operators
 an idle OpenMP thread that sleeps (``OMP_WAIT_POLICY=PASSIVE``) takes so long to wake on a quiet machine
@@ -11,6 +12,7 @@ are large, always sleep. A setting the user made is never changed.
 
 from __future__ import annotations
 
+import ctypes
 import os
 
 # libgomp spin iterations before sleeping: ~tens of microseconds, enough to bridge the gap between two
@@ -44,3 +46,27 @@ def _spare_core() -> bool:
         return False
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     return load < cores - 1
+
+
+# glibc's malloc hands freed blocks above its mmap threshold (dynamic, 128 KiB to 32 MiB) back to the OS, so
+# a forward pass whose activations are tens of MB (batch-32 MDM: 25 MB per feed-forward output) maps them
+# afresh and page-faults them in on every call: ~28k faults, ~8% of a batch-32 MDM forward here
+# (benchmarks/RESULTS.md). With fixed, higher thresholds freed blocks stay in the heap and are reused.
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # mallopt's parameter numbers (malloc.h)
+KEEP_MMAP_THRESHOLD = 256 << 20  # blocks up to this size come from the heap (reused), larger ones are mapped
+KEEP_TRIM_THRESHOLD = 1 << 30  # free memory at the heap's top is returned to the OS only beyond this
+MALLOC_VARS = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_", "MALLOC_MMAP_MAX_")
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc's malloc keep freed large blocks for reuse, for the rest of this process (the memory a
+    process holds then stays near its peak). Returns whether it is in effect: False off glibc and where the
+    user set malloc's own settings (``MALLOC_*_`` variables or ``glibc.malloc`` tunables), which win."""
+    if any(k in os.environ for k in MALLOC_VARS) or "glibc.malloc" in os.environ.get("GLIBC_TUNABLES", ""):
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc (musl, macOS, Windows)
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(M_MMAP_THRESHOLD, KEEP_MMAP_THRESHOLD)) and bool(mallopt(M_TRIM_THRESHOLD, KEEP_TRIM_THRESHOLD))
