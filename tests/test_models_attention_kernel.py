@@ -25,9 +25,11 @@ def qkv(b, h, lq, lk, d, masked, seed=0):
     return q, k, v, mask
 
 
+@pytest.mark.parametrize("lk", [11, 24])  # the written-out softmax below VECTOR_KEYS keys, torch's above
 @pytest.mark.parametrize("masked", [False, True])
-def test_batched_attention_equals_sdpa(masked):
-    q, k, v, mask = qkv(3, 2, 7, 11, 16, masked)
+def test_batched_attention_equals_sdpa(masked, lk):
+    assert (lk < attention.VECTOR_KEYS) == (lk == 11)
+    q, k, v, mask = qkv(3, 2, 7, lk, 16, masked)
     ref = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
     torch.testing.assert_close(batched_attention(q, k, v, mask), ref, atol=1e-5, rtol=1e-5)
     low = batched_attention(q.bfloat16(), k.bfloat16(), v.bfloat16(), mask)

@@ -21,6 +21,7 @@ from torch import Tensor, nn
 KERNELS = ("sdpa", "auto")
 SHORT_KEYS = 64  # "auto": at most this many keys ...
 MANY_ROWS = 32  # ... and at least this many batch × head rows (1.4× at 32 rows, 0.95× at 8: RESULTS.md)
+VECTOR_KEYS = 16  # fp32 softmax over fewer keys (DiP's text: ~14 tokens) is written out (batched_attention)
 
 
 def batched_attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = None) -> Tensor:
@@ -35,7 +36,12 @@ def batched_attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = Non
         add = torch.zeros(mask.shape, dtype=q.dtype, device=q.device).masked_fill(~mask, float("-inf"))
         scores = torch.baddbmm(add.expand(b, h, lq, lk).reshape(b * h, lq, lk), q3, k3.transpose(1, 2),
                                alpha=1.0 / math.sqrt(d))  # fmt: skip
-    weights = scores.float().softmax(-1).to(v.dtype)
+    scores = scores.float()
+    if lk < VECTOR_KEYS:  # torch's CPU softmax has no vector path over so few keys: ~6x slower than this
+        scores = (scores - scores.amax(-1, keepdim=True)).exp_()
+        weights = (scores / scores.sum(-1, keepdim=True)).to(v.dtype)
+    else:
+        weights = scores.softmax(-1).to(v.dtype)
     return torch.bmm(weights, v3).reshape(b, h, lq, d)
 
 
