@@ -355,8 +355,10 @@ def bench_case(loaded: Loaded, case: Case, enc: Any, ceilings: dict[str, float],
     }
 
 
-OP_KINDS = (("products", ("linear", "addmm", "aten::mm", "bmm", "matmul")),
-            ("attention kernel", ("scaled_dot_product",)), ("layer norm", ("layer_norm",)))  # fmt: skip
+# attention: SDPA's kernel, or the batched products and softmax of the written-out one (models.attention;
+# the models use bmm and softmax nowhere else); products: the linear layers
+OP_KINDS = (("products", ("linear", "addmm", "aten::mm", "matmul")),
+            ("attention", ("scaled_dot_product", "bmm", "softmax")), ("layer norm", ("layer_norm",)))  # fmt: skip
 
 
 def op_kind(name: str) -> str:
@@ -365,8 +367,8 @@ def op_kind(name: str) -> str:
 
 def time_breakdown(loaded: Loaded, case: Case, enc: Any, steps: int = 1) -> dict[str, Any]:
     """Where one generation's time goes: torch.profiler's self time per kind of operator (products,
-    the attention kernel, layer norm, the rest) over a ``steps``-step generation after a warm-up, and the
-    GFLOP/s of the products and of the attention kernel on their own counted FLOPs."""
+    attention, layer norm, the rest) over a ``steps``-step generation after a warm-up, and the GFLOP/s of
+    the products and of the attention on their own counted FLOPs."""
     from torch.profiler import ProfilerActivity, profile
 
     model = case_model(loaded, case)
@@ -387,7 +389,7 @@ def time_breakdown(loaded: Loaded, case: Case, enc: Any, steps: int = 1) -> dict
     return {"label": case.label(), "case": asdict(case), "steps": steps, "wall_s": wall, "seconds": seconds,
             "share": {k: v / wall for k, v in seconds.items()},
             "products_gflops": (total - attention) / max(seconds["products"], 1e-12) / 1e9,
-            "attention_gflops": attention / max(seconds["attention kernel"], 1e-12) / 1e9,
+            "attention_gflops": attention / max(seconds["attention"], 1e-12) / 1e9,
             "attention_flop_share": attention / total}
 
 
@@ -635,8 +637,10 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
         out += ["### Where the time goes at batch 32", "",
                 "One profiled generation (1 sampling step per chunk, after a warm-up) of the packed bf16 rung of "
                 "each paper-size batch-32 ladder: torch.profiler's self time per kind of operator, as % of the wall "
-                "time, and the GFLOP/s of the products and of the attention kernel on their own counted FLOPs "
-                "(the ceiling of this run is the bf16 square-matmul rate above).", "",
+                "time, and the GFLOP/s of the products and of the attention on their own counted FLOPs (the "
+                "ceiling of this run is the bf16 square-matmul rate above). Attention is SDPA's kernel, or the "
+                "batched products and softmax of the short-sequence kernel; its fp32 conversions are among the "
+                "other operators.", "",
                 markdown_table(["configuration", "attention % of FLOPs", *(f"{k} % of time" for k in kinds),
                                 "products GFLOP/s", "attention GFLOP/s"], table), ""]  # fmt: skip
     for c in cold or []:

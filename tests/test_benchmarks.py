@@ -213,23 +213,27 @@ def test_report_of_one_repetition_on_a_tiny_model():
     assert "### Compare" in ladder and f"({speedup:.2f}×;" in ladder  # the ladder's total speed-up line
 
 
-@pytest.mark.parametrize("arch", ["mdm", "dip"])
-def test_time_breakdown_accounts_for_the_whole_call(arch):
+@pytest.mark.parametrize(("arch", "batch", "short_kernel"), [("mdm", 2, False), ("dip", 2, False), ("dip", 4, True)])
+def test_time_breakdown_accounts_for_the_whole_call(arch, batch, short_kernel):
     loaded = tiny(arch)
-    enc = encoding(2)
-    case = Case(f"{arch}_tiny", 2, 16, precision="bf16")
+    enc = encoding(batch)
+    # batch 4: 4 × 2 (guidance) × 4 heads = 32 rows over 12 keys, so "auto" runs the written-out kernel
+    case = Case(f"{arch}_tiny", batch, 16, precision="bf16", short_kernel=short_kernel)
     b = generation.time_breakdown(loaded, case, enc)
-    assert b["seconds"]["products"] > 0 and b["seconds"]["attention kernel"] > 0
+    assert b["seconds"]["products"] > 0 and b["seconds"]["attention"] > 0
     assert 0.999 <= sum(b["share"].values()) <= 1.05  # every second of the call is in one kind
     flops = generation.motion_flops(loaded.model, 16, 1, n_tokens=enc.tokens.shape[1])
     attention = generation.motion_flops(loaded.model, 16, 1, n_tokens=enc.tokens.shape[1], attention_only=True)
     assert b["attention_flop_share"] == pytest.approx(attention / flops) and 0 < attention < flops
-    assert b["attention_gflops"] == pytest.approx(2 * attention / b["seconds"]["attention kernel"] / 1e9)
+    assert b["attention_gflops"] == pytest.approx(batch * attention / b["seconds"]["attention"] / 1e9)
     report = generation.format_report(common.machine_info(), "cmd", common.matmul_ceilings((64,), 0.01), [], None,
                                       {}, 1.0, breakdown=[b])
     assert "### Where the time goes at batch 32" in report and f"| {100 * attention / flops:.1f} |" in report
     assert generation.op_kind("mkldnn::_linear_pointwise") == "products"
-    assert generation.op_kind("aten::_scaled_dot_product_flash_attention_for_cpu") == "attention kernel"
+    assert generation.op_kind("aten::_scaled_dot_product_flash_attention_for_cpu") == "attention"
+    for name in ("aten::bmm", "aten::baddbmm", "aten::_softmax"):  # the written-out kernel's operators
+        assert generation.op_kind(name) == "attention"
+    assert generation.op_kind("aten::addmm") == "products"
     assert generation.op_kind("aten::gelu") == "other operators"
 
 
