@@ -98,3 +98,14 @@ def test_malloc_settings_of_the_user_win():
     before, on, after = run_faults(MALLOC_TRIM_THRESHOLD_="131072")
     assert on == "False" and after > 0
     assert run_faults(GLIBC_TUNABLES="glibc.malloc.mmap_threshold=131072")[1] == "False"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc settings: Linux only")
+@pytest.mark.parametrize(("command", "kept"), [("evaluate", True), ("generate", True), ("data", False)])
+def test_generation_commands_keep_freed_memory(command, kept):
+    env = {k: v for k, v in os.environ.items() if k not in runtime.MALLOC_VARS and k != "GLIBC_TUNABLES"}
+    code = (f"import sys; sys.argv = ['trustmotion', {command!r}]; import trustmotion.cli\n"
+            + FAULTS.replace("on = keep_freed_memory()", "on = None"))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    before, _, after = out.stdout.split()
+    assert (int(before) == 0) is kept and (int(after) == 0) is kept

@@ -14,10 +14,15 @@ import json
 import sys
 from collections.abc import Sequence
 
-from trustmotion.runtime import choose_openmp_wait
+from trustmotion.runtime import choose_openmp_wait, keep_freed_memory
 
+COMMAND = sys.argv[1] if len(sys.argv) > 1 else ""
 # before torch is first imported: `generate` spins briefly on a quiet machine, everything else sleeps
-choose_openmp_wait(interactive=len(sys.argv) > 1 and sys.argv[1] == "generate")
+choose_openmp_wait(interactive=COMMAND == "generate")
+# generation reuses its freed activation buffers instead of faulting fresh pages in per forward (batched
+# generation up to 1.2x faster, batch 1 unchanged: benchmarks/RESULTS.md); MALLOC_* settings of the user win
+if COMMAND in ("generate", "evaluate"):
+    keep_freed_memory()
 
 from trustmotion import __version__  # noqa: E402
 from trustmotion.errors import TrustmotionError  # noqa: E402
