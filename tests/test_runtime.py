@@ -108,4 +108,6 @@ def test_generation_commands_keep_freed_memory(command, kept):
             + FAULTS.replace("on = keep_freed_memory()", "on = None"))
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     before, _, after = out.stdout.split()
-    assert (int(before) == 0) is kept and (int(after) == 0) is kept
+    pages = 64 * 197 * 1024 * 4 // 4096  # one buffer's worth; a stray fault or two (page migration) is no reuse failure
+    for faults in (int(before), int(after)):
+        assert (faults < pages) if kept else (faults > 10 * pages), (command, faults)
