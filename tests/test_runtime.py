@@ -91,7 +91,7 @@ def test_kept_freed_memory_stops_the_page_faults_of_large_buffers():
     pages = 64 * 197 * 1024 * 4 // 4096
     assert on == "True"
     assert before > 10 * pages  # freed 52 MB blocks went back to the OS and faulted in again each round
-    assert after < pages  # reused from the heap: not one buffer's worth of faults in 20 rounds
+    assert after <= 2 * pages  # reused from the heap: at most the heap's growth by a buffer or two, not per round
 
 
 def test_malloc_settings_of_the_user_win():
@@ -108,6 +108,6 @@ def test_generation_commands_keep_freed_memory(command, kept):
             + FAULTS.replace("on = keep_freed_memory()", "on = None"))
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     before, _, after = out.stdout.split()
-    pages = 64 * 197 * 1024 * 4 // 4096  # one buffer's worth; a stray fault or two (page migration) is no reuse failure
-    for faults in (int(before), int(after)):
-        assert (faults < pages) if kept else (faults > 10 * pages), (command, faults)
+    pages = 64 * 197 * 1024 * 4 // 4096  # one buffer's worth
+    for faults in (int(before), int(after)):  # each round faults 2 buffers in afresh without reuse (40 in all)
+        assert (faults <= 2 * pages) if kept else (faults > 10 * pages), (command, faults)
