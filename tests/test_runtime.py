@@ -76,11 +76,12 @@ on = keep_freed_memory()
 faults()
 print(before, on, faults())
 """
+PAGES = 64 * 197 * 1024 * 4 // 4096  # one buffer's worth; each round faults 2 in afresh without reuse
 
 
-def run_faults(**extra: str) -> tuple[int, str, int]:
+def run_faults(code: str = FAULTS, **extra: str) -> tuple[int, str, int]:
     env = {k: v for k, v in os.environ.items() if k not in runtime.MALLOC_VARS and k != "GLIBC_TUNABLES"} | extra
-    out = subprocess.run([sys.executable, "-c", FAULTS], env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     before, on, after = out.stdout.split()
     return int(before), on, int(after)
 
@@ -88,10 +89,9 @@ def run_faults(**extra: str) -> tuple[int, str, int]:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc settings: Linux only")
 def test_kept_freed_memory_stops_the_page_faults_of_large_buffers():
     before, on, after = run_faults()
-    pages = 64 * 197 * 1024 * 4 // 4096
     assert on == "True"
-    assert before > 10 * pages  # freed 52 MB blocks went back to the OS and faulted in again each round
-    assert after <= 2 * pages  # reused from the heap: at most the heap's growth by a buffer or two, not per round
+    assert before > 10 * PAGES  # freed 52 MB blocks went back to the OS and faulted in again each round
+    assert after <= 2 * PAGES  # reused from the heap: at most the heap's growth by a buffer or two, not per round
 
 
 def test_malloc_settings_of_the_user_win():
@@ -103,11 +103,8 @@ def test_malloc_settings_of_the_user_win():
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc settings: Linux only")
 @pytest.mark.parametrize(("command", "kept"), [("evaluate", True), ("generate", True), ("data", False)])
 def test_generation_commands_keep_freed_memory(command, kept):
-    env = {k: v for k, v in os.environ.items() if k not in runtime.MALLOC_VARS and k != "GLIBC_TUNABLES"}
     code = (f"import sys; sys.argv = ['trustmotion', {command!r}]; import trustmotion.cli\n"
             + FAULTS.replace("on = keep_freed_memory()", "on = None"))
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    before, _, after = out.stdout.split()
-    pages = 64 * 197 * 1024 * 4 // 4096  # one buffer's worth
-    for faults in (int(before), int(after)):  # each round faults 2 buffers in afresh without reuse (40 in all)
-        assert (faults <= 2 * pages) if kept else (faults > 10 * pages), (command, faults)
+    before, _, after = run_faults(code)
+    for faults in (before, after):  # 20 rounds: 40 buffers' worth without reuse
+        assert (faults <= 2 * PAGES) if kept else (faults > 10 * PAGES), (command, faults)
