@@ -144,7 +144,10 @@ def test_cli_generate_json_and_errors(bundles, tmp_path, capsys):
         (["generate", "walk", "--model", str(tmp_path / "nope.safetensors")], "model not found"),
         (["generate", "walk", "--model", str(bundles["mdm"]), "--seconds", "12"], "exceeds this model's limit"),
         (["generate", "--model", str(bundles["dip"])], "no prompt given"),
+        (["generate", "walk", "--model", str(bundles["dip"]), "--device", "gpu0"], "not a torch device name"),
     ]
+    if not torch.cuda.is_available():
+        cases.append((["generate", "walk", "--model", str(bundles["dip"]), "--device", "cuda"], "no CUDA GPU"))
     for argv, message in cases:
         assert main(argv) == 2
         err = capsys.readouterr().err

@@ -26,6 +26,9 @@ def add_generator_arguments(p: argparse.ArgumentParser, *, model_default: str = 
     g.add_argument("--attention", choices=["sdpa", "auto"], default="auto",
                    help="auto (default): batched products instead of SDPA where they are faster (bf16, short "
                         "sequences, large batches: DiP's batched shapes); sdpa: always SDPA")
+    g.add_argument("--device", default="cpu",
+                   help="where the generator runs: cpu (default), cuda, cuda:N or mps; the text encoder "
+                        "stays on the CPU")
     add_realign_arguments(p)
 
 
@@ -77,7 +80,7 @@ def generator_from_args(args: argparse.Namespace):  # noqa: ANN201 - (Generator,
     from trustmotion.pipeline import load_generator
 
     check_generator_arguments(args)
-    gen = load_generator(str(args.model), precision=args.precision, attention=args.attention)
+    gen = load_generator(str(args.model), precision=args.precision, attention=args.attention, device=args.device)
     realign = realign_from_args(args, gen.arch)
     run = gen.generate if realign is None else (lambda *a, **k: realign.generate(gen, *a, **k))
     return gen, run, realign
@@ -95,6 +98,8 @@ def evaluation_generator(args: argparse.Namespace) -> Callable[[list[str], list[
              f"steps {args.steps or gen.default_steps}", args.sampler, args.precision]
     if args.attention != "auto":
         parts.append(f"attention {args.attention}")
+    if args.device != "cpu":
+        parts.append(f"device {args.device}")
     if realign is not None:
         c = realign.config_for(gen)
         parts.append(f"ReAlign mu={c.text_weight} eta={c.motion_weight} steps={c.step_range}")

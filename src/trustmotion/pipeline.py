@@ -172,10 +172,13 @@ class Generator:
     """A loaded bundle: ``generate(prompts, lengths, seed=...) -> MotionBatch``."""
 
     def __init__(self, path: str | Path, *, precision: str = "fp32", pack_weights: bool = True,
-                 attention: str = "auto") -> None:
+                 attention: str = "auto", device: str = "cpu") -> None:
         from trustmotion.models.attention import KERNELS, set_attention_kernel
         from trustmotion.models.build import build_model
+        from trustmotion.runtime import resolve_device
         from trustmotion.train.checkpoint import read_weights
+
+        self.device = resolve_device(str(device))  # before reading: a bad --device fails fast
 
         self.path = Path(path)
         if not self.path.is_file():
@@ -195,7 +198,7 @@ class Generator:
         except RuntimeError as exc:
             first = str(exc).splitlines()[0]
             raise TrustmotionError(f"{self.path}: weights do not match its config ({first})") from exc
-        self.model.eval()
+        self.model.to(self.device).eval()
         if attention not in KERNELS:
             raise TrustmotionError(f"attention kernel must be one of {', '.join(KERNELS)}, got {attention!r}")
         self.attention = attention
@@ -212,7 +215,7 @@ class Generator:
             from trustmotion.models.packed import pack_linears
 
             self.model.to(torch.bfloat16)
-            self.packed_linears = pack_linears(self.model) if pack_weights else 0
+            self.packed_linears = pack_linears(self.model) if pack_weights else 0  # 0 off the CPU
         self._encoder = None
 
     @property
@@ -282,7 +285,9 @@ class Generator:
         if step_hook is not None:
             kwargs["step_hook"] = step_hook
         sample = make_sampler(sampler, schedule, steps)
-        gen = torch.Generator().manual_seed(int(seed))
+        # noise drawn on the model's device (a CPU generator would draw every step's noise on the CPU and
+        # copy it over); a seed therefore means the same motion on one device, not across devices
+        gen = torch.Generator(device=self.device).manual_seed(int(seed))
         t0 = time.perf_counter()
         with torch.inference_mode(step_hook is None):
             if self.arch == "dip":
@@ -299,7 +304,7 @@ class Generator:
                 pooled = self.encoder.encode(list(clean)).pooled
                 x = mdm_generate(self.model, sample, pooled, [int(n) for n in lengths], guidance=guidance,
                                  generator=gen, precision=self.precision, **kwargs)
-        feats = self.denormalise(x.float()).detach().cpu().numpy()
+        feats = self.denormalise(x.detach().float().cpu()).numpy()
         elapsed = time.perf_counter() - t0
         out = [feats[k, : int(n)].astype(np.float32) for k, n in enumerate(lengths)]
         texts = [p if isinstance(p, str) else " / ".join(p) for p in clean]
@@ -308,21 +313,23 @@ class Generator:
                            prompts=[p if isinstance(p, list) else [p] for p in clean] if per_chunk else None)
 
 
-_LOADED: dict[tuple[str, str, bool, str], Generator] = {}
+_LOADED: dict[tuple[str, str, bool, str, str], Generator] = {}
 
 
 def load_generator(model: str = "dip", *, precision: str = "fp32", pack_weights: bool = True,
-                   attention: str = "auto") -> Generator:  # fmt: skip
+                   attention: str = "auto", device: str = "cpu") -> Generator:  # fmt: skip
     """The generator of a bundled name ("dip", "mdm") or a bundle path; cached per process.
 
     ``pack_weights``: with ``precision="bf16"``, pre-pack the linear weights for oneDNN (models.packed).
     ``attention``: "auto" (default) takes batched products instead of SDPA for short bf16 batches, where they
     are faster with the same quality (models.attention; RESULTS.md); "sdpa" always uses SDPA.
+    ``device``: "cpu" (default), "cuda", "cuda:N" or "mps"; the text encoder stays on the CPU.
     """
     path = bundled_path(model)
-    key = (str(path.resolve()), precision, bool(pack_weights), attention)
+    key = (str(path.resolve()), precision, bool(pack_weights), attention, str(device))
     if key not in _LOADED:
-        _LOADED[key] = Generator(path, precision=precision, pack_weights=pack_weights, attention=attention)
+        _LOADED[key] = Generator(path, precision=precision, pack_weights=pack_weights, attention=attention,
+                                 device=device)
     return _LOADED[key]
 
 
@@ -341,16 +348,18 @@ def generate(
     num_samples: int = 1,
     guidance: float | None = None,
     steps: int | None = None,
+    device: str = "cpu",
 ) -> MotionBatch:
     """Python API: ``trustmotion.generate("a person waves with both hands", seconds=6)``.
 
-    ``num_samples`` motions per prompt (different noise), returned prompt-major like MDM's samples.
+    ``num_samples`` motions per prompt (different noise), returned prompt-major like MDM's samples;
+    ``device`` runs the generator there ("cuda", ...; see ``load_generator``).
     """
     if isinstance(texts, str):
         texts = [texts]
     if num_samples < 1:
         raise TrustmotionError(f"num_samples must be at least 1, got {num_samples}")
-    gen = load_generator(model)
+    gen = load_generator(model, device=device)
     n = seconds_to_frames(seconds)
     prompts = [t for t in texts for _ in range(num_samples)]
     return gen.generate(prompts, [n] * len(prompts), seed=seed, guidance=guidance, steps=steps)

@@ -70,3 +70,38 @@ def keep_freed_memory() -> bool:
         return False
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     return bool(mallopt(M_MMAP_THRESHOLD, KEEP_MMAP_THRESHOLD)) and bool(mallopt(M_TRIM_THRESHOLD, KEEP_TRIM_THRESHOLD))
+
+
+def resolve_device(name: str):  # noqa: ANN201 - torch.device (torch is imported lazily, see the module doc)
+    """The torch device ``name`` ("cpu", "cuda", "cuda:1", "mps") names, checked to exist in this process:
+    a clear error instead of torch's deep inside the first forward pass."""
+    import torch
+
+    from trustmotion.errors import TrustmotionError
+
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError) as exc:
+        raise TrustmotionError(f"--device {name!r}: not a torch device name (cpu, cuda, cuda:N, mps)") from exc
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            build = "a CPU-only build" if torch.version.cuda is None else f"built for CUDA {torch.version.cuda}"
+            raise TrustmotionError(f"--device {name}: no CUDA GPU is usable here (torch {torch.__version__}, "
+                                   f"{build})")
+        if device.index is not None and device.index >= torch.cuda.device_count():
+            raise TrustmotionError(f"--device {name}: only {torch.cuda.device_count()} CUDA device(s) visible")
+    elif device.type == "mps" and not (hasattr(torch.backends, "mps") and torch.backends.mps.is_available()):
+        raise TrustmotionError(f"--device {name}: MPS is not available in this torch build or on this machine")
+    elif device.type not in ("cpu", "cuda", "mps"):
+        raise TrustmotionError(f"--device {name}: only cpu, cuda and mps are supported")
+    return device
+
+
+def synchronize(device) -> None:  # noqa: ANN001 - torch.device
+    """Wait for the device's queued work (GPU timings); nothing to wait for on the CPU."""
+    import torch
+
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    elif device.type == "mps":
+        torch.mps.synchronize()

@@ -17,18 +17,18 @@ from trustmotion.diffusion.samplers import Denoiser
 def double_condition(cond: dict[str, Any]) -> dict[str, Any]:
     """Every batch-first tensor repeated twice; ``uncond`` False for the first half, True for the second."""
     out: dict[str, Any] = {}
-    batch = None
+    batch, device = None, None
     for key, value in cond.items():
         if isinstance(value, Tensor):
             out[key] = torch.cat([value, value])
-            batch = value.shape[0]
+            batch, device = value.shape[0], value.device
         else:
             out[key] = value
     if batch is None:
         raise ValueError("double_condition: cond holds no tensor to infer the batch size from")
     base = cond.get("uncond")
-    first = torch.zeros(batch, dtype=torch.bool) if base is None else base.to(torch.bool).cpu()
-    out["uncond"] = torch.cat([first, torch.ones(batch, dtype=torch.bool)])
+    first = torch.zeros(batch, dtype=torch.bool, device=device) if base is None else base.to(device, torch.bool)
+    out["uncond"] = torch.cat([first, torch.ones(batch, dtype=torch.bool, device=device)])
     return out
 
 

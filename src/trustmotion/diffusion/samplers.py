@@ -29,9 +29,22 @@ StepHook = Callable[[Tensor, Tensor, int, Tensor], Tensor]
 Callback = Callable[[int, int], None]
 
 
-def _randn(shape: tuple[int, ...], generator: torch.Generator | None, like: Tensor | None = None) -> Tensor:
-    device = generator.device if generator is not None else (like.device if like is not None else "cpu")
-    return torch.randn(shape, generator=generator, device=device)
+def _randn(shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device) -> Tensor:
+    """Noise drawn by ``generator`` on its own device, then moved: a CPU generator's seed gives the same
+    noise whatever device the model runs on (a generator on the model's device avoids the copy)."""
+    src = generator.device if generator is not None else device
+    return torch.randn(shape, generator=generator, device=src).to(device)
+
+
+def _device_of(cond: Any, mask: Tensor | None, x_init: Tensor | None) -> torch.device:
+    """Where sampling runs: the initial sample's device, else the condition's (its first tensor), else CPU."""
+    if x_init is not None:
+        return x_init.device
+    tensors = [v for v in cond.values() if isinstance(v, Tensor)] if isinstance(cond, dict) else []
+    if isinstance(cond, Tensor):
+        tensors = [cond]
+    first = next((v for v in tensors if v.is_floating_point()), tensors[0] if tensors else mask)
+    return first.device if first is not None else torch.device("cpu")
 
 
 def _prepare(cond: Any, mask: Tensor | None) -> Any:
@@ -59,13 +72,15 @@ def _loop(
     n = schedule.num_steps
     ctx = torch.no_grad() if step_hook is not None else torch.inference_mode()
     with ctx:
-        x = _randn(tuple(shape), generator) if x_init is None else x_init.clone()
+        device = _device_of(cond, mask, x_init)
+        x = _randn(tuple(shape), generator, device) if x_init is None else x_init.clone()
+        mask = None if mask is None else mask.to(device)
         x = _apply_mask(x, mask)
         cond = _prepare(cond, mask)
         batch = x.shape[0]
         for k, i in enumerate(range(n - 1, -1, -1)):
-            t = torch.full((batch,), int(schedule.timesteps[i]), dtype=torch.long, device=x.device)
-            idx = torch.full((batch,), i, dtype=torch.long)
+            t = torch.full((batch,), int(schedule.timesteps[i]), dtype=torch.long, device=device)
+            idx = torch.full((batch,), i, dtype=torch.long, device=device)
             x0 = denoise(x, t, cond).to(x.dtype)
             x = _apply_mask(step(x, i, idx, x0), mask)
             if step_hook is not None:
@@ -93,7 +108,7 @@ def sample_ddpm(
         mean, _, log_var = q_posterior(schedule, x0, x, idx)
         if i == 0:
             return mean
-        return mean + torch.exp(0.5 * log_var) * _randn(tuple(x.shape), generator, x)
+        return mean + torch.exp(0.5 * log_var) * _randn(tuple(x.shape), generator, x.device)
 
     return _loop(step, denoise, shape, schedule, cond, mask, generator, step_hook, callback, x_init)
 
@@ -121,7 +136,7 @@ def sample_ddim(
         sigma = eta * ((1 - a_prev) / (1 - a)) ** 0.5 * (1 - a / a_prev) ** 0.5
         out = a_prev**0.5 * x0 + max(1 - a_prev - sigma**2, 0.0) ** 0.5 * eps
         if sigma > 0 and i > 0:
-            out = out + sigma * _randn(tuple(x.shape), generator, x)
+            out = out + sigma * _randn(tuple(x.shape), generator, x.device)
         return out
 
     return _loop(step, denoise, shape, schedule, cond, mask, generator, step_hook, callback, x_init)

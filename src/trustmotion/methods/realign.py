@@ -299,6 +299,9 @@ class ReAlign:
         schedule = cosine_schedule(int(gen.config["diffusion"]["num_steps"]))  # as Generator.generate builds it
         if n_steps != schedule.num_steps:
             schedule = respace(schedule, n_steps)
+        device = getattr(gen, "device", None)
+        if device is not None and self.reward.device != device:  # the gradient is taken where the sample is
+            self.reward.to(device)
         prefix = None
         if gen.arch == "dip":
             p = int(gen.model.prefix_len)

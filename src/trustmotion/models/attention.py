@@ -5,9 +5,10 @@ case it computes softmax(QKᵀ/√d) explicitly and keeps the weights (B, heads,
 (SATO's attention loss reads them). Key masks are bool, True = a real key that may be attended.
 
 ``kernel = "auto"`` (``set_attention_kernel``) runs ``batched_attention`` instead of SDPA where this CPU's
-SDPA kernel is slow: bf16 inference over at most ``SHORT_KEYS`` keys with many (batch × head) rows, DiP's
-batched shapes (benchmarks/RESULTS.md, "Attention kernels at the generators' shapes"). A module is "sdpa"
-until set; the pipeline's Generator sets "auto" (the quality check is in RESULTS.md too).
+SDPA kernel is slow: bf16 inference on the CPU over at most ``SHORT_KEYS`` keys with many (batch × head)
+rows, DiP's batched shapes (benchmarks/RESULTS.md, "Attention kernels at the generators' shapes"); GPUs
+always take SDPA. A module is "sdpa" until set; the pipeline's Generator sets "auto" (the quality check is
+in RESULTS.md too).
 """
 
 from __future__ import annotations
@@ -87,8 +88,8 @@ class MultiHeadAttention(nn.Module):
             w = scores.softmax(-1)
             self.weights = w
             y = F.dropout(w, p, self.training) @ v
-        elif (self.kernel == "auto" and p == 0.0 and q.dtype == torch.bfloat16 and k.shape[2] <= SHORT_KEYS
-              and q.shape[0] * q.shape[1] >= MANY_ROWS):  # fmt: skip
+        elif (self.kernel == "auto" and p == 0.0 and q.dtype == torch.bfloat16 and q.device.type == "cpu"
+              and k.shape[2] <= SHORT_KEYS and q.shape[0] * q.shape[1] >= MANY_ROWS):  # fmt: skip
             y = batched_attention(q, k, v, mask)
         else:
             y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)

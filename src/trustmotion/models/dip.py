@@ -163,6 +163,7 @@ def dip_generate(
         prefix = pose.expand(b, p, d).clone()
     elif prefix.shape != (b, p, d):
         raise TrustmotionError(f"dip_generate: prefix must have shape ({b}, {p}, {d}), got {tuple(prefix.shape)}")
+    device = next(model.parameters()).device  # prefix and text may come from another device
     base = as_denoiser(model, cache_text=cache_text, precision=precision, pack_weights=pack_weights)
     denoise = cfg_denoiser(base, guidance)
     encodings: dict[tuple[str, ...], Any] = {}
@@ -172,7 +173,8 @@ def dip_generate(
         if key not in encodings:
             encodings[key] = encode(list(texts))
         enc = encodings[key]
-        cond = {"prefix": prefix.float(), "tokens": enc.tokens.float(), "token_mask": enc.mask.to(torch.bool)}
+        cond = {"prefix": prefix.to(device, torch.float32), "tokens": enc.tokens.to(device, torch.float32),
+                "token_mask": enc.mask.to(device, torch.bool)}
         x = sampler(denoise, (b, c, d), cond, generator=generator, **sampler_kwargs)
         chunks.append(x)
         prefix = x[:, -p:] if c >= p else torch.cat([prefix, x], 1)[:, -p:]

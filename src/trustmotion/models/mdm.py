@@ -112,8 +112,9 @@ def mdm_generate(
     if max(lengths) > model.max_frames:
         raise TrustmotionError(f"mdm_generate: length {max(lengths)} exceeds the model's {model.max_frames}")
     n = max(lengths)
-    mask = torch.arange(n)[None, :] < torch.tensor(lengths)[:, None]
+    device = next(model.parameters()).device  # the text may come from an encoder on another device
+    mask = torch.arange(n, device=device)[None, :] < torch.tensor(lengths, device=device)[:, None]
     denoise = cfg_denoiser(as_denoiser(model, precision=precision, pack_weights=pack_weights), guidance)
-    cond = {"pooled": pooled, "mask": mask}
+    cond = {"pooled": pooled.to(device), "mask": mask}
     return sampler(denoise, (len(lengths), n, model.feature_dim), cond, mask=mask, generator=generator,
                    **sampler_kwargs)

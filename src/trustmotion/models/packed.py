@@ -70,9 +70,11 @@ def pack_linears(model: nn.Module, rows_hint: int = 128, fuse: bool = False) -> 
     default: on this CPU it measured no faster than packing alone (benchmarks/RESULTS.md, switches) and it
     changes the rounding of the bf16 path that the evaluation protocol measured.
 
-    Does nothing (returns 0) where ``packing_supported()`` is false, so callers can always call it.
+    Does nothing (returns 0) where ``packing_supported()`` is false or the model is not on the CPU (oneDNN
+    is the CPU's library), so callers can always call it.
     """
-    if not packing_supported():
+    first = next(model.parameters(), None)
+    if not packing_supported() or (first is not None and first.device.type != "cpu"):
         return 0
     from trustmotion.models.attention import FeedForward
 
