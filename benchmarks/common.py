@@ -49,6 +49,18 @@ def command_line(script: str, argv: Sequence[str] | None = None) -> str:
     return " ".join(["python", f"benchmarks/{script}", *(shlex.quote(a) for a in args)])
 
 
+def gpu_info(device: str) -> str | None:
+    """The GPU ``device`` names, in words (name, memory, CUDA version), or None for the CPU."""
+    import torch
+
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        props = torch.cuda.get_device_properties(dev)
+        return (f"{props.name} ({props.total_memory / 2**30:.0f} GiB, {props.multi_processor_count} SMs), "
+                f"CUDA {torch.version.cuda}")
+    return None if dev.type == "cpu" else dev.type
+
+
 def machine_info() -> dict[str, Any]:
     """What a timing depends on: CPU, core count, torch build, threads and the OpenMP wait policy."""
     import torch
@@ -68,36 +80,45 @@ def machine_info() -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------------- matmul ceilings
-def matmul_ceiling(dtype: str = "fp32", n: int = 2048, min_seconds: float = 1.0, min_runs: int = 3) -> dict[str, Any]:
-    """Best achieved GFLOP/s of an (n × n) @ (n × n) matmul in ``dtype`` ("fp32" or "bf16").
+def matmul_ceiling(dtype: str = "fp32", n: int = 2048, min_seconds: float = 1.0, min_runs: int = 3,
+                   device: str = "cpu") -> dict[str, Any]:  # fmt: skip
+    """Best achieved GFLOP/s of an (n × n) @ (n × n) matmul in ``dtype`` ("fp32" or "bf16") on ``device``.
 
     The best run, not the mean, is the ceiling: it is what the matmul kernel can do on this machine when
-    nothing interferes. One untimed run first primes the kernel (oneDNN picks AMX/AVX-512 code then).
+    nothing interferes. One untimed run first primes the kernel (oneDNN picks AMX/AVX-512 code then). On a
+    GPU every timed product is waited for (``runtime.synchronize``); fp32 is torch's default there (no TF32
+    unless the user turned it on).
     """
     import torch
 
+    from trustmotion.runtime import synchronize
+
     dt = {"fp32": torch.float32, "bf16": torch.bfloat16}[dtype]
+    dev = torch.device(device)
     g = torch.Generator().manual_seed(0)
-    a = torch.randn(n, n, generator=g).to(dt)
-    b = torch.randn(n, n, generator=g).to(dt)
-    out = torch.empty(n, n, dtype=dt)
+    a = torch.randn(n, n, generator=g).to(dev, dt)
+    b = torch.randn(n, n, generator=g).to(dev, dt)
+    out = torch.empty(n, n, dtype=dt, device=dev)
     torch.mm(a, b, out=out)
+    synchronize(dev)
     flops = 2 * n**3
     times: list[float] = []
     start = time.perf_counter()
     while len(times) < min_runs or time.perf_counter() - start < min_seconds:
         t0 = time.perf_counter()
         torch.mm(a, b, out=out)
+        synchronize(dev)
         times.append(time.perf_counter() - t0)
     return {"dtype": dtype, "n": n, "runs": len(times), "gflops": flops / min(times) / 1e9,
             "mean_gflops": flops / statistics.fmean(times) / 1e9}
 
 
-def matmul_ceilings(sizes: Sequence[int] = (1024, 2048, 4096), min_seconds: float = 1.0) -> dict[str, dict[str, Any]]:
+def matmul_ceilings(sizes: Sequence[int] = (1024, 2048, 4096), min_seconds: float = 1.0,
+                    device: str = "cpu") -> dict[str, dict[str, Any]]:  # fmt: skip
     """fp32 and bf16 ceilings: for each dtype the size with the best GFLOP/s (all sizes kept in ``by_size``)."""
     out: dict[str, dict[str, Any]] = {}
     for dtype in ("fp32", "bf16"):
-        runs = [matmul_ceiling(dtype, n, min_seconds) for n in sizes]
+        runs = [matmul_ceiling(dtype, n, min_seconds, device=device) for n in sizes]
         best = max(runs, key=lambda r: r["gflops"])
         out[dtype] = {**best, "by_size": {r["n"]: round(r["gflops"], 1) for r in runs}}
     return out

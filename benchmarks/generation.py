@@ -4,6 +4,7 @@
     python benchmarks/generation.py --quick         # 1 repeat on a few configurations (smoke test)
     python benchmarks/generation.py --compare       # issue 7: one means added per row, plus the cold start
     python benchmarks/generation.py --list          # what would be timed
+    python benchmarks/generation.py --device cuda   # the GPU mode: each model at batch 1 and 256, fp32 and bf16
 
 Text embeddings are computed before the timed region (as FACTS.md's reference numbers are); the MiniLM
 encoder's own time is reported separately. Each timed call is one full generation through the project's
@@ -47,6 +48,7 @@ choose_openmp_wait(interactive=True)
 from benchmarks.common import (  # noqa: E402
     command_line,
     fmt_ci,
+    gpu_info,
     machine_info,
     markdown_table,
     matmul_ceilings,
@@ -58,6 +60,7 @@ from benchmarks.common import (  # noqa: E402
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SECTION = "Generation speed"
 MODELS = ("dip_default", "dip_paper", "mdm_default", "mdm_paper")
+CPU_BATCHES, GPU_BATCHES = (1, 32), (1, 256)  # --batches defaults (issue 7: the GPU at batch 1 and 256)
 FPS = 20
 # 32 prompts covering the corpus' kinds of motion; batch b uses the first b (padded to the longest)
 PROMPTS = [
@@ -77,6 +80,13 @@ PROMPTS = [
 ]
 
 
+
+
+def batch_prompts(batch: int) -> list[str]:
+    """The first ``batch`` prompts, cycling past 32 (so every batch pads to the same text length)."""
+    return [PROMPTS[k % len(PROMPTS)] for k in range(batch)]
+
+
 # ------------------------------------------------------------------------------------------ configurations
 @dataclass(frozen=True)
 class Case:
@@ -93,19 +103,21 @@ class Case:
     fused: bool = False  # packed only: GELU and residual sums as post-ops of the products (a switch)
     short_kernel: bool = False  # attention kernel "auto": batched products where SDPA is slow (models.attention)
     keep_memory: bool = False  # malloc keeps freed large blocks (runtime.keep_freed_memory): a fresh process
+    device: str = "cpu"  # a torch device name ("cuda": the GPU mode, --device)
 
     @property
     def packed_weights(self) -> bool:
-        """Whether packing applies: bf16 weights, not compiled (inductor lays out weights itself)."""
-        return self.packed and self.precision == "bf16" and not self.compile
+        """Whether packing applies: bf16 weights on the CPU (oneDNN's), not compiled (inductor lays out
+        weights itself)."""
+        return self.packed and self.precision == "bf16" and not self.compile and self.device == "cpu"
 
     @property
     def arch(self) -> str:
         return self.model.split("_")[0]
 
     def switches(self) -> str:
-        parts = [self.precision]
-        if self.precision == "bf16" and not self.compile:
+        parts = [self.precision] if self.device == "cpu" else [self.device, self.precision]
+        if self.precision == "bf16" and not self.compile and self.device == "cpu":
             parts.append("packed weights" if self.packed else "unpacked weights")
             if self.packed and self.fused:
                 parts.append("fused GELU/residual")
@@ -207,6 +219,21 @@ def compare_plan(compile_: bool = False, full: bool = False, models: Sequence[st
     return rows + side
 
 
+def device_plan(device: str, compile_: bool = False, models: Sequence[str] = MODELS,
+                batches: Sequence[int] = GPU_BATCHES) -> list[tuple[str, Case, Case | None]]:
+    """The GPU mode (``--device cuda``): every model at 196 frames and each batch in fp32, then bf16 weights
+    (then compiled with ``compile_``), each row against the one before. The CPU-only means (packed oneDNN
+    weights, the short-sequence kernel, malloc settings, OpenMP waiting) do not apply there."""
+    rows: list[tuple[str, Case, Case | None]] = []
+    for m in models:
+        for b in batches:
+            ladder = [Case(m, b, device=device), Case(m, b, precision="bf16", device=device)]
+            if compile_:
+                ladder.append(replace(ladder[-1], compile=True))
+            rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
+    return rows
+
+
 # ------------------------------------------------------------------------------------------------- models
 @dataclass
 class Loaded:
@@ -217,8 +244,9 @@ class Loaded:
     rest_pose: Any = None
 
 
-def load_model(name: str, seed: int = 0) -> Loaded:
-    """The bundled model for ``<arch>_default`` when its file exists, else random weights of the config."""
+def load_model(name: str, seed: int = 0, device: str = "cpu") -> Loaded:
+    """The bundled model for ``<arch>_default`` when its file exists, else random weights of the config;
+    on ``device``."""
     import torch
 
     from trustmotion.models.build import build_model, load_config
@@ -227,11 +255,11 @@ def load_model(name: str, seed: int = 0) -> Loaded:
     arch, size = name.split("_", 1)
     bundle = CHECKPOINT_DIR / BUNDLED[arch] if size == "default" and arch in BUNDLED else None
     if bundle is not None and bundle.is_file():
-        gen = Generator(bundle, attention="sdpa")  # each case sets its kernel (case_model)
+        gen = Generator(bundle, attention="sdpa", device=device)  # each case sets its kernel (case_model)
         return Loaded(name, gen.model.eval(), gen.config, f"bundled {bundle.name}", gen.rest_pose)
     config = load_config(name)
     torch.manual_seed(seed)
-    return Loaded(name, build_model(config).eval(), config, "random")
+    return Loaded(name, build_model(config).to(device).eval(), config, "random")
 
 
 def motion_flops(model: Any, frames: int, steps: int, *, n_tokens: int = 0, guided: bool = True,
@@ -290,36 +318,44 @@ def make_runner(loaded: Loaded, case: Case, enc: Any, *, steps: int | None = Non
 
     from trustmotion.diffusion.samplers import make_sampler
     from trustmotion.diffusion.schedule import cosine_schedule
+    from trustmotion.runtime import synchronize
 
     diff = loaded.config["diffusion"]
     sampler = make_sampler(diff["sampler"], cosine_schedule(int(diff["num_steps"])),
                            int(steps or diff["sample_steps"]))
     guidance = float(diff["guidance"])
     model = case_model(loaded, case) if model is None else model
-    prompts = PROMPTS[: case.batch] if case.batch <= len(PROMPTS) else [PROMPTS[0]] * case.batch
+    prompts = batch_prompts(case.batch)
+    device = torch.device(case.device)
 
+    # noise drawn on the model's device, as the pipeline's Generator draws it; the call waits for the
+    # device's queued work, so a GPU's time is the generation's, not the launch's
     if case.arch == "dip":
         from trustmotion.models.dip import dip_generate
 
         def run() -> Any:
             with torch.inference_mode():
-                return dip_generate(model, sampler, prompts, case.frames, encode=lambda texts: enc,
-                                    rest_pose=loaded.rest_pose, guidance=guidance,
-                                    generator=torch.Generator().manual_seed(seed), cache_text=case.cache_text,
-                                    precision=case.precision)
+                out = dip_generate(model, sampler, prompts, case.frames, encode=lambda texts: enc,
+                                   rest_pose=loaded.rest_pose, guidance=guidance,
+                                   generator=torch.Generator(device=device).manual_seed(seed),
+                                   cache_text=case.cache_text, precision=case.precision)
+            synchronize(device)
+            return out
     else:
         from trustmotion.models.mdm import mdm_generate
 
         def run() -> Any:
             with torch.inference_mode():
-                return mdm_generate(model, sampler, enc.pooled, [case.frames] * case.batch, guidance=guidance,
-                                    generator=torch.Generator().manual_seed(seed), precision=case.precision)
+                out = mdm_generate(model, sampler, enc.pooled, [case.frames] * case.batch, guidance=guidance,
+                                   generator=torch.Generator(device=device).manual_seed(seed),
+                                   precision=case.precision)
+            synchronize(device)
+            return out
     return run
 
 
 def encode_batch(encoder: Any, batch: int) -> Any:
-    prompts = PROMPTS[:batch] if batch <= len(PROMPTS) else [PROMPTS[0]] * batch
-    return encoder.encode(prompts)
+    return encoder.encode(batch_prompts(batch))
 
 
 # ------------------------------------------------------------------------------------------------- timing
@@ -514,7 +550,7 @@ def one_case(args: argparse.Namespace) -> int:
     case = Case(**json.loads(args.one_case))
     if case.keep_memory and not keep_freed_memory():
         raise RuntimeError("--one-case: this process cannot keep freed memory (not glibc, or MALLOC_* set)")
-    r = bench_case(load_model(case.model), case, encode_batch(TextEncoder(), case.batch),
+    r = bench_case(load_model(case.model, device=case.device), case, encode_batch(TextEncoder(), case.batch),
                    {"fp32": 1.0, "bf16": 1.0}, args.repeats, args.min_repeats, args.case_seconds)
     print(json.dumps(r))
     return 0
@@ -570,7 +606,7 @@ def ladder_summary(selected: list[tuple[Case, Case | None, dict[str, Any]]]) -> 
 def row_order(c: Case) -> tuple:
     model = MODELS.index(c.model) if c.model in MODELS else len(MODELS)
     precision = ("fp32", "bf16-autocast", "bf16").index(c.precision)
-    return (model, -c.frames, c.batch, precision, c.packed_weights, c.fused, not c.cache_text, not c.sdpa,
+    return (c.device, model, -c.frames, c.batch, precision, c.packed_weights, c.fused, not c.cache_text, not c.sdpa,
             c.short_kernel, c.compile, c.keep_memory)
 
 
@@ -588,6 +624,8 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
     out += [
            f"- CPU: {info['cpu']} ({info['logical_cpus']} logical CPUs; flags: {info['cpu_flags']}); "
            f"load average at the start: {info['load_average']}",
+           *([f"- GPU: {info['gpu']} (the models run there; text encoding and the report on the CPU)"]
+             if info.get("gpu") else []),
            f"- torch {info['torch']}, {info['threads']} threads, OpenMP waiting: {describe_openmp_wait()}, "
            f"Python {info['python']}",
            "- Matmul ceilings measured in this run (square n × n matmuls, best run of the best size): "
@@ -688,7 +726,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--case-seconds", type=float, default=8.0,
                    help="repeats per configuration: as many as fit in about this many seconds (default 8)")
     p.add_argument("--models", nargs="+", choices=MODELS, default=list(MODELS))
-    p.add_argument("--batches", nargs="+", type=int, default=[1, 32])
+    p.add_argument("--batches", nargs="+", type=int, default=None,
+                   help="batch sizes (default 1 32 on the CPU, 1 256 with --device cuda)")
+    p.add_argument("--device", default="cpu", help="cpu (default), or cuda / cuda:N: the GPU mode, every model in "
+                   "fp32 and bf16 at each batch (compiled too with --compile), written to a section of its own")
     p.add_argument("--switch-base", choices=["fp32", "bf16"], default="bf16",
                    help="precision the switches table changes one thing from (default bf16)")
     p.add_argument("--results", type=Path, default=None, help=f"Markdown file to update (default {RESULTS})")
@@ -700,6 +741,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     for name in ("threads", "repeats", "min_repeats"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be at least 1")
+    if args.batches is None:
+        args.batches = list(CPU_BATCHES if args.device == "cpu" else GPU_BATCHES)
     if any(b < 1 for b in args.batches):
         p.error("--batches must be positive")
     if args.min_repeats > args.repeats:
@@ -711,6 +754,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
+    from trustmotion.errors import TrustmotionError
+    from trustmotion.runtime import resolve_device
+
+    try:
+        resolve_device(args.device)
+    except TrustmotionError as exc:  # e.g. --device cuda on a machine without a GPU: one line, no traceback
+        print(f"generation.py: {exc}", file=sys.stderr)
+        return 2
     fresh_cache = None
     if args.compile and not args.list and "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
         # an empty inductor cache, so the reported compile time is a first run's (read when compiling)
@@ -736,15 +787,23 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         return one_case(args)
     torch.set_num_threads(args.threads)
     command = " ".join([*(f"{k}={v}" for k, v in USER_OPENMP.items()), command_line("generation.py", argv)])
-    chosen = set(args.models) != set(MODELS) or set(args.batches) != {1, 32}
-    if args.compare:
+    on_gpu = args.device != "cpu"
+    chosen = set(args.models) != set(MODELS) or set(args.batches) != set(GPU_BATCHES if on_gpu else CPU_BATCHES)
+    if on_gpu:
+        rows_plan = device_plan(args.device, args.compile, args.models, args.batches)
+        if args.quick:
+            rows_plan = [r for r in rows_plan if r[1].model == "dip_default"]
+    elif args.compare:
         rows_plan = compare_plan(args.compile, args.full, args.models, args.batches)
         if args.quick:
             rows_plan = [r for r in rows_plan if r[1].model == "dip_default" and r[1].batch == 1]
     else:
         rows_plan = plan(args.quick, args.full, args.compile, args.switch_base, args.models, args.batches)
     section = SECTION
-    if args.compare:  # a run of some targets gets a section of its own, so the whole ladder's stays
+    if on_gpu:
+        section += f" ({args.device}" + (f": {', '.join(args.models)}; batch {', '.join(map(str, args.batches))}"
+                                         if chosen else "") + ")"
+    elif args.compare:  # a run of some targets gets a section of its own, so the whole ladder's stays
         section += " (compare)" if not chosen else (f" (compare: {', '.join(args.models)}; batch "
                                                     f"{', '.join(map(str, args.batches))})")
     if args.list:
@@ -753,7 +812,10 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         return 0
     start = time.perf_counter()
     info = machine_info()
-    ceilings = matmul_ceilings((1024,) if args.quick else (1024, 2048, 4096), 0.3 if args.quick else 1.0)
+    info["gpu"] = gpu_info(args.device)
+    sizes = (2048, 4096, 8192) if on_gpu else (1024, 2048, 4096)  # a GPU needs larger products to fill it
+    sizes = sizes[:1] if args.quick else sizes
+    ceilings = matmul_ceilings(sizes, 0.3 if args.quick else 1.0, device=args.device)
     text = bench_text_encoder(1 if args.quick else 5)
     encoder = text.pop("encoder")
     loaded: dict[str, Loaded] = {}
@@ -765,7 +827,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     copies: dict[str, float] = {}
     for table, case, base in tqdm(rows_plan, desc="generation benchmark", file=sys.stderr):
         if case.model not in loaded:
-            loaded[case.model] = load_model(case.model)
+            loaded[case.model] = load_model(case.model, device=case.device)
         if case.batch not in encodings:
             encodings[case.batch] = encode_batch(encoder, case.batch)
         if case.precision == "bf16" and case.model not in copies:
@@ -782,11 +844,11 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             replace_section(target, section, format_report(info, command, ceilings, results, text, copies,
                                                            time.perf_counter() - start, len(rows_plan)))
     cold = []
-    if args.cold or (args.compare and not chosen):
+    if not on_gpu and (args.cold or (args.compare and not chosen)):
         precisions = ["fp32"] if args.quick else ["fp32", "bf16"]
         cold = [bench_cold_start("dip", 120, args.threads, p, 1 if args.quick else 3) for p in precisions]
     threads, breakdown = [], []
-    if args.compare and not args.quick:
+    if args.compare and not args.quick and not on_gpu:
         ladders = [(c, b) for t, c, b, _ in results if t == "compare"]
         # the default (packed bf16, not compiled) rung of each batch-1 ladder: what `generate` runs
         defaults = [c for c, _ in ladders if c.batch == 1 and c.packed_weights and not c.fused]

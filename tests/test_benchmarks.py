@@ -254,6 +254,35 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     assert torch.get_num_threads() == 1
 
 
+def test_gpu_mode_plans_every_model_at_batch_1_and_256_in_fp32_then_bf16():
+    plan = generation.device_plan("cuda", compile_=True)
+    assert {(c.model, c.batch) for _, c, _ in plan} == {(m, b) for m in generation.MODELS for b in (1, 256)}
+    for _, c, base in plan:
+        assert c.device == "cuda" and c.frames == 196 and c.sdpa and c.cache_text
+        assert not (c.packed_weights or c.short_kernel or c.keep_memory or c.fused)  # the CPU's means only
+        assert c.label().startswith(f"{c.model} 196f b{c.batch} cuda, ")
+        if base is None:
+            assert c.precision == "fp32" and not c.compile
+        else:  # one means added: bf16 weights, then compile
+            assert (base.model, base.batch) == (c.model, c.batch)
+            assert [k for k in ("precision", "compile") if getattr(c, k) != getattr(base, k)] in (
+                ["precision"], ["compile"])
+    assert generation.parse_args(["--device", "cuda"]).batches == [1, 256]
+    assert generation.parse_args([]).batches == [1, 32]
+
+
+def test_gpu_mode_without_a_gpu_says_so_in_one_line(tmp_path, capsys):
+    if torch.cuda.is_available():  # on a GPU machine: the quick GPU run itself
+        results = tmp_path / "RESULTS.md"
+        assert generation.main(["--device", "cuda", "--quick", "--batches", "1", "2", "--results", str(results)]) == 0
+        text = results.read_text()
+        assert "## Generation speed (cuda: dip_default" not in text and "- GPU: " in text and "cuda, bf16" in text
+        return
+    assert generation.main(["--device", "cuda", "--quick", "--no-write"]) == 2
+    err = capsys.readouterr().err
+    assert "no CUDA GPU is usable here" in err and err.count("\n") == 1
+
+
 def test_list_prints_the_plan_without_timing(capsys):
     assert generation.main(["--list", "--compare"]) == 0
     lines = capsys.readouterr().out.splitlines()
