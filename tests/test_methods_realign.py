@@ -224,6 +224,18 @@ def test_realign_without_a_config_takes_each_generators_val_choice(gens):
     assert given.config_for(gens["mdm"]).text_weight == 5.0  # a given config wins for any generator
 
 
+def test_the_reward_model_moves_to_the_generators_device(gens):
+    import copy
+
+    gen = copy.copy(gens["mdm"])  # the same generator, said to be on another device ("meta": no values)
+    gen.device = torch.device("meta")
+    ra = ReAlign(tiny_reward(), ReAlignConfig(motion_weight=0.0))
+    assert ra.reward.device == gens["mdm"].device == torch.device("cpu")
+    ra.hook(gen, PROMPTS, [40, 40], steps=4)
+    assert ra.reward.device.type == "meta"  # the gradient is taken where the sample is
+    assert all(p.device.type == "meta" for p in ra.reward.parameters())
+
+
 # ------------------------------------------------------------------------------------------ the index
 def test_index_is_built_once_cached_on_disk_and_reused(corpus, tmp_path, monkeypatch, gens):
     reward = tiny_reward()
