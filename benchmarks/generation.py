@@ -34,6 +34,7 @@ from typing import Any
 if __package__ in (None, ""):  # run as a script: make `benchmarks.common` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from trustmotion.errors import TrustmotionError  # noqa: E402
 from trustmotion.runtime import (  # noqa: E402
     OPENMP_VARS,
     choose_openmp_wait,
@@ -356,6 +357,47 @@ def make_runner(loaded: Loaded, case: Case, enc: Any, *, steps: int | None = Non
 
 def encode_batch(encoder: Any, batch: int) -> Any:
     return encoder.encode(batch_prompts(batch))
+
+
+class SavedEncodings:
+    """MiniLM's encodings of the 32 prompts read from a file (``--encodings``), for machines without the
+    text encoder's weights (a GPU machine the package's 88 MB MiniLM cannot be copied to): ``encode``
+    returns the rows of the prompts asked for, as MiniLM encodes them here (to float rounding: MiniLM's
+    products differ by batch shape)."""
+
+    def __init__(self, path: Path) -> None:
+        from safetensors import SafetensorError
+        from safetensors.torch import load_file
+
+        from trustmotion.text.encoder import TextEncoding
+
+        try:
+            t = load_file(str(path))
+            self._all = TextEncoding(pooled=t["pooled"], tokens=t["tokens"], mask=t["mask"].bool())
+        except (OSError, KeyError, RuntimeError, SafetensorError) as exc:
+            raise TrustmotionError(f"--encodings {path}: not a file written by --save-encodings ({exc})") from exc
+        if self._all.tokens.shape[0] != len(PROMPTS):
+            raise TrustmotionError(f"--encodings {path}: holds {self._all.tokens.shape[0]} prompts, not {len(PROMPTS)}")
+
+    def encode(self, texts: Sequence[str]) -> Any:
+        from trustmotion.text.encoder import TextEncoding
+
+        rows = [PROMPTS.index(t) for t in texts]
+        mask = self._all.mask[rows]
+        n = int(mask.sum(1).max())  # padded to the longest asked for, as MiniLM pads a batch
+        return TextEncoding(pooled=self._all.pooled[rows], tokens=self._all.tokens[rows, :n], mask=mask[:, :n])
+
+
+def save_encodings(path: Path) -> None:
+    """``--save-encodings``: MiniLM's encodings of the 32 prompts, for ``--encodings`` elsewhere."""
+    import torch
+    from safetensors.torch import save_file
+
+    from trustmotion.text.encoder import TextEncoder
+
+    enc = TextEncoder().encode(PROMPTS)
+    save_file({"pooled": enc.pooled.contiguous(), "tokens": enc.tokens.contiguous(),
+               "mask": enc.mask.to(torch.uint8).contiguous()}, str(path))
 
 
 # ------------------------------------------------------------------------------------------------- timing
@@ -736,6 +778,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--no-write", action="store_true", help="print only")
     p.add_argument("--list", action="store_true", help="print the configurations that would be timed, and exit")
     p.add_argument("--json", type=Path, default=None, help="also write the raw results as JSON here")
+    p.add_argument("--encodings", type=Path, default=None, help="read the 32 prompts' text encodings from this "
+                   "file (written by --save-encodings) instead of running MiniLM, e.g. on a GPU machine without it")
+    p.add_argument("--save-encodings", type=Path, default=None, metavar="FILE",
+                   help="write MiniLM's encodings of the 32 prompts to FILE (safetensors) and exit")
     p.add_argument("--one-case", default=None, help=argparse.SUPPRESS)  # JSON of a Case; see one_case
     args = p.parse_args(argv)
     for name in ("threads", "repeats", "min_repeats"):
@@ -754,12 +800,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
-    from trustmotion.errors import TrustmotionError
     from trustmotion.runtime import resolve_device
 
     try:
         resolve_device(args.device)
-    except TrustmotionError as exc:  # e.g. --device cuda on a machine without a GPU: one line, no traceback
+        if args.encodings is not None:
+            SavedEncodings(args.encodings)  # a bad file fails before any timing
+    except TrustmotionError as exc:  # e.g. --device cuda without a GPU: one line, no traceback
         print(f"generation.py: {exc}", file=sys.stderr)
         return 2
     fresh_cache = None
@@ -785,6 +832,10 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
     if args.one_case is not None:
         return one_case(args)
+    if args.save_encodings is not None:
+        save_encodings(args.save_encodings)
+        print(f"wrote the text encodings of {len(PROMPTS)} prompts to {args.save_encodings}", file=sys.stderr)
+        return 0
     torch.set_num_threads(args.threads)
     command = " ".join([*(f"{k}={v}" for k, v in USER_OPENMP.items()), command_line("generation.py", argv)])
     on_gpu = args.device != "cpu"
@@ -816,8 +867,11 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     sizes = (2048, 4096, 8192) if on_gpu else (1024, 2048, 4096)  # a GPU needs larger products to fill it
     sizes = sizes[:1] if args.quick else sizes
     ceilings = matmul_ceilings(sizes, 0.3 if args.quick else 1.0, device=args.device)
-    text = bench_text_encoder(1 if args.quick else 5)
-    encoder = text.pop("encoder")
+    if args.encodings is not None:  # no MiniLM here: its encodings from the file, its timing not reported
+        text, encoder = None, SavedEncodings(args.encodings)
+    else:
+        text = bench_text_encoder(1 if args.quick else 5)
+        encoder = text.pop("encoder")
     loaded: dict[str, Loaded] = {}
     encodings: dict[int, Any] = {}
     results: list[tuple[str, Case, Case | None, dict[str, Any]]] = []

@@ -283,6 +283,25 @@ def test_gpu_mode_without_a_gpu_says_so_in_one_line(tmp_path, capsys):
     assert "no CUDA GPU is usable here" in err and err.count("\n") == 1
 
 
+def test_saved_encodings_stand_in_for_minilm(tmp_path, capsys):
+    from trustmotion.text.encoder import TextEncoder
+
+    path = tmp_path / "enc.safetensors"
+    assert generation.main(["--save-encodings", str(path)]) == 0
+    saved = generation.SavedEncodings(path)
+    for batch in (3, 40):  # past 32 the prompts cycle, as on the GPU at batch 256
+        got, want = saved.encode(generation.batch_prompts(batch)), TextEncoder().encode(generation.batch_prompts(batch))
+        assert torch.equal(got.mask, want.mask) and got.mask.dtype == torch.bool
+        torch.testing.assert_close(got.tokens, want.tokens, atol=1e-5, rtol=1e-4)
+        torch.testing.assert_close(got.pooled, want.pooled, atol=1e-5, rtol=1e-4)
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"not a safetensors file")
+    capsys.readouterr()
+    assert generation.main(["--encodings", str(bad), "--quick", "--no-write"]) == 2
+    err = capsys.readouterr().err
+    assert "not a file written by --save-encodings" in err and err.count("\n") == 1
+
+
 def test_list_prints_the_plan_without_timing(capsys):
     assert generation.main(["--list", "--compare"]) == 0
     lines = capsys.readouterr().out.splitlines()

@@ -83,3 +83,25 @@ def test_resolve_device_names_what_is_wrong():
     else:
         with pytest.raises(TrustmotionError, match="no CUDA GPU is usable here"):
             resolve_device("cuda")
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU (the meta-device tests cover placement)")
+@pytest.mark.parametrize("arch", ["dip", "mdm"])
+def test_cuda_generation_matches_the_cpu_from_the_same_noise(arch):
+    """With one CPU generator (the same noise on both devices) fp32 sampling on the GPU stays within float
+    rounding of the CPU's (TF32 off, torch's default for matmuls)."""
+    sample = make_sampler("ddim", cosine_schedule(20), 3)
+    enc = HashTextEncoder().encode(["a person walks", "someone jumps twice"])
+    outs = []
+    for device in ("cpu", "cuda"):
+        model = tiny(arch).to(device)
+        gen = torch.Generator().manual_seed(0)
+        with torch.inference_mode():
+            if arch == "dip":
+                out = dip_generate(model, sample, ["a person walks", "someone jumps twice"], 20,
+                                   encode=lambda t: enc, guidance=2.5, generator=gen)
+            else:
+                out = mdm_generate(model, sample, enc.pooled, [10, 20], guidance=2.5, generator=gen)
+        assert out.device.type == device
+        outs.append(out.cpu())
+    torch.testing.assert_close(outs[1], outs[0], atol=1e-3, rtol=1e-3)
