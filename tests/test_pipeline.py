@@ -136,7 +136,7 @@ def test_cli_generate_json_and_errors(bundles, tmp_path, capsys):
                  "--video", "none", "--json"])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["frames"] == 50 and Path(report["paths"]["results"]).is_file()
+    assert report["frames"] == 50 and Path(report["paths"]["results"]).is_file() and report["device"] == "cpu"
     assert set(report["timings"]) == {"load_s", "generate_s", "save_s"}
     cases = [
         (["generate", "", "--model", str(bundles["dip"])], "prompt is empty"),

@@ -55,8 +55,8 @@ def _generate(args: argparse.Namespace) -> int:
     timings = {"load_s": round(load_s, 3), "generate_s": round(batch.timings["generate_s"], 3),
                "save_s": round(time.perf_counter() - t1, 3)}
     if args.json:
-        info = {"paths": paths, "timings": timings, "model": str(gen.path), "frames": n_frames,
-                "texts": batch.texts}
+        info = {"paths": paths, "timings": timings, "model": str(gen.path), "device": str(gen.device),
+                "frames": n_frames, "texts": batch.texts}
         if realign is not None:
             guide = realign.last_guide
             cfg = guide.config  # the scales this call used
