@@ -236,6 +236,25 @@ def test_the_reward_model_moves_to_the_generators_device(gens):
     assert all(p.device.type == "meta" for p in ra.reward.parameters())
 
 
+def test_space_conversion_takes_statistics_from_any_device():
+    x = torch.zeros(2, 5, 263, device="meta")  # the sample, on the generator's device
+    out = to_reward_space(x, 0.5, torch.zeros(263), torch.ones(263), torch.zeros(263, device="meta"),
+                          torch.ones(263, device="meta"))  # generator stats on the CPU, the reward's moved
+    assert out.device.type == "meta" and out.shape == x.shape
+
+
+def test_dip_context_joins_the_cpu_rest_pose_to_frames_on_the_generators_device(gens):
+    """The first chunk's prefix (the rest pose) is a CPU tensor; later chunks come from the generator's
+    device: the reward's context is built on the latter (here "meta", where a mixed cat raises)."""
+    guide = ReAlign(tiny_reward(), ReAlignConfig(motion_weight=0.0)).hook(gens["dip"], PROMPTS, [40, 40], steps=4)
+    assert guide._history[0].device.type == "cpu"
+    chunk = gens["dip"].model.chunk_len
+    guide._start_run(torch.zeros(2, chunk, 263, device="meta"), 3)  # chunk 0: context = the prefix
+    guide._history.append(torch.zeros(2, chunk, 263, device="meta"))  # what chunk 0 returned
+    guide._start_run(torch.zeros(2, chunk, 263, device="meta"), 3)  # chunk 1
+    assert guide.contexts[-1].device.type == "meta" and guide.contexts[-1].shape[0] == 2
+
+
 # ------------------------------------------------------------------------------------------ the index
 def test_index_is_built_once_cached_on_disk_and_reused(corpus, tmp_path, monkeypatch, gens):
     reward = tiny_reward()

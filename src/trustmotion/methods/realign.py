@@ -105,7 +105,7 @@ def parse_step_range(text: str) -> tuple[float, float]:
 def to_reward_space(x: Tensor, alpha_bar: float, gen_mean: Tensor, gen_std: Tensor,
                     reward_mean: Tensor, reward_std: Tensor) -> Tensor:  # fmt: skip
     """Generator-normalised (noisy, level ᾱ) frames -> the reward model's normalisation (see module doc)."""
-    shift = float(alpha_bar) ** 0.5 * (gen_mean - reward_mean).to(x)
+    shift = float(alpha_bar) ** 0.5 * (gen_mean.to(x) - reward_mean.to(x))  # the stats may sit on two devices
     return (gen_std.to(x) * x + shift) / reward_std.to(x)
 
 
@@ -197,7 +197,7 @@ class ReAlignGuide:
         self._chunk += 1
         self._n = i + 1
         if self.chunked:
-            done = torch.cat(self._history, dim=1)
+            done = torch.cat([h.to(x.device) for h in self._history], dim=1)  # the rest pose starts on the CPU
             room = self._max_frames - x.shape[1]
             if room < 0:
                 raise TrustmotionError(f"ReAlign: a chunk of {x.shape[1]} frames exceeds the reward model's "
