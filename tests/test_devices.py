@@ -21,9 +21,9 @@ from trustmotion.train.synthetic import HashTextEncoder
 SIZE = {"d_model": 32, "layers": 2, "heads": 4, "ff": 64}
 
 
-def tiny(arch: str) -> torch.nn.Module:
+def tiny(arch: str, prefix_len: int = 4) -> torch.nn.Module:
     torch.manual_seed(0)
-    extra = {"prefix_len": 4, "chunk_len": 8} if arch == "dip" else {"max_frames": 24}
+    extra = {"prefix_len": prefix_len, "chunk_len": 8} if arch == "dip" else {"max_frames": 24}
     return build_model({"model": {"arch": arch, **SIZE, **extra}}).eval()
 
 
@@ -49,6 +49,16 @@ def test_generation_keeps_every_tensor_on_the_models_device(arch, precision, sam
         else:
             out = mdm_generate(model, sample, enc.pooled, [10, 20], guidance=2.5, generator=gen, precision=precision)
     assert out.device.type == "meta" and out.shape == (2, 20, 263) and out.dtype == torch.float32
+
+
+def test_dip_prefix_longer_than_a_chunk_stays_on_the_models_device():
+    """With prefix_len > chunk_len each new prefix joins the last one to the new chunk (a concatenation)."""
+    model = tiny("dip", prefix_len=12).to("meta")
+    enc = HashTextEncoder().encode(["a person walks"])
+    with torch.inference_mode():
+        out = dip_generate(model, make_sampler("ddim", cosine_schedule(20), 2), ["a person walks"], 24,
+                           encode=lambda t: enc, guidance=2.5, generator=torch.Generator().manual_seed(0))
+    assert out.device.type == "meta" and out.shape == (1, 24, 263)
 
 
 def test_a_cpu_generator_draws_the_same_first_noise_whatever_the_cond_device():

@@ -40,9 +40,8 @@ def _device_of(cond: Any, mask: Tensor | None, x_init: Tensor | None) -> torch.d
     """Where sampling runs: the initial sample's device, else the condition's (its first tensor), else CPU."""
     if x_init is not None:
         return x_init.device
-    tensors = [v for v in cond.values() if isinstance(v, Tensor)] if isinstance(cond, dict) else []
-    if isinstance(cond, Tensor):
-        tensors = [cond]
+    values = cond.values() if isinstance(cond, dict) else [cond]
+    tensors = [v for v in values if isinstance(v, Tensor)]
     first = next((v for v in tensors if v.is_floating_point()), tensors[0] if tensors else mask)
     return first.device if first is not None else torch.device("cpu")
 

@@ -164,17 +164,18 @@ def dip_generate(
     elif prefix.shape != (b, p, d):
         raise TrustmotionError(f"dip_generate: prefix must have shape ({b}, {p}, {d}), got {tuple(prefix.shape)}")
     device = next(model.parameters()).device  # prefix and text may come from another device
+    prefix = prefix.to(device, torch.float32)  # once: later prefixes are the generated frames, already there
     base = as_denoiser(model, cache_text=cache_text, precision=precision, pack_weights=pack_weights)
     denoise = cfg_denoiser(base, guidance)
     encodings: dict[tuple[str, ...], Any] = {}
     chunks = []
     for k, texts in enumerate(table):
         key = tuple(texts)
-        if key not in encodings:
-            encodings[key] = encode(list(texts))
-        enc = encodings[key]
-        cond = {"prefix": prefix.to(device, torch.float32), "tokens": enc.tokens.to(device, torch.float32),
-                "token_mask": enc.mask.to(device, torch.bool)}
+        if key not in encodings:  # encoded and moved to the model's device once per distinct text
+            enc = encode(list(texts))
+            encodings[key] = (enc.tokens.to(device, torch.float32), enc.mask.to(device, torch.bool))
+        tokens, token_mask = encodings[key]
+        cond = {"prefix": prefix, "tokens": tokens, "token_mask": token_mask}
         x = sampler(denoise, (b, c, d), cond, generator=generator, **sampler_kwargs)
         chunks.append(x)
         prefix = x[:, -p:] if c >= p else torch.cat([prefix, x], 1)[:, -p:]
