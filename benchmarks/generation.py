@@ -81,8 +81,6 @@ PROMPTS = [
 ]
 
 
-
-
 def batch_prompts(batch: int) -> list[str]:
     """The first ``batch`` prompts, cycling past 32 (so every batch pads to the same text length)."""
     return [PROMPTS[k % len(PROMPTS)] for k in range(batch)]
@@ -804,8 +802,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         resolve_device(args.device)
-        if args.encodings is not None:
-            SavedEncodings(args.encodings)  # a bad file fails before any timing
     except TrustmotionError as exc:  # e.g. --device cuda without a GPU: one line, no traceback
         print(f"generation.py: {exc}", file=sys.stderr)
         return 2
@@ -818,6 +814,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = fresh_cache
     try:
         return _run(args, argv)
+    except TrustmotionError as exc:  # e.g. a bad --encodings file: one line, no traceback
+        print(f"generation.py: {exc}", file=sys.stderr)
+        return 2
     finally:
         if fresh_cache is not None:
             import shutil
@@ -861,14 +860,16 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         for table, case, base in rows_plan:
             print(f"{table:9s} {case.label()}" + (f"   (base: {base.label()})" if base else ""))
         return 0
+    # the encodings file is read before any timing, so a bad one fails at once
+    saved = None if args.encodings is None else SavedEncodings(args.encodings)
     start = time.perf_counter()
     info = machine_info()
     info["gpu"] = gpu_info(args.device)
     sizes = (2048, 4096, 8192) if on_gpu else (1024, 2048, 4096)  # a GPU needs larger products to fill it
     sizes = sizes[:1] if args.quick else sizes
     ceilings = matmul_ceilings(sizes, 0.3 if args.quick else 1.0, device=args.device)
-    if args.encodings is not None:  # no MiniLM here: its encodings from the file, its timing not reported
-        text, encoder = None, SavedEncodings(args.encodings)
+    if saved is not None:  # no MiniLM here: its encodings from the file, its timing not reported
+        text, encoder = None, saved
     else:
         text = bench_text_encoder(1 if args.quick else 5)
         encoder = text.pop("encoder")
