@@ -33,14 +33,11 @@ def cpu_model() -> str:
 
 
 def cpu_flags() -> list[str]:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                have = set(line.split(":", 1)[1].split())
-                return [f for f in CPU_FLAGS_OF_INTEREST if f in have]
-    except OSError:
-        pass
-    return []
+    """The flags of CPU_FLAGS_OF_INTEREST this CPU has (trustmotion.runtime reads them)."""
+    from trustmotion.runtime import cpu_flags as all_flags
+
+    have = all_flags()
+    return [f for f in CPU_FLAGS_OF_INTEREST if f in have]
 
 
 def command_line(script: str, argv: Sequence[str] | None = None) -> str:

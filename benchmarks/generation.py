@@ -183,12 +183,15 @@ def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: 
 
 
 def compare_plan(compile_: bool = False, full: bool = False, models: Sequence[str] = MODELS,
-                 batches: Sequence[int] = (1, 32)) -> list[tuple[str, Case, Case | None]]:
+                 batches: Sequence[int] = (1, 32), fp32_only: bool = False) -> list[tuple[str, Case, Case | None]]:
     """Issue 7's ``--compare`` ladder: per target, from fp32 with explicit attention and no text K/V cache,
     each row adds one means to the row above (SDPA, K/V cache, bf16 autocast, bf16 weights, packed bf16
     weights; at batch 32 the short-sequence attention kernel (DiP), fused post-ops and kept freed memory;
     compile). The paper-size batch-32 targets start at plain bf16 weights (their fp32 rungs take minutes
-    each; ``full`` runs them whole). ``models`` and ``batches`` choose targets."""
+    each; ``full`` runs them whole). ``models`` and ``batches`` choose targets. ``fp32_only``: the ladder of a
+    CPU that only emulates bf16 (runtime.native_bf16), where the bf16 rungs are slowdowns that take minutes:
+    the fp32 rungs, then kept freed memory at batch 32 and compile at batch 1; paper-size batch 32 from its
+    last fp32 rung."""
     targets = [Case("dip_default", 1, 120), Case("dip_paper", 1), Case("mdm_paper", 1), Case("dip_default", 32),
                Case("dip_paper", 32), Case("mdm_paper", 32)]
     targets = [t for t in targets if t.model in models and t.batch in batches]
@@ -199,6 +202,15 @@ def compare_plan(compile_: bool = False, full: bool = False, models: Sequence[st
         ladder = [rung, replace(rung, sdpa=True)]
         if t.arch == "dip":
             ladder.append(replace(ladder[-1], cache_text=True))
+        if fp32_only:
+            if t.batch > 1 and t.model != "dip_default" and not full:
+                ladder = ladder[-1:]
+            if t.batch > 1:
+                ladder.append(replace(ladder[-1], keep_memory=True))
+            if compile_ and t.batch == 1:  # compiling a batched fp32 paper model costs more than it can show
+                ladder.append(replace(ladder[-1], compile=True))
+            rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
+            continue
         ladder += [replace(ladder[-1], precision="bf16-autocast"), replace(ladder[-1], precision="bf16")]
         if t.batch > 1 and t.model != "dip_default" and not full:
             ladder = ladder[-1:]
@@ -757,6 +769,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    "default MDM's switches and compile rows for every batch-1 target")
     p.add_argument("--compare", action="store_true", help="issue 7's table instead: per target, one means added "
                    f"per row; written to the '{SECTION} (compare)' section")
+    p.add_argument("--fp32-only", action="store_true", help="with --compare: only the fp32 rungs (then kept "
+                   "freed memory, compile), for CPUs without native bf16, in a section of its own")
     p.add_argument("--cold", action="store_true", help="also time a fresh process's first motion (default DiP, "
                    "6 s; on with --compare)")
     p.add_argument("--compile", action="store_true", help="add torch.compile rows (batch 1; compile time reported)")
@@ -844,7 +858,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         if args.quick:
             rows_plan = [r for r in rows_plan if r[1].model == "dip_default"]
     elif args.compare:
-        rows_plan = compare_plan(args.compile, args.full, args.models, args.batches)
+        rows_plan = compare_plan(args.compile, args.full, args.models, args.batches, args.fp32_only)
         if args.quick:
             rows_plan = [r for r in rows_plan if r[1].model == "dip_default" and r[1].batch == 1]
     else:
@@ -856,6 +870,8 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     elif args.compare:  # a run of some targets gets a section of its own, so the whole ladder's stays
         section += " (compare)" if not chosen else (f" (compare: {', '.join(args.models)}; batch "
                                                     f"{', '.join(map(str, args.batches))})")
+        if args.fp32_only:
+            section = section.replace("(compare", "(compare, fp32 only", 1)
     if args.list:
         for table, case, base in rows_plan:
             print(f"{table:9s} {case.label()}" + (f"   (base: {base.label()})" if base else ""))

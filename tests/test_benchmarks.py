@@ -179,6 +179,19 @@ def test_compare_ladder_adds_one_means_per_row():
     assert chosen == [r for r in plain if r[1].model == "mdm_paper" and r[1].batch == 32]
 
 
+def test_fp32_only_ladder_never_leaves_fp32():
+    rows = generation.compare_plan(compile_=True, fp32_only=True)
+    assert rows and all(t == "compare" and c.precision == "fp32" for t, c, _ in rows)  # no bf16 side rows
+    starts = {(c.model, c.batch): c for _, c, b in rows if b is None}
+    assert set(starts) == {(m, b) for m in ("dip_default", "dip_paper", "mdm_paper") for b in (1, 32)}
+    assert not starts[("dip_default", 32)].sdpa and starts[("mdm_paper", 32)].sdpa  # paper b32: last fp32 rung
+    for _, case, prev in rows:
+        if prev is not None:
+            keys = ("cache_text", "sdpa", "compile", "keep_memory")
+            assert sum(getattr(case, k) != getattr(prev, k) for k in keys) == 1, (case, prev)
+    assert {c.batch for _, c, _ in rows if c.compile} == {1} and {c.batch for _, c, _ in rows if c.keep_memory} == {32}
+
+
 def test_report_of_one_repetition_on_a_tiny_model():
     loaded = tiny("dip")
     enc = encoding(1)

@@ -187,3 +187,47 @@ def test_auto_attention_kernel_generates_what_sdpa_does(bundles, capsys):
     with pytest.raises(SystemExit):  # argparse refuses an unknown choice (usage + one line)
         main(["generate", "walk", "--model", str(bundles["dip"]), "--attention", "flash"])
     assert "invalid choice" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("flags", "chosen"), [(frozenset({"avx512f", "avx512_bf16"}), "bf16"),
+                                               (frozenset({"amx_bf16"}), "bf16"),
+                                               (frozenset({"avx512f", "avx512bw"}), "fp32"), (frozenset(), "fp32")])
+def test_auto_precision_takes_bf16_only_where_the_cpu_has_it(bundles, monkeypatch, flags, chosen):
+    from trustmotion import runtime
+
+    monkeypatch.setattr(runtime, "cpu_flags", lambda: flags)
+    gen = Generator(bundles["dip"], precision="auto")
+    assert gen.precision == chosen and gen.requested_precision == "auto"
+    assert next(gen.model.parameters()).dtype == (torch.bfloat16 if chosen == "bf16" else torch.float32)
+    # an explicit choice is kept either way; the note is for bf16 on a CPU that only emulates it
+    assert Generator(bundles["dip"], precision="bf16").precision == "bf16"
+    cpu = torch.device("cpu")
+    note = runtime.emulated_bf16_note("bf16", cpu)
+    assert (note is None) == (chosen == "bf16")
+    assert runtime.emulated_bf16_note("fp32", cpu) is None
+
+
+def test_cli_reports_the_precision_and_notes_emulated_bf16(bundles, tmp_path, capsys, monkeypatch):
+    from trustmotion import runtime
+    from trustmotion.cli import main
+
+    monkeypatch.setattr(runtime, "cpu_flags", lambda: frozenset({"avx512f"}))  # an Ice Lake-like CPU
+    argv = ["generate", "a person waves", "--model", str(bundles["dip"]), "--seconds", "1", "--video", "none",
+            "--json"]
+    assert main([*argv, "--out", str(tmp_path / "a"), "--precision", "auto"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["precision"] == "fp32" and "emulated" not in out.err
+    assert main([*argv, "--out", str(tmp_path / "b"), "--precision", "bf16"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["precision"] == "bf16"
+    assert out.err.count("\n") == 1 and "bf16 on this CPU is emulated" in out.err
+
+
+@pytest.mark.skipif(not Path("/proc/cpuinfo").is_file(), reason="reads /proc/cpuinfo (Linux)")
+def test_cpu_flags_are_this_machines():
+    from trustmotion import runtime
+
+    text = Path("/proc/cpuinfo").read_text()
+    flags = runtime.cpu_flags()
+    assert flags and all(f" {f}" in text for f in list(flags)[:20])
+    assert runtime.native_bf16(torch.device("cpu")) == bool({"avx512_bf16", "amx_bf16", "bf16"} & flags)

@@ -56,7 +56,7 @@ def _generate(args: argparse.Namespace) -> int:
                "save_s": round(time.perf_counter() - t1, 3)}
     if args.json:
         info = {"paths": paths, "timings": timings, "model": str(gen.path), "device": str(gen.device),
-                "frames": n_frames, "texts": batch.texts}
+                "precision": gen.precision, "frames": n_frames, "texts": batch.texts}
         if realign is not None:
             guide = realign.last_guide
             cfg = guide.config  # the scales this call used

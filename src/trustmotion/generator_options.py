@@ -7,6 +7,7 @@ module level: these run while the command-line parser is built.
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,8 +22,10 @@ def add_generator_arguments(p: argparse.ArgumentParser, *, model_default: str = 
     g.add_argument("--guidance", type=float, default=None, help="classifier-free guidance scale (model default)")
     g.add_argument("--steps", type=int, default=None, help="sampling steps (model default: DiP 10, MDM 50)")
     g.add_argument("--sampler", choices=["ddpm", "ddim"], default="ddpm")
-    g.add_argument("--precision", choices=["fp32", "bf16-autocast", "bf16"], default="fp32",
-                   help="bf16 runs a bf16 copy of the network (about 2x faster on CPUs with bf16 support)")
+    g.add_argument("--precision", choices=["fp32", "bf16-autocast", "bf16", "auto"], default="fp32",
+                   help="fp32 (default, the reference path); bf16 runs a bf16 copy of the network (faster on "
+                        "CPUs with AVX512-BF16 or AMX and on GPUs, slower where bf16 is emulated); auto: bf16 "
+                        "where it is native, else fp32")
     g.add_argument("--attention", choices=["sdpa", "auto"], default="auto",
                    help="auto (default): batched products instead of SDPA where they are faster (bf16, short "
                         "sequences, large batches: DiP's batched shapes); sdpa: always SDPA")
@@ -78,9 +81,13 @@ def generator_from_args(args: argparse.Namespace):  # noqa: ANN201 - (Generator,
     """The generator these switches name, its ``generate``-like call (ReAlign-guided when asked) and the
     ReAlign object (None without --realign)."""
     from trustmotion.pipeline import load_generator
+    from trustmotion.runtime import emulated_bf16_note
 
     check_generator_arguments(args)
     gen = load_generator(str(args.model), precision=args.precision, attention=args.attention, device=args.device)
+    note = emulated_bf16_note(gen.precision, gen.device)
+    if note is not None:
+        print(note, file=sys.stderr)
     realign = realign_from_args(args, gen.arch)
     run = gen.generate if realign is None else (lambda *a, **k: realign.generate(gen, *a, **k))
     return gen, run, realign
@@ -95,7 +102,8 @@ def evaluation_generator(args: argparse.Namespace) -> Callable[[list[str], list[
                    sampler=args.sampler).features
 
     parts = [f"{gen.path.name} ({gen.arch}, step {gen.step})", f"guidance {args.guidance or gen.default_guidance}",
-             f"steps {args.steps or gen.default_steps}", args.sampler, args.precision]
+             f"steps {args.steps or gen.default_steps}", args.sampler,
+             gen.precision if args.precision != "auto" else f"{gen.precision} (auto)"]
     if args.attention != "auto":
         parts.append(f"attention {args.attention}")
     if args.device != "cpu":

@@ -206,10 +206,12 @@ class Generator:
         self.mean, self.std, self.rest_pose = stats["mean"], stats["std"], stats["rest_pose"]
         self.arch = self.config["model"]["arch"]
         from trustmotion.models.build import PRECISIONS
+        from trustmotion.runtime import resolve_precision
 
-        if precision not in PRECISIONS:
-            raise TrustmotionError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-        self.precision = precision
+        if precision not in (*PRECISIONS, "auto"):
+            raise TrustmotionError(f"precision must be one of {', '.join(PRECISIONS)} or auto, got {precision!r}")
+        self.requested_precision = precision
+        self.precision = precision = resolve_precision(precision, self.device)  # "auto": bf16 where native
         self.packed_linears = 0
         if precision == "bf16":  # convert once; the denoiser then uses the bf16 weights without copying
             from trustmotion.models.packed import pack_linears
@@ -324,6 +326,8 @@ def load_generator(model: str = "dip", *, precision: str = "fp32", pack_weights:
     ``attention``: "auto" (default) takes batched products instead of SDPA for short bf16 batches, where they
     are faster with the same quality (models.attention; RESULTS.md); "sdpa" always uses SDPA.
     ``device``: "cpu" (default), "cuda", "cuda:N" or "mps"; the text encoder stays on the CPU.
+    ``precision``: "fp32" (default), "bf16-autocast", "bf16", or "auto": bf16 where ``device`` runs it natively
+    (``runtime.native_bf16``), else fp32; ``Generator.precision`` is then the one chosen.
     """
     path = bundled_path(model)
     key = (str(path.resolve()), precision, bool(pack_weights), attention, str(device))
@@ -349,17 +353,19 @@ def generate(
     guidance: float | None = None,
     steps: int | None = None,
     device: str = "cpu",
+    precision: str = "fp32",
 ) -> MotionBatch:
     """Python API: ``trustmotion.generate("a person waves with both hands", seconds=6)``.
 
     ``num_samples`` motions per prompt (different noise), returned prompt-major like MDM's samples;
-    ``device`` runs the generator there ("cuda", ...; see ``load_generator``).
+    ``device`` runs the generator there ("cuda", ...; see ``load_generator``); ``precision`` "fp32" (the
+    reference path), "bf16" or "auto" (bf16 where the device runs it natively, else fp32).
     """
     if isinstance(texts, str):
         texts = [texts]
     if num_samples < 1:
         raise TrustmotionError(f"num_samples must be at least 1, got {num_samples}")
-    gen = load_generator(model, device=device)
+    gen = load_generator(model, precision=precision, device=device)
     n = seconds_to_frames(seconds)
     prompts = [t for t in texts for _ in range(num_samples)]
     return gen.generate(prompts, [n] * len(prompts), seed=seed, guidance=guidance, steps=steps)

@@ -105,3 +105,57 @@ def synchronize(device) -> None:  # noqa: ANN001 - torch.device
         torch.cuda.synchronize(device)
     elif device.type == "mps":
         torch.mps.synchronize()
+
+
+# CPU feature flags that mean bf16 matmuls run in hardware: x86 AVX512-BF16 / AMX-BF16 (/proc/cpuinfo), Arm
+# BF16 (/proc/cpuinfo "Features", or macOS' sysctl). Without them oneDNN converts bf16 to fp32 and back around
+# fp32 arithmetic: on an Ice Lake Xeon here a 2048² bf16 matmul ran at 67 GFLOP/s against 348 in fp32
+# (benchmarks/RESULTS.md), so bf16 is a slowdown there, not a speed-up.
+NATIVE_BF16_FLAGS = frozenset({"avx512_bf16", "amx_bf16", "bf16"})
+
+
+def cpu_flags() -> frozenset[str]:
+    """This CPU's feature flags as the OS reports them (empty where it does not: then nothing is assumed)."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key.strip().lower() in ("flags", "features"):
+                    return frozenset(value.split())
+    except OSError:
+        pass
+    try:  # macOS on Apple silicon
+        import subprocess
+
+        out = subprocess.run(["sysctl", "-n", "hw.optional.arm.FEAT_BF16"], capture_output=True, text=True,
+                             timeout=2, check=False).stdout.strip()  # fmt: skip
+        return frozenset({"bf16"}) if out == "1" else frozenset()
+    except (OSError, subprocess.SubprocessError):
+        return frozenset()
+
+
+def native_bf16(device) -> bool:  # noqa: ANN001 - torch.device
+    """Whether bf16 arithmetic runs in hardware on ``device``: a CUDA GPU that supports it, or a CPU with the
+    flags above. MPS and unknown CPUs count as not (fp32, the reference path, is then the safe choice)."""
+    import torch
+
+    if device.type == "cuda":
+        return bool(torch.cuda.is_bf16_supported())
+    if device.type == "cpu":
+        return bool(cpu_flags() & NATIVE_BF16_FLAGS)
+    return False
+
+
+def resolve_precision(precision: str, device) -> str:  # noqa: ANN001 - torch.device
+    """``precision`` with "auto" made concrete: bf16 where it is native (``native_bf16``), else fp32."""
+    if precision != "auto":
+        return precision
+    return "bf16" if native_bf16(device) else "fp32"
+
+
+def emulated_bf16_note(precision: str, device) -> str | None:  # noqa: ANN001 - torch.device
+    """A one-line note when bf16 was asked for on a CPU that only emulates it (None otherwise)."""
+    if not precision.startswith("bf16") or device.type != "cpu" or native_bf16(device):
+        return None
+    return (f"note: --precision {precision} on this CPU is emulated (no AVX512-BF16, AMX or Arm BF16), so it "
+            "runs slower than fp32; --precision auto picks the faster one")
