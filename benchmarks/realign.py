@@ -350,6 +350,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from trustmotion.eval.evaluator import load_evaluator
     from trustmotion.methods.realign import parse_step_range
     from trustmotion.pipeline import load_generator
+    from trustmotion.runtime import emulated_bf16_note
 
     torch.set_num_threads(max(1, args.threads))
     split = args.split or ("val" if args.mode == "select" else "test")
@@ -365,6 +366,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise TrustmotionError(f"--only: no row named {unknown[0]!r} in {args.mode} (rows: "
                                + "; ".join(r.name for r in rows) + ")")
     gen = load_generator(args.model, precision=args.precision, attention=args.attention)
+    note = emulated_bf16_note(gen.precision, gen.device)  # the stored tables are bf16: say when that is slow here
+    if note is not None:
+        print(note, file=sys.stderr)
     evaluator = load_evaluator(DEFAULT_EVALUATOR)
     samples = load_split(args.data, split, progress=True)
     if args.limit is not None:
