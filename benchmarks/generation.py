@@ -711,8 +711,9 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
             table.append([f"{c['model']}, {c['frames']} frames, batch {c['batch']}: {Case(**c).switches()}",
                           f"{t['waiting']}, {t['threads']} thread{'s' if t['threads'] > 1 else ''}", t["repeats"],
                           fmt_ci(t["s_per_motion"], t["s_per_motion_ci95"]), ratio])
+        rung = "fp32 SDPA" if all(t["case"]["precision"] == "fp32" for t in threads) else "packed bf16"
         out += ["### Thread settings", "",
-                "The packed bf16 row of each batch-1 ladder (the default path) again, in a fresh process with "
+                f"The {rung} row of each batch-1 ladder (the default path) again, in a fresh process with "
                 f"other OpenMP settings (this run: {describe_openmp_wait()}, {info['threads']} threads). Sleeping "
                 "idle threads (PASSIVE) must be "
                 "woken for every operator, which on a quiet machine costs more than the second thread gains.", "",
@@ -724,11 +725,15 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
                   f"{Case(**b['case']).switches()}", f"{100 * b['attention_flop_share']:.1f}",
                   *(f"{100 * b['share'][k]:.0f}" for k in kinds), f"{b['products_gflops']:.0f}",
                   f"{b['attention_gflops']:.0f}"] for b in breakdown]  # fmt: skip
-        out += ["### Where the time goes at batch 32", "",
-                "One profiled generation (1 sampling step per chunk, after a warm-up) of the packed bf16 rung of "
-                "each paper-size batch-32 ladder: torch.profiler's self time per kind of operator, as % of the wall "
+        fp32_only = all(b["case"]["precision"] == "fp32" for b in breakdown)  # --fp32-only's ladders
+        where = ("fp32 SDPA rung (not compiled) of each paper-size ladder" if fp32_only
+                 else "packed bf16 rung of each paper-size batch-32 ladder")
+        out += ["### Where the time goes" + ("" if fp32_only else " at batch 32"), "",
+                f"One profiled generation (1 sampling step per chunk, after a warm-up) of the {where}: "
+                "torch.profiler's self time per kind of operator, as % of the wall "
                 "time, and the GFLOP/s of the products and of the attention on their own counted FLOPs (the "
-                "ceiling of this run is the bf16 square-matmul rate above). Attention is SDPA's kernel, or the "
+                f"ceiling of this run is the {'fp32' if fp32_only else 'bf16'} square-matmul rate above). "
+                "Attention is SDPA's kernel, or the "
                 "batched products and softmax of the short-sequence kernel; its fp32 conversions are among the "
                 "other operators.", "",
                 markdown_table(["configuration", "attention % of FLOPs", *(f"{k} % of time" for k in kinds),
@@ -920,12 +925,17 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         cold = [bench_cold_start("dip", 120, args.threads, p, 1 if args.quick else 3) for p in precisions]
     threads, breakdown = [], []
     if args.compare and not args.quick and not on_gpu:
-        ladders = [(c, b) for t, c, b, _ in results if t == "compare"]
-        # the default (packed bf16, not compiled) rung of each batch-1 ladder: what `generate` runs
-        defaults = [c for c, _ in ladders if c.batch == 1 and c.packed_weights and not c.fused]
+        ladders = [c for t, c, _, _ in results if t == "compare"]
+        if args.fp32_only:  # what `generate` runs on such a CPU: fp32 with SDPA (and DiP's K/V cache), not compiled
+            fast = [c for c in ladders if c.sdpa and (c.cache_text or c.arch == "mdm") and not c.compile
+                    and not c.keep_memory]  # fmt: skip
+            defaults = [c for c in fast if c.batch == 1]
+            ends = [c for c in fast if c.model != "dip_default"]
+        else:  # the default (packed bf16, not compiled) rung of each batch-1 ladder; batch 32's at paper size
+            defaults = [c for c in ladders if c.batch == 1 and c.packed_weights and not c.fused]
+            ends = [c for c in ladders if c.batch > 1 and c.model != "dip_default" and c.packed_weights
+                    and not c.fused]  # fmt: skip
         threads = bench_thread_settings(defaults, args, ceiling_values)
-        ends = [c for c, _ in ladders if c.batch > 1 and c.model != "dip_default" and c.packed_weights
-                and not c.fused]
         breakdown = [time_breakdown(loaded[c.model], c, encodings[c.batch]) for c in ends]
     report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start, cold=cold,
                            threads=threads, breakdown=breakdown)
