@@ -138,3 +138,10 @@ def test_denoiser_runs_in_eval_mode_and_restores_the_mode():
     m.train()
     got = as_denoiser(m)(x, t, cond)
     assert m.training and torch.allclose(got, ref)
+    # each module gets its own mode back: one left in eval stays in eval, the rest train again
+    frozen = next(c for c in m.modules() if c is not m and list(c.children()))
+    frozen.eval()
+    modes = {id(c): c.training for c in m.modules()}
+    denoise = as_denoiser(m)
+    assert torch.allclose(denoise(x, t, cond), ref) and torch.allclose(denoise(x, t, cond), ref)
+    assert {id(c): c.training for c in m.modules()} == modes and not frozen.training

@@ -109,6 +109,7 @@ class ModelDenoiser:
         needs_copy = self.dtype is not None and next(model.parameters()).dtype != self.dtype
         self.model = bf16_inference_copy(model, pack_weights) if needs_copy else model
         self.cache_text = cache_text and hasattr(model, "prepare")
+        self._modules = list(self.model.modules())  # walked once: the denoiser's model is not rebuilt under it
         self._source: Any = None
         self._prepared: Any = None
 
@@ -118,8 +119,11 @@ class ModelDenoiser:
         return contextlib.nullcontext()
 
     def __call__(self, x: Tensor, t: Tensor, cond: dict[str, Any]) -> Tensor:
-        was_training = self.model.training
-        self.model.eval()  # sampling never uses dropout
+        # sampling never uses dropout: modules in training mode are switched off for the call and back after
+        # (only those: a whole eval()/train() pair walks every module twice per step, ~10% of a batch-1 motion)
+        training = [m for m in self._modules if m.training]
+        for m in training:
+            m.training = False
         try:
             with self._context(x):
                 if self.cache_text:
@@ -133,7 +137,8 @@ class ModelDenoiser:
                     x = x.to(self.dtype)
                 return self.model(x, t, cond).float()
         finally:
-            self.model.train(was_training)
+            for m in training:
+                m.training = True
 
 
 def as_denoiser(model: nn.Module, *, cache_text: bool = True, precision: str = "fp32",
