@@ -116,3 +116,18 @@ def test_time_budget_stops_with_checkpoint_and_bundle(tmp_path):
     assert "val_t0_t2m_R@1" in out["val"]  # validated before stopping
     again = train_reward(config(2), train, tmp_path / "r", **kw)  # resumes at step 1, finishes at 2
     assert again["step"] == 2 and again["finished"] is True
+
+
+@pytest.mark.parametrize(("flags", "noted"), [(frozenset({"avx512f"}), True), (frozenset({"amx_bf16"}), False)])
+def test_bf16_autocast_training_says_when_the_cpu_only_emulates_it(tmp_path, capsys, monkeypatch, flags, noted):
+    from trustmotion import runtime
+
+    monkeypatch.setattr(runtime, "cpu_flags", lambda: flags)
+    train, _ = class_data(1, seed=5)
+    kw = {"mean": np.zeros(263), "std": np.ones(263), "encode": HashTextEncoder().encode}
+    train_reward(config(1, autocast_bf16=True), train, tmp_path / "bf16", **kw)
+    err = capsys.readouterr().err
+    assert ("autocast_bf16: true on this CPU is emulated" in err) == noted
+    assert not noted or "autocast_bf16: false trains in fp32" in err
+    train_reward(config(1), train, tmp_path / "fp32", **kw)  # fp32 training: nothing to say
+    assert "emulated" not in capsys.readouterr().err

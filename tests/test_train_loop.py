@@ -150,3 +150,15 @@ def test_resume_after_a_crash_continues_identically(tmp_path):
     assert len(list((tmp_path / "b" / "checkpoints").glob("step_*"))) == 2  # keep_checkpoints
     batch = diffusion_batch(ds, plan_batch(0, TRAIN_STREAM, 0, len(ds), 4), cosine_schedule(100), 0.5)
     assert batch["cond"]["uncond"].dtype == torch.bool and batch["t"].max() < 100
+
+
+def test_bf16_autocast_training_says_when_the_cpu_only_emulates_it(tmp_path, capsys, monkeypatch):
+    from trustmotion import runtime
+
+    monkeypatch.setattr(runtime, "cpu_flags", lambda: frozenset({"avx512f"}))  # no native bf16
+    config = {"model": MDM_TINY, "diffusion": {"num_steps": 100}}
+    for autocast in (True, False):
+        cfg = TrainConfig(steps=1, batch_size=4, val_every=10, ckpt_every=10, progress=False, autocast_bf16=autocast)
+        assert train(config, dataset("mdm"), tmp_path / f"run{autocast}", cfg=cfg)["step"] == 1
+        err = capsys.readouterr().err
+        assert ("--set autocast_bf16=false trains in fp32" in err) == autocast, err

@@ -153,9 +153,17 @@ def resolve_precision(precision: str, device) -> str:  # noqa: ANN001 - torch.de
     return "bf16" if native_bf16(device) else "fp32"
 
 
-def emulated_bf16_note(precision: str, device) -> str | None:  # noqa: ANN001 - torch.device
-    """A one-line note when bf16 was asked for on a CPU that only emulates it (None otherwise)."""
+def emulated_bf16_note(precision: str, device, *, setting: str | None = None,  # noqa: ANN001 - torch.device
+                       instead: str = "--precision auto picks the faster one") -> str | None:
+    """A one-line note when bf16 was asked for on a CPU that only emulates it (None otherwise). ``setting``
+    names what asked for it (default ``--precision <precision>``), ``instead`` what to do about it."""
     if not precision.startswith("bf16") or device.type != "cpu" or native_bf16(device):
         return None
-    return (f"note: --precision {precision} on this CPU is emulated (no AVX512-BF16, AMX or Arm BF16), so it "
-            "runs slower than fp32; --precision auto picks the faster one")
+    return (f"note: {setting or f'--precision {precision}'} on this CPU is emulated (no AVX512-BF16, AMX or Arm "
+            f"BF16), so it runs slower than fp32; {instead}")
+
+
+def autocast_bf16_note(device, instead: str) -> str | None:  # noqa: ANN001 - torch.device
+    """``emulated_bf16_note`` for training's ``autocast_bf16`` (measured on an Ice Lake-class CPU: 12 reward
+    training steps took 40 s with it, 22 s without); ``instead`` says how to turn it off."""
+    return emulated_bf16_note("bf16-autocast", device, setting="autocast_bf16: true", instead=instead)

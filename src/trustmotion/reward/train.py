@@ -15,6 +15,7 @@ normalisation statistics, training recipe) and the step in its metadata.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
@@ -30,6 +31,7 @@ from trustmotion.errors import TrustmotionError
 from trustmotion.reward.losses import LossWeights, duplicate_negatives, reward_losses
 from trustmotion.reward.model import BUNDLE_NAME, RewardConfig, RewardModel, build_reward_model
 from trustmotion.reward.retrieval import eval_pairs, retrieval_table
+from trustmotion.runtime import autocast_bf16_note
 from trustmotion.train.checkpoint import export_model, latest_checkpoint, load_checkpoint, restore, save_checkpoint
 from trustmotion.train.dataset import TRAIN_STREAM, TextBank, plan_batch
 from trustmotion.train.ema import EMA
@@ -215,6 +217,10 @@ def train_reward(config: dict[str, Any], train_samples: Sequence[Any], run_dir: 
         log_path.write_text("")
     (run_dir / "config.json").write_text(json.dumps({k: v for k, v in full_config.items() if k != "normalisation"},
                                                     indent=1))  # fmt: skip
+    note = autocast_bf16_note(model.device, "a config with autocast_bf16: false trains in fp32, faster here") \
+        if cfg.autocast_bf16 else None  # fmt: skip
+    if note is not None:
+        print(note, file=sys.stderr)
     bar = None
     if cfg.progress:
         from tqdm import tqdm

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
@@ -24,6 +25,7 @@ from torch import Tensor, nn
 from trustmotion.diffusion.schedule import Schedule, cosine_schedule, masked_l2, q_sample
 from trustmotion.errors import TrustmotionError
 from trustmotion.models.build import build_model, normalise_config
+from trustmotion.runtime import autocast_bf16_note
 from trustmotion.train.checkpoint import latest_checkpoint, load_checkpoint, restore, save_checkpoint
 from trustmotion.train.dataset import TRAIN_STREAM, VAL_STREAM, MotionWindows, plan_batch
 from trustmotion.train.ema import EMA
@@ -207,6 +209,10 @@ def train(
     if world > 1:
         net = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     model.train()
+    note = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") \
+        if cfg.autocast_bf16 and is_main else None  # fmt: skip
+    if note is not None:
+        print(note, file=sys.stderr)
     bar = None
     if is_main and cfg.progress:
         from tqdm import tqdm
