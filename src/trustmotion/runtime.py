@@ -8,11 +8,15 @@ spinning threads fight the other processes for the cores (a generation took 14x 
 interactive commands (``generate``) spin briefly (``GOMP_SPINCOUNT``, tens of microseconds) when the
 machine has a core to spare, and sleep otherwise; batch commands (training, evaluation), whose operators
 are large, always sleep. A setting the user made is never changed.
+
+Also the devices: ``resolve_device`` checks a device name, and ``native_bf16`` tells whether bf16 runs in
+hardware there, which ``--precision auto`` and the one-line notes on emulated bf16 go by.
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 
 # libgomp spin iterations before sleeping: ~tens of microseconds, enough to bridge the gap between two
@@ -114,6 +118,7 @@ def synchronize(device) -> None:  # noqa: ANN001 - torch.device
 NATIVE_BF16_FLAGS = frozenset({"avx512_bf16", "amx_bf16", "bf16"})
 
 
+@functools.cache
 def cpu_flags() -> frozenset[str]:
     """This CPU's feature flags as the OS reports them (empty where it does not: then nothing is assumed)."""
     try:

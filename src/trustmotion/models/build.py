@@ -120,7 +120,8 @@ class ModelDenoiser:
 
     def __call__(self, x: Tensor, t: Tensor, cond: dict[str, Any]) -> Tensor:
         # sampling never uses dropout: modules in training mode are switched off for the call and back after
-        # (only those: a whole eval()/train() pair walks every module twice per step, ~10% of a batch-1 motion)
+        # (only those: a whole eval()/train() pair walks every module twice per step, 8% of the bundled DiP's
+        # batch-1 motion in fp32; benchmarks/RESULTS.md, "Denoiser mode switching")
         training = [m for m in self._modules if m.training]
         for m in training:
             m.training = False
