@@ -202,28 +202,22 @@ def compare_plan(compile_: bool = False, full: bool = False, models: Sequence[st
         ladder = [rung, replace(rung, sdpa=True)]
         if t.arch == "dip":
             ladder.append(replace(ladder[-1], cache_text=True))
-        if fp32_only:
-            if t.batch > 1 and t.model != "dip_default" and not full:
-                ladder = ladder[-1:]
-            if t.batch > 1:
-                ladder.append(replace(ladder[-1], keep_memory=True))
-            if compile_ and t.batch == 1:  # compiling a batched fp32 paper model costs more than it can show
-                ladder.append(replace(ladder[-1], compile=True))
-            rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
-            continue
-        ladder += [replace(ladder[-1], precision="bf16-autocast"), replace(ladder[-1], precision="bf16")]
+        if not fp32_only:
+            ladder += [replace(ladder[-1], precision="bf16-autocast"), replace(ladder[-1], precision="bf16")]
         if t.batch > 1 and t.model != "dip_default" and not full:
             ladder = ladder[-1:]
-        ladder.append(replace(ladder[-1], packed=True))
-        if t.arch == "dip" and t.batch > 1:
-            ladder.append(replace(ladder[-1], short_kernel=True))
-        if t.batch > 1:  # switches that pay where activations are large (off by default: RESULTS.md)
-            ladder.append(replace(ladder[-1], fused=True))
+        if not fp32_only:
+            ladder.append(replace(ladder[-1], packed=True))
+            if t.arch == "dip" and t.batch > 1:
+                ladder.append(replace(ladder[-1], short_kernel=True))
+            if t.batch > 1:  # switches that pay where activations are large (off by default: RESULTS.md)
+                ladder.append(replace(ladder[-1], fused=True))
+        if t.batch > 1:
             ladder.append(replace(ladder[-1], keep_memory=True))
-        if compile_:
+        if compile_ and (t.batch == 1 or not fp32_only):  # a batched fp32 paper model: costs more than it shows
             ladder.append(replace(ladder[-1], compile=True))
         rows += [("compare", c, ladder[k - 1] if k else None) for k, c in enumerate(ladder)]
-        if t.batch == 1:  # the batched ladders' last two means, each beside batch 1's default rung
+        if t.batch == 1 and not fp32_only:  # the batched ladders' last two means, beside batch 1's default rung
             packed = next(c for c in reversed(ladder) if c.packed_weights)
             side += [("switches", replace(packed, fused=True), packed),
                      ("switches", replace(packed, keep_memory=True), packed)]
