@@ -21,7 +21,8 @@ rows from earlier JSON files whose row and setting (model, generator file, preci
 repetitions, seed, evaluator, the generator's default guidance scale) match exactly. The report lists the
 rows still missing; ``--report-only`` writes it from the reused rows without running anything.
 ``--chunk-reps K`` stores a row every K repetitions (with each repetition's values), so a run stopped
-mid-row resumes after its last stored piece. The pieces use a whole run's draws and seeds; their numbers
+mid-row resumes after its last stored piece. Each piece records the machine it ran on (CPU model, bf16
+native or emulated); a table whose rows ran on several machines names them beside s / motion. The pieces use a whole run's draws and seeds; their numbers
 agree with one whole run up to rounding (text embeddings are cached per process, so a caption's embedding
 depends on the batch it was first encoded in: FID 41.777 against 41.784 in a 16-sample check).
 
@@ -193,10 +194,25 @@ def is_complete(entry: dict[str, Any]) -> bool:
     return done is None or done >= int((entry.get("setting") or {}).get("reps", done))
 
 
+def piece_machine(device: Any = None) -> dict[str, str]:
+    """The machine a piece of repetitions ran on, as its s / motion depends on it: the CPU's model and
+    whether ``device`` (default the CPU) runs bf16 natively (the stored tables are bf16; the CPU that
+    emulates it took about 6× longer per repetition)."""
+    import torch
+
+    from benchmarks.common import cpu_model
+    from trustmotion.runtime import native_bf16
+
+    native = native_bf16(torch.device("cpu") if device is None else device)
+    return {"cpu": cpu_model(), "bf16": "native" if native else "emulated"}
+
+
 def join_piece(entry: dict[str, Any] | None, result: dict[str, Any], seconds: float, row: Row, n: int,
-               threads: int, setting: dict[str, Any] | None) -> dict[str, Any]:  # fmt: skip
+               threads: int, setting: dict[str, Any] | None,
+               machine: dict[str, str] | None = None) -> dict[str, Any]:  # fmt: skip
     """A stored row after one more piece of repetitions (``result`` from ``run_protocol``): the pieces'
-    per-repetition values joined and summarised as one run of them all would be."""
+    per-repetition values joined and summarised as one run of them all would be. ``machine``
+    (``piece_machine``) is kept per piece, with its number of repetitions, under ``machines``."""
     from trustmotion.eval.protocol import summarise
 
     new = result["per_rep"]
@@ -208,9 +224,17 @@ def join_piece(entry: dict[str, Any] | None, result: dict[str, Any], seconds: fl
                    + new["generation_seconds"], **{side: {k: old[side][k] + new[side][k] for k in new[side]}
                                                    for side in ("real", "generated")}}  # fmt: skip
     gen_s = sum(per_rep["generation_seconds"]) / len(per_rep["generation_seconds"])
-    return {"row": asdict(row), "generated": summarise(per_rep["generated"]), "real": summarise(per_rep["real"]),
-            "seconds": (entry["seconds"] if entry else 0.0) + seconds, "s_per_motion": gen_s / n,
-            "threads": threads, "setting": setting, "per_rep": per_rep}  # fmt: skip
+    out = {"row": asdict(row), "generated": summarise(per_rep["generated"]), "real": summarise(per_rep["real"]),
+           "seconds": (entry["seconds"] if entry else 0.0) + seconds, "s_per_motion": gen_s / n,
+           "threads": threads, "setting": setting, "per_rep": per_rep}  # fmt: skip
+    machines = list((entry or {}).get("machines", []))
+    if entry is not None and not machines:  # pieces stored before machines were recorded
+        machines.append({"cpu": "not recorded", "bf16": "not recorded", "reps": len(entry["per_rep"]["reps"])})
+    if machine is not None:
+        out["machines"] = machines + [{**machine, "reps": len(new["reps"])}]
+    elif machines:
+        out["machines"] = machines
+    return out
 
 
 def progress_note(entry: dict[str, Any] | None, reps: int) -> str:
@@ -234,6 +258,7 @@ def run_rows(rows: Sequence[Row], gen: Any, evaluator: Any, samples: Sequence[An
         raise TrustmotionError(f"--chunk-reps must be at least 1, got {chunk_reps}")
     realigns: dict[Any, Any] = {}
     out: list[dict[str, Any]] = []
+    machine = piece_machine(getattr(gen, "device", None))
     for row in rows:
         key = row_key(asdict(row), setting)
         entry = (started or {}).get(key)
@@ -247,7 +272,8 @@ def run_rows(rows: Sequence[Row], gen: Any, evaluator: Any, samples: Sequence[An
             cfg = ProtocolConfig(reps=reps, seed=seed, multimodality=False, length_sorted=length_sorted,
                                  rep_range=(first, stop))  # fmt: skip
             result = run_protocol(evaluator, samples, generate, cfg, progress=progress)
-            entry = join_piece(entry, result, time.time() - t0, row, len(samples), torch.get_num_threads(), setting)
+            entry = join_piece(entry, result, time.time() - t0, row, len(samples), torch.get_num_threads(), setting,
+                               machine)  # fmt: skip
             out = [e for e in out if row_key(e["row"], e.get("setting")) != key] + [entry]
             if progress:
                 g = entry["generated"]
@@ -283,15 +309,42 @@ def whole_table_args(argv: Sequence[str]) -> list[str]:
 
 
 # ------------------------------------------------------------------------------------------------- report
+UNRECORDED = {"cpu": "not recorded", "bf16": "not recorded"}
+
+
+def machine_labels(results: Sequence[dict[str, Any]]) -> tuple[list[str], list[str]]:
+    """Per row, the machines its repetitions ran on as letters ("B", or "A 5 + B 15" for a row stored in
+    pieces on two), and the legend of the letters; both empty when the rows share one machine (or none
+    recorded one), as the report's Machine line then says where the times come from."""
+    pieces = [[(m["cpu"], m["bf16"], m.get("reps")) for m in r.get("machines", [])]
+              or [(UNRECORDED["cpu"], UNRECORDED["bf16"], None)] for r in results]  # fmt: skip
+    kinds = list(dict.fromkeys((cpu, bf16) for row in pieces for cpu, bf16, _ in row))
+    if len(kinds) < 2:
+        return [], []
+    letter = {k: chr(ord("A") + i) for i, k in enumerate(kinds)}
+    labels = []
+    for row in pieces:
+        reps: dict[str, int] = {}  # repetitions per machine, in the order the pieces ran
+        for cpu, bf16, n in row:
+            reps[letter[(cpu, bf16)]] = reps.get(letter[(cpu, bf16)], 0) + (n or 0)
+        labels.append(next(iter(reps)) if len(reps) == 1 else " + ".join(f"{x} {n}" for x, n in reps.items()))
+    legend = [f"{letter[k]}: {k[0]}" + ("" if k == tuple(UNRECORDED.values()) else f", bf16 {k[1]}")
+              for k in kinds]  # fmt: skip
+    return labels, legend
+
+
 def report(mode: str, results: Sequence[dict[str, Any]], command: str, machine: dict[str, Any],
            info: dict[str, Any], missing: Sequence[str] = ()) -> str:  # fmt: skip
     threads = {r.get("threads") for r in results}
     per_row = len(threads) > 1  # rows from lanes with other thread counts: say which, beside their time
-    head = ["configuration", *(h for _, h in COLUMNS), "s / motion" + (" (threads)" if per_row else "")]
+    machines, legend = machine_labels(results)  # rows from other machines: say which, likewise
+    notes = ["threads"] * per_row + ["machine"] * bool(machines)
+    head = ["configuration", *(h for _, h in COLUMNS), "s / motion" + (f" ({', '.join(notes)})" if notes else "")]
     rows = [["Real", *(cell(results[0]["real"][k]) for k, _ in COLUMNS), ""]]
-    rows += [[r["row"]["name"], *(cell(r["generated"][k]) for k, _ in COLUMNS),
-              f"{r['s_per_motion']:.3f}" + (f" ({r.get('threads')})" if per_row else "")]
-             for r in results]  # fmt: skip
+    for i, r in enumerate(results):
+        tags = [str(r.get("threads"))] * per_row + (machines[i : i + 1] if machines else [])
+        rows.append([r["row"]["name"], *(cell(r["generated"][k]) for k, _ in COLUMNS),
+                     f"{r['s_per_motion']:.3f}" + (f" ({', '.join(tags)})" if tags else "")])
     lines = [f"Reproduce: `{command}`", "",
              f"Machine: {machine['cpu']}, {machine['logical_cpus']} logical CPUs, torch {machine['torch']}, "
              f"{machine['threads']} threads, load average {machine['load_average']}, {machine['date_utc']}.", "",
@@ -300,6 +353,9 @@ def report(mode: str, results: Sequence[dict[str, Any]], command: str, machine: 
              f"{info['seconds'] / 60:.0f} min in all{info.get('realign', '')}"
              f"{'; prompts batched in order of length' if info.get('length_sorted') else ''}.", "",
              markdown_table(head, rows), ""]  # fmt: skip
+    if legend:
+        lines += ["Machines of the s / motion column: " + "; ".join(legend) + ". The other columns are the "
+                  "same setting and protocol on any of them.", ""]  # fmt: skip
     if missing:
         lines += ["Not run yet (the table is incomplete): " + "; ".join(missing) + ".", ""]
     if mode == "select" and not (results[0]["row"].get("text_weight") or results[0]["row"].get("motion_weight")):

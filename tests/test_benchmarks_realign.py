@@ -173,4 +173,29 @@ def test_a_row_stored_in_pieces_resumes_to_the_whole_runs_numbers(tmp_path):
     resumed = bench.run_rows([row], *args, progress=False, setting=setting, chunk_reps=2, started={key: piece})[0]
     assert resumed["per_rep"]["reps"] == [0, 1, 2] and bench.is_complete(resumed)
     assert resumed["generated"] == whole["generated"] and resumed["real"] == whole["real"]
+    here = bench.piece_machine()
+    assert resumed["machines"] == [{**here, "reps": 1}, {**here, "reps": 2}]  # one record per piece
+    old_piece = {k: v for k, v in piece.items() if k != "machines"}  # stored before machines were recorded
+    again = bench.run_rows([row], *args, progress=False, setting=setting, chunk_reps=2, started={key: old_piece})[0]
+    assert again["machines"] == [{**bench.UNRECORDED, "reps": 1}, {**here, "reps": 2}]
     assert bench.is_complete(_measured(row))  # a row stored whole (no per-repetition record) is complete
+
+
+def test_the_report_names_the_machines_of_rows_measured_on_several():
+    rows = bench.table6_rows(1000.0, 0.0, [1.0, 2.5], None)
+    amx = {"cpu": "Xeon A", "bf16": "native"}
+    ice = {"cpu": "Xeon B", "bf16": "emulated"}
+    machine = {"cpu": "x", "logical_cpus": 2, "torch": "2", "threads": 2, "load_average": "0", "date_utc": "now"}
+    info = {"generator": "g", "split": "test", "n": 588, "reps": 20, "evaluator": "e", "seconds": 120}
+    old = _measured(rows[0])  # stored before machines were recorded
+    one = {**_measured(rows[1]), "machines": [{**ice, "reps": 5}, {**ice, "reps": 15}]}
+    mixed = {**_measured(rows[2]), "machines": [{**ice, "reps": 5}, {**amx, "reps": 15}]}
+    assert bench.machine_labels([old, one, mixed]) == (
+        ["A", "B", "B 5 + C 15"], ["A: not recorded", "B: Xeon B, bf16 emulated", "C: Xeon A, bf16 native"])
+    text = bench.report("table6", [old, one, mixed], "cmd", machine, info)
+    assert "| s / motion (machine) |" in text and "| 0.100 (B 5 + C 15) |" in text
+    assert "Machines of the s / motion column: A: not recorded; B: Xeon B, bf16 emulated; C: Xeon A" in text
+    # one machine for every row (or none recorded): the report's Machine line covers them, no labels
+    assert bench.machine_labels([one, {**mixed, "machines": [{**ice, "reps": 20}]}]) == ([], [])
+    assert bench.machine_labels([old, _measured(rows[3])]) == ([], [])
+    assert "Machines of" not in bench.report("table6", [one], "cmd", machine, info)
