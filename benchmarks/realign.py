@@ -21,10 +21,11 @@ rows from earlier JSON files whose row and setting (model, generator file, preci
 repetitions, seed, evaluator, the generator's default guidance scale) match exactly. The report lists the
 rows still missing; ``--report-only`` writes it from the reused rows without running anything.
 ``--chunk-reps K`` stores a row every K repetitions (with each repetition's values), so a run stopped
-mid-row resumes after its last stored piece. Each piece records the machine it ran on (CPU model, bf16
-native or emulated); a table whose rows ran on several machines names them beside s / motion. The pieces use a whole run's draws and seeds; their numbers
+mid-row resumes after its last stored piece. The pieces use a whole run's draws and seeds; their numbers
 agree with one whole run up to rounding (text embeddings are cached per process, so a caption's embedding
-depends on the batch it was first encoded in: FID 41.777 against 41.784 in a 16-sample check).
+depends on the batch it was first encoded in: FID 41.777 against 41.784 in a 16-sample check). Each piece
+records the machine it ran on (CPU model, bf16 native or emulated); a table whose rows ran on several
+machines names them beside s / motion.
 
 Selection rule (``select``): among the rows whose FID interval is not above the unguided row's (mean minus
 half-width at most the unguided mean plus half-width), the one with the highest R@3, ties broken by
