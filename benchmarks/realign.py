@@ -195,6 +195,9 @@ def is_complete(entry: dict[str, Any]) -> bool:
     return done is None or done >= int((entry.get("setting") or {}).get("reps", done))
 
 
+UNRECORDED = {"cpu": "not recorded", "bf16": "not recorded"}  # the machine of pieces stored before it was kept
+
+
 def piece_machine(device: Any = None) -> dict[str, str]:
     """The machine a piece of repetitions ran on, as its s / motion depends on it: the CPU's model and
     whether ``device`` (default the CPU) runs bf16 natively (the stored tables are bf16; the CPU that
@@ -230,7 +233,7 @@ def join_piece(entry: dict[str, Any] | None, result: dict[str, Any], seconds: fl
            "threads": threads, "setting": setting, "per_rep": per_rep}  # fmt: skip
     machines = list((entry or {}).get("machines", []))
     if entry is not None and not machines:  # pieces stored before machines were recorded
-        machines.append({"cpu": "not recorded", "bf16": "not recorded", "reps": len(entry["per_rep"]["reps"])})
+        machines.append({**UNRECORDED, "reps": len(entry["per_rep"]["reps"])})
     if machine is not None:
         out["machines"] = machines + [{**machine, "reps": len(new["reps"])}]
     elif machines:
@@ -310,27 +313,25 @@ def whole_table_args(argv: Sequence[str]) -> list[str]:
 
 
 # ------------------------------------------------------------------------------------------------- report
-UNRECORDED = {"cpu": "not recorded", "bf16": "not recorded"}
-
-
 def machine_labels(results: Sequence[dict[str, Any]]) -> tuple[list[str], list[str]]:
     """Per row, the machines its repetitions ran on as letters ("B", or "A 5 + B 15" for a row stored in
     pieces on two), and the legend of the letters; both empty when the rows share one machine (or none
     recorded one), as the report's Machine line then says where the times come from."""
-    pieces = [[(m["cpu"], m["bf16"], m.get("reps")) for m in r.get("machines", [])]
-              or [(UNRECORDED["cpu"], UNRECORDED["bf16"], None)] for r in results]  # fmt: skip
-    kinds = list(dict.fromkeys((cpu, bf16) for row in pieces for cpu, bf16, _ in row))
+    def kind(m: dict[str, Any]) -> tuple[str, str]:
+        return m["cpu"], m["bf16"]
+
+    pieces = [[(kind(m), m.get("reps") or 0) for m in r.get("machines") or [UNRECORDED]] for r in results]
+    kinds = list(dict.fromkeys(k for row in pieces for k, _ in row))
     if len(kinds) < 2:
         return [], []
     letter = {k: chr(ord("A") + i) for i, k in enumerate(kinds)}
     labels = []
     for row in pieces:
         reps: dict[str, int] = {}  # repetitions per machine, in the order the pieces ran
-        for cpu, bf16, n in row:
-            reps[letter[(cpu, bf16)]] = reps.get(letter[(cpu, bf16)], 0) + (n or 0)
+        for k, n in row:
+            reps[letter[k]] = reps.get(letter[k], 0) + n
         labels.append(next(iter(reps)) if len(reps) == 1 else " + ".join(f"{x} {n}" for x, n in reps.items()))
-    legend = [f"{letter[k]}: {k[0]}" + ("" if k == tuple(UNRECORDED.values()) else f", bf16 {k[1]}")
-              for k in kinds]  # fmt: skip
+    legend = [f"{letter[k]}: {k[0]}" + ("" if k == kind(UNRECORDED) else f", bf16 {k[1]}") for k in kinds]
     return labels, legend
 
 
@@ -343,7 +344,7 @@ def report(mode: str, results: Sequence[dict[str, Any]], command: str, machine: 
     head = ["configuration", *(h for _, h in COLUMNS), "s / motion" + (f" ({', '.join(notes)})" if notes else "")]
     rows = [["Real", *(cell(results[0]["real"][k]) for k, _ in COLUMNS), ""]]
     for i, r in enumerate(results):
-        tags = [str(r.get("threads"))] * per_row + (machines[i : i + 1] if machines else [])
+        tags = [str(r.get("threads"))] * per_row + ([machines[i]] if machines else [])
         rows.append([r["row"]["name"], *(cell(r["generated"][k]) for k, _ in COLUMNS),
                      f"{r['s_per_motion']:.3f}" + (f" ({', '.join(tags)})" if tags else "")])
     lines = [f"Reproduce: `{command}`", "",
