@@ -198,17 +198,19 @@ def is_complete(entry: dict[str, Any]) -> bool:
 UNRECORDED = {"cpu": "not recorded", "bf16": "not recorded"}  # the machine of pieces stored before it was kept
 
 
-def piece_machine(device: Any = None) -> dict[str, str]:
+def piece_machine(device: Any = None, products: str | None = None) -> dict[str, str]:
     """The machine a piece of repetitions ran on, as its s / motion depends on it: the CPU's model and
     whether ``device`` (default the CPU) runs bf16 natively (the stored tables are bf16; the CPU that
-    emulates it took about 6× longer per repetition)."""
+    emulates it took about 6× longer per repetition with oneDNN's products, about 2× with ``products``
+    "fp32", the generator's ``bf16_products``: the same bf16 numbers as fp32 products, models.packed)."""
     import torch
 
     from benchmarks.common import cpu_model
     from trustmotion.runtime import native_bf16
 
     native = native_bf16(torch.device("cpu") if device is None else device)
-    return {"cpu": cpu_model(), "bf16": "native" if native else "emulated"}
+    how = "native" if native else "as fp32 products" if products == "fp32" else "emulated"
+    return {"cpu": cpu_model(), "bf16": how}
 
 
 def join_piece(entry: dict[str, Any] | None, result: dict[str, Any], seconds: float, row: Row, n: int,
@@ -262,7 +264,7 @@ def run_rows(rows: Sequence[Row], gen: Any, evaluator: Any, samples: Sequence[An
         raise TrustmotionError(f"--chunk-reps must be at least 1, got {chunk_reps}")
     realigns: dict[Any, Any] = {}
     out: list[dict[str, Any]] = []
-    machine = piece_machine(getattr(gen, "device", None))
+    machine = piece_machine(getattr(gen, "device", None), getattr(gen, "bf16_products", None))
     for row in rows:
         key = row_key(asdict(row), setting)
         entry = (started or {}).get(key)

@@ -199,3 +199,19 @@ def test_the_report_names_the_machines_of_rows_measured_on_several():
     assert bench.machine_labels([one, {**mixed, "machines": [{**ice, "reps": 20}]}]) == ([], [])
     assert bench.machine_labels([old, _measured(rows[3])]) == ([], [])
     assert "Machines of" not in bench.report("table6", [one], "cmd", machine, info)
+
+
+def test_a_piece_records_how_its_bf16_products_were_taken(monkeypatch):
+    from trustmotion import runtime
+
+    monkeypatch.setattr(runtime, "native_bf16", lambda device: False)
+    assert bench.piece_machine(products="fp32")["bf16"] == "as fp32 products"
+    assert bench.piece_machine(products="onednn")["bf16"] == "emulated"
+    assert bench.piece_machine()["bf16"] == "emulated"
+    monkeypatch.setattr(runtime, "native_bf16", lambda device: True)
+    assert bench.piece_machine(products="onednn")["bf16"] == "native"
+    ice = {"cpu": "Xeon B", "bf16": "emulated", "reps": 2}
+    fast = {"cpu": "Xeon B", "bf16": "as fp32 products", "reps": 18}
+    row = {**_measured(bench.table6_rows(1000.0, 0.0, [7.5], None)[0]), "machines": [ice, fast]}
+    assert bench.machine_labels([row, _measured(bench.table6_rows(1000.0, 0.0, [1.0], None)[0])]) == (
+        ["A 2 + B 18", "C"], ["A: Xeon B, bf16 emulated", "B: Xeon B, bf16 as fp32 products", "C: not recorded"])

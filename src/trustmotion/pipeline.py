@@ -213,11 +213,13 @@ class Generator:
         self.requested_precision = precision
         self.precision = precision = resolve_precision(precision, self.device)  # "auto": bf16 where native
         self.packed_linears = 0
+        self.bf16_products: str | None = None  # bf16 only: how the linear products are taken (models.packed)
         if precision == "bf16":  # convert once; the denoiser then uses the bf16 weights without copying
-            from trustmotion.models.packed import pack_linears
+            from trustmotion.models.packed import default_products, pack_linears
 
             self.model.to(torch.bfloat16)
             self.packed_linears = pack_linears(self.model) if pack_weights else 0  # 0 off the CPU
+            self.bf16_products = default_products() if self.packed_linears else "torch"
         self._encoder = None
 
     @property
