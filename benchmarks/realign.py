@@ -200,9 +200,10 @@ UNRECORDED = {"cpu": "not recorded", "bf16": "not recorded"}  # the machine of p
 
 def piece_machine(device: Any = None, products: str | None = None) -> dict[str, str]:
     """The machine a piece of repetitions ran on, as its s / motion depends on it: the CPU's model and
-    whether ``device`` (default the CPU) runs bf16 natively (the stored tables are bf16; the CPU that
-    emulates it took about 6× longer per repetition with oneDNN's products, about 2× with ``products``
-    "fp32", the generator's ``bf16_products``: the same bf16 numbers as fp32 products, models.packed)."""
+    whether ``device`` (default the CPU) runs bf16 natively, and if not, how its products were taken:
+    ``products``, the generator's ``bf16_products`` (the stored tables are bf16; on the Ice Lake-class CPU,
+    which emulates it, an MDM CFG 7.5 repetition took 768 s with oneDNN's products and 283 s with "fp32",
+    the same bf16 numbers as fp32 products, models.packed)."""
     import torch
 
     from benchmarks.common import cpu_model
