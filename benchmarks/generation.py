@@ -117,7 +117,12 @@ class Case:
     def switches(self) -> str:
         parts = [self.precision] if self.device == "cpu" else [self.device, self.precision]
         if self.precision == "bf16" and not self.compile and self.device == "cpu":
-            parts.append("packed weights" if self.packed else "unpacked weights")
+            if not self.packed:
+                parts.append("unpacked weights")
+            else:  # where the CPU has no bf16 arithmetic, packing takes the products in fp32 (models.packed)
+                from trustmotion.models.packed import default_products
+
+                parts.append("packed weights" if default_products() == "onednn" else "fp32 products of bf16 weights")
             if self.packed and self.fused:
                 parts.append("fused GELU/residual")
         if self.arch == "dip":

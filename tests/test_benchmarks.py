@@ -342,3 +342,13 @@ def test_kept_memory_cases_run_in_a_fresh_process_with_this_runs_ceilings():
     bad = Case("dip_default", 1, 40, precision="no-such-precision")
     with pytest.raises(RuntimeError, match="fresh-process run failed"):
         generation.bench_fresh_process(bad, args, {"fp32": 1.0, "bf16": 1.0})
+
+
+def test_a_bf16_rows_label_says_how_its_products_are_taken(monkeypatch):
+    from trustmotion.models import packed
+
+    case = generation.Case("mdm_paper", 1, precision="bf16")
+    for products, words in (("onednn", "packed weights"), ("fp32", "fp32 products of bf16 weights")):
+        monkeypatch.setattr(packed, "default_products", lambda products=products: products)
+        assert case.switches().startswith(f"bf16, {words}, SDPA")
+    assert "unpacked weights" in generation.Case("mdm_paper", 1, precision="bf16", packed=False).switches()
