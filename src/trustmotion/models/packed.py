@@ -50,12 +50,12 @@ def default_products() -> str:
 
 
 class PackedLinear(nn.Module):
-    """``y = act(x Wᵀ + b) [+ residual]`` in bf16 with ``W`` pre-packed; ``weight`` is in oneDNN's layout
-    (only its dtype and shape mean anything outside this module). ``act`` is ``"none"`` or ``"gelu"``
-    (exact); both it and the residual sum run as oneDNN post-ops on the fp32 accumulator, saving a pass
-    over the output each (and one bf16 rounding). ``products``: ``"onednn"`` (the packed bf16 kernel) or
-    ``"fp32"`` (an fp32 product of the bf16 values, with the same roundings; the module doc says when);
-    default ``default_products()``."""
+    """``y = act(x Wᵀ + b) [+ residual]`` in bf16 with ``W`` pre-packed; ``weight`` is in oneDNN's layout,
+    or plain bf16 with ``products="fp32"`` (only its dtype and shape mean anything outside this module).
+    ``act`` is ``"none"`` or ``"gelu"`` (exact); both it and the residual sum run as oneDNN post-ops on the
+    fp32 accumulator, saving a pass over the output each (and one bf16 rounding). ``products``: ``"onednn"``
+    (the packed bf16 kernel) or ``"fp32"`` (an fp32 product of the bf16 values, with the same roundings; the
+    module doc says when); default ``default_products()``."""
 
     def __init__(self, linear: nn.Linear, rows_hint: int = 128, act: str = "none", fuse_add: bool = False,
                  products: str | None = None) -> None:  # fmt: skip
