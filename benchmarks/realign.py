@@ -202,7 +202,7 @@ def piece_machine(device: Any = None, products: str | None = None) -> dict[str, 
     """The machine a piece of repetitions ran on, as its s / motion depends on it: the CPU's model and
     whether ``device`` (default the CPU) runs bf16 natively, and if not, how its products were taken:
     ``products``, the generator's ``bf16_products`` (the stored tables are bf16; on the Ice Lake-class CPU,
-    which emulates it, an MDM CFG 7.5 repetition took 768 s with oneDNN's products and 283 s with "fp32",
+    which emulates it, an MDM CFG 7.5 repetition took 746 s with oneDNN's products and 273 s with "fp32",
     the same bf16 numbers as fp32 products, models.packed)."""
     import torch
 
