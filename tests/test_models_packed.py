@@ -211,7 +211,10 @@ def test_pack_linears_is_a_no_op_without_support(monkeypatch):
 
 
 def test_generator_records_how_it_takes_bf16_products():
-    from trustmotion.pipeline import load_generator
+    from trustmotion.pipeline import bundled_path, load_generator
 
-    assert load_generator("mdm", precision="bf16").bf16_products == default_products()
+    a = load_generator("dip", precision="bf16")
+    b = load_generator("dip", precision="bf16", pack_weights=False)
+    assert a is not b and bundled_path("dip") == a.path  # checked by the packed-vs-unpacked test before
+    assert a.packed_linears > 0 and a.bf16_products == default_products() and b.bf16_products == "torch"
     assert load_generator("mdm").bf16_products is None
