@@ -84,9 +84,11 @@ def steps_label(step_range: tuple[float, float]) -> str:
 
 
 def select_rows(mus: Sequence[float], etas: Sequence[float], reward: str | None,
-                step_ranges: Sequence[tuple[float, float]] = (ALL_STEPS,)) -> list[Row]:  # fmt: skip
-    rows = [Row("no ReAlign")]
-    rows += [Row(f"μ={m:g}, η={e:g}{steps_label(r)}", m, e, reward, step_range=tuple(r))
+                step_ranges: Sequence[tuple[float, float]] = (ALL_STEPS,),
+                guidance: float | None = None) -> list[Row]:  # fmt: skip
+    """The grid, every row at one CFG scale (None: the generator's default, as Table 5's rows)."""
+    rows = [Row("no ReAlign", guidance=guidance)]
+    rows += [Row(f"μ={m:g}, η={e:g}{steps_label(r)}", m, e, reward, guidance=guidance, step_range=tuple(r))
              for m in mus for e in etas if m != 0.0 or e != 0.0 for r in step_ranges]  # fmt: skip
     return rows
 
@@ -381,7 +383,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--mu", type=float, nargs="+", default=[30.0], help="text-reward weight(s)")
     p.add_argument("--eta", type=float, nargs="+", default=[30.0], help="motion-reward weight(s)")
-    p.add_argument("--guidance", type=float, nargs="+", default=[1.0, 2.5, 7.5], help="CFG scales (table6)")
+    p.add_argument("--guidance", type=float, nargs="+", metavar="W",
+                   help="CFG scales (table6; default 1 2.5 7.5); select: one scale for every row (default: the "
+                   "generator's), e.g. to ask on val whether a Table 6 row's μ suits its scale")
     p.add_argument("--reward", help="step-aware reward bundle or run (default: the bundled one)")
     p.add_argument("--rm-reward", help="reward trained with --no-step-aware, for table5's RM rows")
     p.add_argument("--index-data", type=Path, help="corpus of the M2M retrieval index (default: --data)")
@@ -417,11 +421,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     split = args.split or ("val" if args.mode == "select" else "test")
     ranges = [parse_step_range(r) for r in args.step_ranges]
     if args.mode == "select":
-        rows = select_rows(args.mu, args.eta, args.reward, ranges)
+        if args.guidance is not None and len(args.guidance) != 1:
+            raise TrustmotionError(f"select takes one --guidance scale for all its rows, got {len(args.guidance)}")
+        scale = None if args.guidance is None else args.guidance[0]
+        rows = select_rows(args.mu, args.eta, args.reward, ranges, scale)
     elif args.mode == "table5":
         rows = table5_rows(args.mu[0], args.eta[0], args.reward, args.rm_reward, ranges[0])
     else:
-        rows = table6_rows(args.mu[0], args.eta[0], args.guidance, args.reward, ranges[0])
+        rows = table6_rows(args.mu[0], args.eta[0], args.guidance or [1.0, 2.5, 7.5], args.reward, ranges[0])
     unknown = sorted(set(args.only or ()) - {r.name for r in rows})
     if unknown:
         raise TrustmotionError(f"--only: no row named {unknown[0]!r} in {args.mode} (rows: "
@@ -476,10 +483,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.mode != "select":
         info["realign"] = (f"; ReAlign rows at μ = {args.mu[0]:g}, η = {args.eta[0]:g}, guided steps "
                            f"{ranges[0][0]:g}:{ranges[0][1]:g}")
+    elif rows[0].guidance is not None:
+        info["realign"] = f"; every row at CFG {rows[0].guidance:g} (the generator's default: {gen.default_guidance:g})"
     text = report(args.mode, results, command, machine_info(), info, missing)
     print(text)
     title = {"select": "ReAlign scale selection", "table5": "ReAlign Table 5", "table6": "ReAlign Table 6"}
-    replace_section(args.results, args.title or f"{title[args.mode]} ({gen.arch})", text)
+    at = f" at CFG {rows[0].guidance:g}" if args.mode == "select" and rows[0].guidance is not None else ""
+    replace_section(args.results, args.title or f"{title[args.mode]}{at} ({gen.arch})", text)
     print(f"wrote {args.results}", file=sys.stderr)
     store(new, info=info, table=[r["row"]["name"] for r in results], missing=missing)
     return 0

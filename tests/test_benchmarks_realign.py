@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
+
 from benchmarks import realign as bench
+from trustmotion.errors import TrustmotionError
 
 
 def test_table5_has_the_paper_ablation_rows():
@@ -106,6 +109,19 @@ def test_select_names_rows_by_their_guided_steps():
     rows = bench.select_rows([300.0], [0.0], None, [(0.0, 1.0), (0.5, 1.0)])
     assert [r.name for r in rows] == ["no ReAlign", "μ=300, η=0", "μ=300, η=0, steps 0.5:1"]
     assert rows[2].step_range == (0.5, 1.0)
+
+
+def test_select_at_one_guidance_scale_measures_table6s_rows_on_val():
+    from dataclasses import asdict
+
+    rows = bench.select_rows([1000.0], [0.0], None, guidance=1.0)
+    assert [r.guidance for r in rows] == [1.0, 1.0]
+    cfg1 = bench.table6_rows(1000.0, 0.0, [1.0], None)  # "CFG 1", "CFG 1 + ReAlign"
+    assert [bench.row_key(asdict(r), SETTING) for r in rows] == [bench.row_key(asdict(r), SETTING) for r in cfg1]
+    default = bench.select_rows([1000.0], [0.0], None)  # the generator's scale: other measurements
+    assert not {bench.row_key(asdict(r), SETTING) for r in default} & {bench.row_key(asdict(r), SETTING) for r in rows}
+    with pytest.raises(TrustmotionError, match="one --guidance scale"):
+        bench.main(["select", "--guidance", "1", "2.5", "--mu", "1000", "--eta", "0"])
 
 
 def test_the_default_guidance_scale_is_one_measurement_across_tables():
