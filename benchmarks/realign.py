@@ -420,6 +420,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     torch.set_num_threads(max(1, args.threads))
     split = args.split or ("val" if args.mode == "select" else "test")
     ranges = [parse_step_range(r) for r in args.step_ranges]
+    scale = None  # select's one CFG scale for all its rows (None: the generator's)
     if args.mode == "select":
         if args.guidance is not None and len(args.guidance) != 1:
             raise TrustmotionError(f"select takes one --guidance scale for all its rows, got {len(args.guidance)}")
@@ -483,12 +484,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.mode != "select":
         info["realign"] = (f"; ReAlign rows at μ = {args.mu[0]:g}, η = {args.eta[0]:g}, guided steps "
                            f"{ranges[0][0]:g}:{ranges[0][1]:g}")
-    elif rows[0].guidance is not None:
-        info["realign"] = f"; every row at CFG {rows[0].guidance:g} (the generator's default: {gen.default_guidance:g})"
+    elif scale is not None:
+        info["realign"] = f"; every row at CFG {scale:g} (the generator's default: {gen.default_guidance:g})"
     text = report(args.mode, results, command, machine_info(), info, missing)
     print(text)
     title = {"select": "ReAlign scale selection", "table5": "ReAlign Table 5", "table6": "ReAlign Table 6"}
-    at = f" at CFG {rows[0].guidance:g}" if args.mode == "select" and rows[0].guidance is not None else ""
+    at = "" if scale is None else f" at CFG {scale:g}"
     replace_section(args.results, args.title or f"{title[args.mode]}{at} ({gen.arch})", text)
     print(f"wrote {args.results}", file=sys.stderr)
     store(new, info=info, table=[r["row"]["name"] for r in results], missing=missing)
