@@ -1,0 +1,118 @@
+"""What ReAlign adds to a generation's time, split into the guide's own time (the reward model's forward and
+backward at each step) and the rest (denoiser, guidance, sampler), per CFG scale (issue 5 §3's cost).
+
+    python benchmarks/realign_cost.py --model mdm --guidance 1 7.5 --repeats 2
+
+Each configuration generates one batch of ``--batch`` prompts of ``--frames`` frames; configurations run in
+alternating order (forward, then backward) so a drifting machine speed falls on every row alike. With
+``--flush-denormal both`` each row is also run with denormal floats flushed to zero, to tell whether tiny
+gradients slow the arithmetic. Nothing else should run on the CPU meanwhile.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as benchmarks/realign.py, whose costs this explains
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.common import command_line, fmt_ci, machine_info, markdown_table, mean_ci  # noqa: E402
+
+PROMPTS = ("a person walks forward slowly", "someone kicks with the right leg", "a man waves both hands",
+           "a person jumps in place", "the figure turns around and sits", "a person punches forward twice",
+           "someone runs in a circle", "a person bows politely")  # fmt: skip
+
+
+class TimedHook:
+    """A step hook that adds up the wall time spent inside the hook it wraps."""
+
+    def __init__(self, hook: Any) -> None:
+        self.hook, self.seconds = hook, 0.0
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        t0 = time.perf_counter()
+        out = self.hook(*args, **kwargs)
+        self.seconds += time.perf_counter() - t0
+        return out
+
+
+def time_rows(gen: Any, realign: Any, configs: Sequence[tuple[float, bool, bool]], batch: int, frames: int,
+              repeats: int) -> dict[tuple[float, bool, bool], list[tuple[float, float]]]:  # fmt: skip
+    """(wall, guide) seconds per motion of each (guidance, realign on, flush denormals) over the repeats."""
+    import torch
+
+    prompts = [PROMPTS[i % len(PROMPTS)] for i in range(batch)]
+    lengths = [frames] * batch
+    times: dict[tuple[float, bool, bool], list[tuple[float, float]]] = {c: [] for c in configs}
+    for rep in range(repeats):
+        for cfg in (configs if rep % 2 == 0 else list(configs)[::-1]):
+            guidance, on, flush = cfg
+            torch.set_flush_denormal(flush)
+            hook = TimedHook(realign.hook(gen, prompts, lengths)) if on else None
+            t0 = time.perf_counter()
+            gen.generate(prompts, lengths, seed=rep, guidance=guidance, step_hook=hook)
+            wall = time.perf_counter() - t0
+            torch.set_flush_denormal(False)
+            times[cfg].append((wall / batch, (hook.seconds if hook else 0.0) / batch))
+    return times
+
+
+def report(times: dict[tuple[float, bool, bool], list[tuple[float, float]]]) -> str:
+    """One row per configuration: s / motion, the guide's share and the rest, mean ± 95% CI over the repeats."""
+    rows = []
+    for (guidance, on, flush), v in times.items():
+        wall, guide = [w for w, _ in v], [g for _, g in v]
+        rest = [w - g for w, g in v]
+        rows.append([f"CFG {guidance:g}" + (" + ReAlign" if on else ""), "yes" if flush else "no", len(v),
+                     fmt_ci(*mean_ci(wall)), fmt_ci(*mean_ci(guide)) if on else "", fmt_ci(*mean_ci(rest))])
+    return markdown_table(["configuration", "denormals flushed", "runs", "s / motion", "guide s / motion",
+                           "rest s / motion"], rows)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", default="mdm", choices=("mdm", "dip"))
+    p.add_argument("--guidance", type=float, nargs="+", default=[1.0, 7.5])
+    p.add_argument("--batch", type=int, default=32)
+    p.add_argument("--frames", type=int, default=120)
+    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--precision", default="bf16", choices=("fp32", "bf16"))
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--flush-denormal", choices=("no", "both"), default="no")
+    args = p.parse_args(argv)
+    if args.batch < 1 or args.frames < 1 or args.repeats < 1:
+        p.error("--batch, --frames and --repeats must be positive")
+
+    import torch
+
+    from trustmotion.methods.realign import ReAlign, ReAlignConfig
+    from trustmotion.pipeline import load_generator
+
+    torch.set_num_threads(args.threads)
+    gen = load_generator(args.model, precision=args.precision, attention="sdpa")
+    realign = ReAlign.from_files(config=ReAlignConfig.for_generator(args.model, motion_weight=0.0))
+    flushes = (False, True) if args.flush_denormal == "both" else (False,)
+    configs = [(g, on, f) for f in flushes for g in args.guidance for on in (False, True)]
+    time_rows(gen, realign, configs[:1], 1, min(args.frames, 40), 1)  # warm-up, outside the timings
+    times = time_rows(gen, realign, configs, args.batch, args.frames, args.repeats)
+    info = machine_info()
+    print(f"Reproduce: `{command_line('realign_cost.py', argv)}`")
+    print(f"Machine: {info['cpu']} ({info['logical_cpus']} logical CPUs; flags: {info['cpu_flags']}), "
+          f"torch {info['torch']}, {info['threads']} threads, load average {info['load_average']}, {info['date_utc']}")
+    print(f"{args.model}_default ({gen.precision}), batch {args.batch} × {args.frames} frames, ReAlign at "
+          f"μ = {realign.config_for(gen).text_weight:g}, η = 0, every step; mean ± 95% CI over {args.repeats} runs\n")
+    print(report(times))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
