@@ -102,7 +102,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     realign = ReAlign.from_files(config=ReAlignConfig.for_generator(args.model, motion_weight=0.0))
     flushes = (False, True) if args.flush_denormal == "both" else (False,)
     configs = [(g, on, f) for f in flushes for g in args.guidance for on in (False, True)]
-    time_rows(gen, realign, configs[:1], 1, min(args.frames, 40), 1)  # warm-up, outside the timings
+    # warm-up outside the timings, through the guide too, so no row pays the reward's first backward
+    time_rows(gen, realign, [(args.guidance[0], True, False)], 1, min(args.frames, 40), 1)
     times = time_rows(gen, realign, configs, args.batch, args.frames, args.repeats)
     info = machine_info()
     print(f"Reproduce: `{command_line('realign_cost.py', argv)}`")
