@@ -71,14 +71,50 @@ def test_generated_bodies_stand_on_the_floor(motions):
 
 
 @pytest.mark.parametrize("name", ["dip", "mdm"])
+def test_bf16_denoiser_is_accurate_to_bf16_rounding(name):
+    """One denoiser call of the bf16 path (packed weights; fp32 products of bf16 values where the CPU has no bf16
+    arithmetic) against an fp64 reference of the same network: within a few units of bf16's rounding (2^-8 =
+    0.39% relative; measured 0.45-0.6% on an AVX2-only CPU, the same as torch's own bf16 autocast), while fp32 is
+    exact to ~1e-6. This holds on every CPU kind; a wrong bf16 product would be far off."""
+    import copy
+
+    from trustmotion.models.build import as_denoiser
+
+    gen = load_generator(name)
+    torch.manual_seed(0)
+    texts = ["a person walks forward", "a person bows", "a person waves the right hand", "a person runs forward"]
+    b = len(texts)
+    if gen.arch == "dip":
+        enc = gen.encoder.encode(texts)
+        x = torch.randn(b, gen.model.chunk_len, 263)
+        cond = {"prefix": gen.rest_pose.expand(b, gen.model.prefix_len, 263).clone(), "tokens": enc.tokens.float(),
+                "token_mask": enc.mask.bool()}
+    else:
+        x = torch.randn(b, FRAMES, 263)
+        cond = {"pooled": gen.encoder.encode(texts).pooled.float(), "mask": torch.ones(b, FRAMES, dtype=torch.bool)}
+    ref_model = copy.deepcopy(gen.model).double()
+    for t in (900, 400, 20):
+        steps = torch.full((b,), t)
+        with torch.inference_mode():
+            ref = ref_model(x.double(), steps, {k: v.double() if v.is_floating_point() else v for k, v in cond.items()})
+            fp32 = as_denoiser(gen.model)(x, steps, cond)
+            bf16 = as_denoiser(gen.model, precision="bf16")(x, steps, cond)
+        err32, err16 = (float((y.double() - ref).norm() / ref.norm()) for y in (fp32, bf16))
+        assert err32 < 1e-5, (t, err32)
+        assert 1e-4 < err16 < 0.012, (t, err16)  # bf16 ran, and to bf16's accuracy
+
+
+@pytest.mark.parametrize("name", ["dip", "mdm"])
 def test_bf16_generation_stays_near_the_fp32_path(name):
-    """Same seed, bf16 (packed weights) vs fp32: the stated tolerance is a mean joint-position difference of at
-    most 6 cm over these prompts and no joint more than 25 cm off at any frame (measured on 6-s motions: DiP
-    1.7 cm mean / 15 cm max, MDM 3.0 cm / 11 cm; the rollout carries rounding forward like a seed change)."""
+    """Same seed, bf16 (packed weights) vs fp32 over whole 6-s rollouts: mean joint-position difference at most
+    6 cm and 95% of joint positions within 12 cm (measured DiP 1-4 cm mean / at most 9 cm p95, MDM 1-4 / 7 cm,
+    on AVX2, AVX-512 and AMX CPUs alike). Not the single worst joint: the bundled DiP's bow has a one-frame head
+    snap of 76 cm in fp32 itself, and bf16 rounding moves it by two frames on one CPU and not on another, so the
+    worst joint measures where that snap falls (53 cm on an AVX2-only CPU, 15 cm elsewhere), not bf16."""
     prompts = ["a person walks forward", "a person waves the right hand", "a person bows", "a person runs forward"]
     fp32 = load_generator(name).generate(prompts, [FRAMES] * len(prompts), seed=0).joints()
     bf16 = load_generator(name, precision="bf16").generate(prompts, [FRAMES] * len(prompts), seed=0).joints()
     errors = [np.linalg.norm(a - b, axis=-1) for a, b in zip(fp32, bf16, strict=True)]
     assert _mean(e.mean() for e in errors) < 0.06
-    assert max(float(e.max()) for e in errors) < 0.25
+    assert max(float(np.percentile(e, 95)) for e in errors) < 0.12
     assert min(float(e.max()) for e in errors) > 0  # bf16 did run: the paths differ
