@@ -40,9 +40,10 @@ from trustmotion.runtime import (  # noqa: E402
     choose_openmp_wait,
     describe_openmp_wait,
     keep_freed_memory,
+    user_openmp_settings,
 )
 
-USER_OPENMP = {k: os.environ[k] for k in OPENMP_VARS if k in os.environ}  # for the reproduce line
+USER_OPENMP = user_openmp_settings()  # for the reproduce line
 # before torch loads: the OpenMP waiting `trustmotion generate` would choose on this machine now
 choose_openmp_wait(interactive=True)
 

@@ -1,6 +1,6 @@
-"""OpenMP waiting chosen before torch loads: the user's setting wins; generate spins briefly only with a
-core to spare; every other command sleeps idle threads. Kept freed memory: no page faults for a repeated
-large allocation once it is on; malloc settings the user made win."""
+"""OpenMP waiting chosen before torch loads, once per process by ``import trustmotion`` (API and CLI alike):
+the user's setting wins; idle threads spin briefly only with a core to spare. Kept freed memory: no page faults
+for a repeated large allocation once it is on; malloc settings the user made win."""
 
 from __future__ import annotations
 
@@ -50,12 +50,36 @@ def test_spare_core_follows_the_load_average(monkeypatch):
     assert runtime._spare_core() is False
 
 
-def test_cli_sets_the_policy_before_torch_loads():
+def _import_in_subprocess(code_before: str, load: float, env_extra: dict | None = None):  # noqa: ANN202
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
-    code = ("import sys; sys.argv = ['trustmotion', 'evaluate']; import trustmotion.cli, os; "
-            "print(os.environ.get('OMP_WAIT_POLICY'), 'torch' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["PASSIVE", "False"]
+    env.update(env_extra or {})
+    code = (f"import os, sys, warnings; os.getloadavg = lambda: ({load}, 0.0, 0.0); {code_before}"
+            "warnings.simplefilter('always'); import trustmotion; "
+            "print(os.environ.get('OMP_WAIT_POLICY'), os.environ.get('GOMP_SPINCOUNT'))")
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="a spare core needs at least two")
+def test_importing_the_package_sets_one_policy_for_api_and_cli():
+    """``import trustmotion`` (the Python API, and the CLI, which imports it first) chooses the policy before torch
+    loads: short spinning on a quiet machine, sleeping on a busy one, the user's own setting kept."""
+    quiet = _import_in_subprocess("", 0.0)
+    assert quiet.stdout.split() == ["None", runtime.SHORT_SPIN]
+    busy = _import_in_subprocess("", 64.0)
+    assert busy.stdout.split() == ["PASSIVE", "None"] and not busy.stderr
+    mine = _import_in_subprocess("", 64.0, {"OMP_WAIT_POLICY": "ACTIVE"})
+    assert mine.stdout.split() == ["ACTIVE", "None"]
+    cli = _import_in_subprocess("sys.argv = ['trustmotion', 'evaluate']; import trustmotion.cli; ", 64.0)
+    assert cli.stdout.split() == ["PASSIVE", "None"]
+
+
+def test_torch_imported_first_on_a_busy_machine_warns():
+    late = _import_in_subprocess("import torch; ", 64.0)
+    assert late.stdout.split() == ["None", "None"]  # too late to choose: OpenMP read its settings already
+    assert "torch was imported before trustmotion" in late.stderr and "OMP_WAIT_POLICY=PASSIVE" in late.stderr
+    quiet = _import_in_subprocess("import torch; ", 0.0)
+    assert "torch was imported" not in quiet.stderr  # libgomp's default is fine with a core to spare
+
 
 
 # a fresh process each (mallopt is process-wide and one-way): page faults of 20 rounds of allocating and

@@ -1,13 +1,14 @@
 """Process-wide run-time settings: OpenMP thread waiting, chosen before torch loads (its OpenMP runtime
 reads the setting once), and whether malloc keeps freed large blocks for reuse (``keep_freed_memory``).
 
+``import trustmotion`` applies one policy for the CLI and the Python API (``apply_process_policy``).
 Measured on the 2-core machine (benchmarks/RESULTS.md, "Thread settings"): between two small operators
 an idle OpenMP thread that sleeps (``OMP_WAIT_POLICY=PASSIVE``) takes so long to wake on a quiet machine
 that batch-1 generation is ~2x slower than with threads that spin briefly; but on a busy machine
-spinning threads fight the other processes for the cores (a generation took 14x longer). So
-interactive commands (``generate``) spin briefly (``GOMP_SPINCOUNT``, tens of microseconds) when the
-machine has a core to spare, and sleep otherwise; batch commands (training, evaluation), whose operators
-are large, always sleep. A setting the user made is never changed.
+spinning threads fight the other processes for the cores (a generation took 14x longer). So idle threads
+spin briefly (``GOMP_SPINCOUNT``, tens of microseconds) when the machine has a core to spare, and sleep
+otherwise (``choose_openmp_wait(interactive=False)`` always sleeps, for callers that want it). A setting the
+user made is never changed.
 
 Also the devices: ``resolve_device`` checks a device name, and ``native_bf16`` tells whether bf16 runs in
 hardware there, which ``--precision auto`` and the one-line notes on emulated bf16 go by.
@@ -26,15 +27,44 @@ SHORT_SPIN = "30000"
 OPENMP_VARS = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
 
 
+_CHOSEN: set[str] = set()  # the variables this module set (the others in OPENMP_VARS are the user's)
+
+
 def choose_openmp_wait(interactive: bool) -> str:
     """Set the OpenMP wait policy for this process (unless the user set one); returns what is in effect."""
     if any(k in os.environ for k in OPENMP_VARS):
         return describe_openmp_wait()
-    if interactive and _spare_core():
-        os.environ["GOMP_SPINCOUNT"] = SHORT_SPIN
-    else:
-        os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    key, value = ("GOMP_SPINCOUNT", SHORT_SPIN) if interactive and _spare_core() else ("OMP_WAIT_POLICY", "PASSIVE")
+    os.environ[key] = value
+    _CHOSEN.add(key)
     return describe_openmp_wait()
+
+
+def user_openmp_settings() -> dict[str, str]:
+    """The OpenMP settings the user made (not the ones ``choose_openmp_wait`` chose)."""
+    return {k: os.environ[k] for k in OPENMP_VARS if k in os.environ and k not in _CHOSEN}
+
+
+_POLICY_WARNING = ("trustmotion: torch was imported before trustmotion, so the OpenMP wait policy could not be "
+                   "chosen and this machine is busy: generation may be many times slower. Import trustmotion "
+                   "first, or set OMP_WAIT_POLICY=PASSIVE before starting Python")
+
+
+def apply_process_policy() -> str:
+    """The process-level policy of ``import trustmotion`` (CLI and Python API alike), chosen once: the OpenMP
+    wait policy as ``choose_openmp_wait(interactive=True)`` picks it. A user's own OpenMP settings win. When
+    torch was imported first, OpenMP has read its settings already; then nothing can be chosen, and on a
+    busy machine (where libgomp's default spinning is what makes generation slow) a warning says so."""
+    import sys
+    import warnings
+
+    if any(k in os.environ for k in OPENMP_VARS):
+        return describe_openmp_wait()
+    if "torch" in sys.modules:
+        if not _spare_core():
+            warnings.warn(_POLICY_WARNING, RuntimeWarning, stacklevel=3)
+        return "OpenMP default (torch was imported first)"
+    return choose_openmp_wait(interactive=True)
 
 
 def describe_openmp_wait() -> str:
