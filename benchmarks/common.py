@@ -153,8 +153,10 @@ def fmt_ci(mean: float, half: float, digits: int = 3) -> str:
 
 def metric_cell(v: dict[str, Any]) -> str:
     """A protocol metric ``{"mean", "ci95"}`` as a table cell: ``mean ± half-width`` at 3 decimals, ``-`` when
-    it was not computed (MultiModality off)."""
-    return "-" if v.get("mean") is None else f"{v['mean']:.3f} ± {v['ci95']:.3f}"
+    it was not computed (MultiModality off), the mean alone from one repetition."""
+    if v.get("mean") is None:
+        return "-"
+    return f"{v['mean']:.3f}" if v.get("ci95") is None else f"{v['mean']:.3f} ± {v['ci95']:.3f}"
 
 
 def time_calls(fn: Callable[[], Any], repeats: int) -> list[float]:

@@ -228,7 +228,7 @@ def monotonic(rows: dict, levels: Sequence[float]) -> dict[str, dict]:
             step = f"{na} → {nb}"
             if sign * (b["mean"] - a["mean"]) <= 0:
                 wrong.append(step)
-            if abs(b["mean"] - a["mean"]) <= a["ci95"] + b["ci95"]:
+            if abs(b["mean"] - a["mean"]) <= (a["ci95"] or 0.0) + (b["ci95"] or 0.0):  # None: one repetition
                 touching.append(step)
         out[key] = {"means": [c["mean"] for c in cells], "monotonic": not wrong, "wrong_steps": wrong,
                     "intervals_disjoint": not touching, "overlapping_steps": touching}  # fmt: skip
@@ -251,7 +251,7 @@ def mono_lines(rows: dict, levels: Sequence[float], what: str) -> list[str]:
 
 
 def overlaps(a: dict, b: dict) -> bool:
-    return abs(a["mean"] - b["mean"]) <= a["ci95"] + b["ci95"]
+    return abs(a["mean"] - b["mean"]) <= (a["ci95"] or 0.0) + (b["ci95"] or 0.0)  # None: one repetition
 
 
 # ------------------------------------------------------------------ the report

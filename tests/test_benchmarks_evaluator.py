@@ -54,7 +54,7 @@ def test_table_structure(study):
         for k in METRICS:
             assert set(row[k]) == {"mean", "ci95"}
         assert row["multimodality"] == {"mean": None, "ci95": None}  # MultiModality off
-        assert all(row[k]["ci95"] == 0.0 for k, _ in bench.COLUMNS)  # one repetition: a zero-width interval
+        assert all(row[k]["ci95"] is None for k, _ in bench.COLUMNS)  # one repetition: no interval
     assert study["fid_real_train_vs_test"] is not None and study["fid_real_train_vs_test"] > 0
     assert study["reps"] == 1 and study["n_samples"] == 64 and study["config"]["pool_used"] == 32
     st = study["stability"]

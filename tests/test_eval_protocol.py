@@ -191,7 +191,7 @@ def test_mm_reps_limits_multimodality_to_the_first_repetitions(trained, test_set
     assert r["config"]["mm_reps_used"] == 1
     assert any("first 1 of 3 repetitions" in d for d in r["config"]["deviations"])
     mm = r["rows"]["generated"]["multimodality"]
-    assert mm["mean"] > 0 and mm["ci95"] == 0.0  # one repetition: no spread
+    assert mm["mean"] > 0 and mm["ci95"] is None  # one repetition: no interval
     with pytest.raises(TrustmotionError, match="--mm-reps"):
         run_protocol(trained, test_set, noise, ProtocolConfig(**{**SMALL, "mm_reps": 0}), progress=False)
 

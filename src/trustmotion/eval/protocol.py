@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trustmotion.errors import TrustmotionError
+from trustmotion.errors import OutputExistsError, TrustmotionError
 from trustmotion.eval.evaluator import Evaluator
 from trustmotion.eval.metrics import diversity, fid, mean_ci, mm_dist, multimodality, r_precision
 from trustmotion.eval.sampling import SampleLike, caption_text, crop_window, sample_tokens
@@ -148,11 +148,13 @@ def draw_rep(samples: Sequence[SampleLike], rng: np.random.Generator, shorten_pr
 
 
 def call_generator(generate: Generator, prompts: list[str], lengths: list[int], seed: int,
-                   batch: int, length_sorted: bool = False) -> tuple[list[np.ndarray], int]:  # fmt: skip
+                   batch: int, length_sorted: bool = False,
+                   advance: Callable[[int], None] | None = None) -> tuple[list[np.ndarray], int]:  # fmt: skip
     """All motions, in chunks of ``batch`` (chunk c gets seed + c); returns (motions, length mismatches).
 
     ``length_sorted``: chunks hold prompts in order of length (stable), so a chunk is padded to a nearby
     length rather than to the longest of a random draw; motions come back in the order of ``prompts``.
+    ``advance(k)`` is called after each chunk with the number of motions it generated (progress).
     """
     order = np.argsort(lengths, kind="stable") if length_sorted else np.arange(len(prompts))
     placed: list[np.ndarray | None] = [None] * len(prompts)
@@ -164,6 +166,8 @@ def call_generator(generate: Generator, prompts: list[str], lengths: list[int], 
             raise TrustmotionError(f"generator returned {len(out)} motions for {len(p)} prompts")
         for k, m in zip(idx, out, strict=True):
             placed[k] = m
+        if advance is not None:
+            advance(len(p))
     motions: list[np.ndarray] = placed  # type: ignore[assignment]  # every index is filled above
     mismatches = 0
     for k, (m, n) in enumerate(zip(motions, lengths, strict=True)):
@@ -185,13 +189,14 @@ def _row_metrics(text: np.ndarray, ref: np.ndarray, emb: np.ndarray, pool: int, 
 
 
 def _multimodality(evaluator: Evaluator, generate: Generator, draw: RepDraw, cfg: ProtocolConfig,
-                   n_texts: int, rng: np.random.Generator, seed: int) -> float:  # fmt: skip
+                   n_texts: int, rng: np.random.Generator, seed: int,
+                   advance: Callable[[int], None] | None = None) -> float:  # fmt: skip
     picks = rng.choice(len(draw.prompts), n_texts, replace=False)
     embs = []
     for j, k in enumerate(picks):
         g = cfg.mm_generations
         motions, _ = call_generator(generate, [draw.prompts[k]] * g, [draw.lengths[k]] * g,
-                                    seed + 7919 * (j + 1), cfg.generate_batch)  # fmt: skip
+                                    seed + 7919 * (j + 1), cfg.generate_batch, advance=advance)  # fmt: skip
         embs.append(evaluator.embed_motions(motions))
     return multimodality(np.stack(embs), cfg.mm_times, rng)
 
@@ -243,7 +248,14 @@ def run_protocol(
     values: dict[str, dict[str, list[float]]] = {"real": {}, "generated": {}}
     seconds, gen_seconds, mismatches = [], [], 0
     first_real = None
-    for rep in tqdm(range(first, stop), desc="protocol", unit="rep", disable=not progress):
+    # progress counts motions generated (a repetition of a slow generator takes minutes), with an ETA
+    total = 0 if generate is None else sum(n + (mm_texts * cfg.mm_generations if do_mm and rep < mm_reps else 0)
+                                             for rep in range(first, stop))
+    bar = tqdm(total=total or (stop - first), desc="protocol", unit="motion" if total else "rep",
+               disable=not progress, smoothing=0.1)
+    advance = bar.update if total else None
+    for rep in range(first, stop):
+        bar.set_postfix_str(f"repetition {rep + 1}/{cfg.reps}")
         t0 = time.time()
         rng = np.random.default_rng([cfg.seed, rep])
         draw = draw_rep(samples, rng, cfg.shorten_prob)
@@ -256,18 +268,21 @@ def run_protocol(
             g0 = time.time()
             seed = cfg.seed * 1_000_003 + rep * 10_007
             motions, bad = call_generator(generate, draw.prompts, draw.lengths, seed, cfg.generate_batch,
-                                          cfg.length_sorted)
+                                          cfg.length_sorted, advance=advance)
             mismatches += bad
             rows["generated"] = _row_metrics(text, ref, evaluator.embed_motions(motions), pool, div_times, rng)
             if do_mm and rep < mm_reps:
                 rows["generated"]["multimodality"] = _multimodality(
-                    evaluator, generate, draw, cfg, mm_texts, rng, seed + 1
+                    evaluator, generate, draw, cfg, mm_texts, rng, seed + 1, advance
                 )
             gen_seconds.append(time.time() - g0)
         for row, metrics in rows.items():
             for k, v in metrics.items():
                 values[row].setdefault(k, []).append(v)
         seconds.append(time.time() - t0)
+        if not total:
+            bar.update(1)
+    bar.close()
 
     train_fid = None
     if train_samples:
@@ -287,12 +302,13 @@ def run_protocol(
 
 
 def summarise(values: dict[str, list[float]]) -> dict[str, dict[str, float | None]]:
-    """Mean and 95% interval of each metric over its repetitions' values (None where none were taken)."""
+    """Mean and 95% interval of each metric over its repetitions' values (None where none were taken; the
+    interval is None from a single repetition, which says nothing about the spread)."""
     out: dict[str, dict[str, float | None]] = {}
     for k in METRICS:
         v = values.get(k)
         m, c = mean_ci(v) if v else (None, None)
-        out[k] = {"mean": m, "ci95": c}
+        out[k] = {"mean": m, "ci95": c if v and len(v) > 1 else None}
     return out
 
 
@@ -305,6 +321,8 @@ _HEAD = (("r_precision_top1", "R@1 ↑"), ("r_precision_top2", "R@2 ↑"), ("r_p
 def _cell(v: dict) -> str:
     if v.get("mean") is None:
         return "-"
+    if v.get("ci95") is None:  # one repetition: no interval
+        return f"{v['mean']:.3f}"
     return f"{v['mean']:.3f}±{v['ci95']:.3f}"
 
 
@@ -317,7 +335,12 @@ def format_table(result: dict) -> str:
     fmt = lambda row: "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True))  # noqa: E731
     cfg = result.get("config", {})
     out = [fmt(header), "  ".join("-" * w for w in widths), *(fmt(x) for x in lines)]
-    tail = f"{cfg.get('reps', '?')} repetitions, {cfg.get('n_samples', '?')} samples"
+    reps = cfg.get("reps", "?")
+    tail = f"{reps} repetition{'s' if reps != 1 else ''}, {cfg.get('n_samples', '?')} samples"
+    if cfg.get("multimodality_computed") and cfg.get("mm_reps_used") != reps:
+        tail += f", MultiModality in the first {cfg.get('mm_reps_used')}"
+    if reps == 1:
+        tail += " (one repetition: no intervals)"
     if cfg.get("split"):
         tail = f"split {cfg['split']}, " + tail
     if result.get("fid_real_train_vs_test") is not None:
@@ -325,8 +348,16 @@ def format_table(result: dict) -> str:
     return "\n".join([*out, tail])
 
 
-def write_result(result: dict, path: str | Path) -> Path:
+def write_result(result: dict, path: str | Path, overwrite: bool = True) -> Path:
+    """The result as JSON at ``path``, written whole or not at all (``overwrite=False``: an existing file is
+    an ``OutputExistsError``)."""
+    import os
+
     path = Path(path)
+    if path.exists() and not overwrite:
+        raise OutputExistsError(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2, default=float) + "\n")
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(json.dumps(result, indent=2, default=float) + "\n")
+    os.replace(tmp, path)
     return path
