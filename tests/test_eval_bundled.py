@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(not DEFAULT_EVALUATOR.is_file(), reason="bundled
 def test_bundled_checkpoint_is_small_and_documented():
     assert DEFAULT_EVALUATOR.stat().st_size <= 15 * 2**20
     side = json.loads(sidecar_path(DEFAULT_EVALUATOR).read_text())
-    assert side["command"].startswith("trustmotion eval train-evaluator")
+    assert side["command"].startswith("trustmotion evaluator train")
     assert side["training"]["loss"] == "infonce" and side["result"]["best"]["val_top3"] > 3 / 32
     model = load_evaluator(DEFAULT_EVALUATOR)
     assert model.cfg.embed_dim == 512 and np.all(model.std.numpy() > 0)

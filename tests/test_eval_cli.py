@@ -1,4 +1,4 @@
-"""`trustmotion eval train-evaluator` and `trustmotion evaluate` on a synthetic HumanML3D-layout folder."""
+"""`trustmotion evaluator train` and `trustmotion evaluate` on a synthetic HumanML3D-layout folder."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def checkpoint(corpus, tmp_path_factory):
     cfg = tmp_path_factory.mktemp("cfg") / "tiny.yaml"
     cfg.write_text(TINY_YAML)
     out = corpus.parent / "ev.safetensors"
-    assert main(["eval", "train-evaluator", "--data", str(corpus), "--out", str(out), "--config", str(cfg),
+    assert main(["evaluator", "train", "--data", str(corpus), "--out", str(out), "--config", str(cfg),
                  "--json"]) == 0  # fmt: skip
     return out
 
@@ -42,18 +42,18 @@ def test_train_evaluator_writes_checkpoint_recipe_and_log(checkpoint, capsys):
 
 
 def test_train_evaluator_refuses_to_overwrite_and_bad_config(checkpoint, corpus, tmp_path, capsys):
-    assert main(["eval", "train-evaluator", "--data", str(corpus), "--out", str(checkpoint)]) == 2
+    assert main(["evaluator", "train", "--data", str(corpus), "--out", str(checkpoint)]) == 2
     assert "--overwrite" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
     bad.write_text("model: {no_such_key: 1}\n")
-    rc = main(["eval", "train-evaluator", "--data", str(corpus), "--out", str(tmp_path / "x.safetensors"),
+    rc = main(["evaluator", "train", "--data", str(corpus), "--out", str(tmp_path / "x.safetensors"),
                "--config", str(bad)])  # fmt: skip
     assert rc == 2 and "no_such_key" in capsys.readouterr().err
 
 
 def test_bare_eval_group_prints_help(capsys):
-    assert main(["eval"]) == 2
-    assert "train-evaluator" in capsys.readouterr().out
+    assert main(["evaluator"]) == 2
+    assert "train     train the T2M-style evaluator" in capsys.readouterr().out
 
 
 def test_evaluate_with_a_missing_generator_says_so(checkpoint, corpus, tmp_path, capsys):
@@ -112,3 +112,72 @@ def test_evaluate_sort_lengths_batches_prompts_by_length(checkpoint, corpus, mon
     assert rc == 0 and json.loads(out.read_text())["config"]["length_sorted"] is True
     flat = [n for call in seen for n in call]
     assert len(seen) > 1 and all(len(c) <= 8 for c in seen) and flat == sorted(flat) and len(set(flat)) > 1
+
+
+def _noise_generator(calls: list | None = None):
+    def evaluation_generator(args):
+        def generate(texts, lengths, seed):
+            if calls is not None:
+                calls.append(len(texts))
+            rng = np.random.default_rng(seed)
+            return [rng.normal(size=(n, 263)).astype(np.float32) for n in lengths]
+
+        generate.description = "noise"
+        return generate
+
+    return evaluation_generator
+
+
+def test_evaluate_default_is_a_quick_protocol_and_says_so(checkpoint, corpus, monkeypatch, tmp_path, capsys):
+    """The default finishes in minutes: 3 repetitions, MultiModality in the first only, stated in the output;
+    --paper is the full protocol (20 repetitions, MultiModality in each)."""
+    import trustmotion.generator_options as options
+    from trustmotion.eval.commands import PAPER, QUICK
+
+    monkeypatch.setattr(options, "evaluation_generator", _noise_generator())
+    out = tmp_path / "quick.json"
+    assert main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--mm-texts", "3",
+                 "--mm-generations", "10", "--json", str(out)]) == 0  # fmt: skip
+    cap = capsys.readouterr()
+    cfg = json.loads(out.read_text())["config"]
+    assert (cfg["reps"], cfg["mm_reps_used"], cfg["protocol"]) == (QUICK["reps"], QUICK["mm_reps"], "quick")
+    assert "quick protocol (3 repetitions, MultiModality (3 texts x 10 generations) in the first 1)" in cap.out
+    assert "--paper" in cap.out and "MultiModality in the first 1" in cap.out
+    out2 = tmp_path / "paper.json"
+    assert main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--paper", "--mm-texts", "2",
+                 "--mm-generations", "10", "--no-train-fid", "--json", str(out2)]) == 0  # fmt: skip
+    cfg = json.loads(out2.read_text())["config"]
+    assert (cfg["reps"], cfg["mm_reps_used"], cfg["protocol"]) == (PAPER["reps"], PAPER["reps"], "paper")
+    assert "quick protocol" not in capsys.readouterr().out
+
+
+def test_evaluate_progress_counts_motions_and_one_repetition_has_no_interval(checkpoint, corpus, monkeypatch,
+                                                                             tmp_path, capsys):  # fmt: skip
+    import trustmotion.generator_options as options
+
+    calls: list[int] = []
+    monkeypatch.setattr(options, "evaluation_generator", _noise_generator(calls))
+    out = tmp_path / "one.json"
+    assert main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "1", "--mm-texts", "3",
+                 "--mm-generations", "10", "--no-train-fid", "--json", str(out)]) == 0  # fmt: skip
+    cap = capsys.readouterr()
+    res = json.loads(out.read_text())
+    total = sum(calls)  # every motion generated, the protocol's and MultiModality's
+    assert total == res["config"]["n_samples"] + 3 * 10
+    assert f"{total}/{total}" in cap.err and "motion" in cap.err  # the bar counts motions, not repetitions
+    assert "±" not in cap.out and "one repetition: no intervals" in cap.out
+    rows = res["rows"]
+    assert rows["generated"]["fid"]["mean"] > 0 and rows["generated"]["fid"]["ci95"] is None
+
+
+def test_evaluate_refuses_an_existing_json_before_generating(checkpoint, corpus, monkeypatch, tmp_path, capsys):
+    import trustmotion.generator_options as options
+
+    calls: list[int] = []
+    monkeypatch.setattr(options, "evaluation_generator", _noise_generator(calls))
+    out = tmp_path / "kept.json"
+    out.write_text("earlier result")
+    rc = main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "1", "--json", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "--overwrite" in err
+    assert calls == [] and out.read_text() == "earlier result"

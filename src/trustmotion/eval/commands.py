@@ -1,4 +1,4 @@
-"""`trustmotion eval train-evaluator ...` and `trustmotion evaluate ...`.
+"""`trustmotion evaluator train ...` (the judge) and `trustmotion evaluate ...` (the protocol).
 
 The generator evaluated by `trustmotion evaluate` comes from
 ``trustmotion.generator_options.evaluation_generator(args)`` (a callable
@@ -15,16 +15,20 @@ import sys
 from pathlib import Path
 
 from trustmotion.cli import add_group
-from trustmotion.errors import TrustmotionError
+from trustmotion.errors import OutputExistsError, TrustmotionError
 
 DEFAULT_EVALUATOR = Path(__file__).resolve().parent / "assets" / "evaluator_bandai.safetensors"
+# the default protocol finishes in minutes on 2 CPU cores; --paper is the papers' (MDM's evaluation script)
+QUICK = {"reps": 3, "mm_reps": 1}
+PAPER = {"reps": 20, "mm_reps": None}
+AUTO_JSON = Path("<new run folder>")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    sub = add_group(subparsers, "eval", help="the evaluator (judge) and evaluation utilities")
+    sub = add_group(subparsers, "evaluator", help="the evaluator (the judge `evaluate` uses): train one")
 
     tr = sub.add_parser(
-        "train-evaluator", help="train the T2M-style evaluator on a corpus's train split",
+        "train", help="train the T2M-style evaluator on a corpus's train split",
         description="Contrastive training of the text and motion encoders used by `trustmotion evaluate`; "
         "writes a safetensors checkpoint, a .json recipe beside it and a JSONL log.",
     )  # fmt: skip
@@ -51,7 +55,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     ev.add_argument("--data", type=Path, required=True, help="corpus folder (HumanML3D layout)")
     ev.add_argument("--split", default="test", help="split to evaluate (default test)")
-    ev.add_argument("--reps", type=int, default=20, help="repetitions (default 20)")
+    ev.add_argument("--reps", type=int, default=None,
+                    help=f"repetitions (default {QUICK['reps']}; --paper: {PAPER['reps']})")
+    ev.add_argument("--paper", action="store_true",
+                    help=f"the papers' full protocol: {PAPER['reps']} repetitions with MultiModality in each "
+                         "(hours on 2 CPU cores); the default is a quick protocol that finishes in minutes")
     sel = ev.add_mutually_exclusive_group()
     sel.add_argument("--subset", help="ids to evaluate: a file with one id a line, or comma-separated ids")
     sel.add_argument("--where", help="labels.json condition(s), e.g. unsafe=true or content=kick,style=normal")
@@ -60,14 +68,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--mm-texts", type=int, default=100, help="MultiModality texts (default 100)")
     ev.add_argument("--mm-generations", type=int, default=30, help="generations per text (default 30)")
     ev.add_argument("--mm-reps", type=int, default=None, help="compute MultiModality in the first K "
-                    "repetitions only (default: all)")  # fmt: skip
+                    f"repetitions only (default {QUICK['mm_reps']}; --paper: all)")  # fmt: skip
     ev.add_argument("--no-multimodality", action="store_true", help="skip MultiModality (saves 3000 "
                     "generations per repetition)")  # fmt: skip
     ev.add_argument("--batch", type=int, default=64, help="prompts per generator call (default 64)")
     ev.add_argument("--sort-lengths", action="store_true", help="batch prompts in order of length: each batch "
                     "is padded to a nearby length (faster; other noise draws than the default order)")
     ev.add_argument("--no-train-fid", action="store_true", help="skip FID(real train, real test)")
-    ev.add_argument("--json", type=Path, metavar="OUT", help="write the JSON result to OUT")
+    ev.add_argument("--json", type=Path, metavar="OUT", nargs="?", const=AUTO_JSON,
+                    help="write the JSON result to OUT (without OUT: result.json in a new numbered folder under "
+                         "./generated)")
+    ev.add_argument("--overwrite", action="store_true", help="replace the --json file if it exists")
     ev.set_defaults(handler=_evaluate)
     from trustmotion.generator_options import add_generator_arguments
 
@@ -170,12 +181,21 @@ def _evaluate(args: argparse.Namespace) -> int:
     from trustmotion.eval.protocol import ProtocolConfig, format_table, run_protocol, select_samples, write_result
 
     torch.set_num_threads(max(1, min(torch.get_num_threads(), 2)))
-    if args.reps < 1:
-        raise TrustmotionError(f"--reps must be at least 1, got {args.reps}")
+    preset = PAPER if args.paper else QUICK
+    reps = preset["reps"] if args.reps is None else args.reps
+    mm_reps = preset["mm_reps"] if args.mm_reps is None else args.mm_reps
+    if reps < 1:
+        raise TrustmotionError(f"--reps must be at least 1, got {reps}")
+    json_out = args.json
+    if json_out is not None and json_out != AUTO_JSON:  # checked before hours of work, not after
+        if json_out.is_dir():
+            raise TrustmotionError(f"--json {json_out}: is a folder; give a file name")
+        if json_out.exists() and not args.overwrite:
+            raise OutputExistsError(json_out)
     evaluator_path = args.evaluator or DEFAULT_EVALUATOR
     if not evaluator_path.is_file():
         raise TrustmotionError(f"evaluator checkpoint not found: {evaluator_path} (train one with "
-                               "`trustmotion eval train-evaluator` and pass --evaluator)")  # fmt: skip
+                               "`trustmotion evaluator train` and pass --evaluator)")  # fmt: skip
     evaluator = load_evaluator(evaluator_path)
     from trustmotion.generator_options import evaluation_generator
 
@@ -185,16 +205,31 @@ def _evaluate(args: argparse.Namespace) -> int:
     ids = _read_subset(args.subset) if args.subset else None
     samples = select_samples(samples, ids=ids, where=args.where, labels=labels)
     train = None if args.no_train_fid or args.split == "train" else load_split(args.data, "train")
-    cfg = ProtocolConfig(reps=args.reps, seed=args.seed, mm_texts=args.mm_texts,
-                         mm_generations=args.mm_generations, mm_reps=args.mm_reps,
+    cfg = ProtocolConfig(reps=reps, seed=args.seed, mm_texts=args.mm_texts,
+                         mm_generations=args.mm_generations, mm_reps=mm_reps,
                          multimodality=not args.no_multimodality, generate_batch=args.batch,
                          length_sorted=args.sort_lengths)  # fmt: skip
     info = {"split": args.split, "data": str(args.data), "subset": args.subset, "where": args.where,
             "evaluator": str(evaluator_path), "model": str(args.model),
             "generator": getattr(generate, "description", None)}  # fmt: skip
+    info["protocol"] = "paper" if args.paper else "quick"
+    print(f"protocol: {_describe(cfg, args.paper)}", file=sys.stderr)
     result = run_protocol(evaluator, samples, generate, cfg, train_samples=train, info=info)
     print(format_table(result))
-    if args.json:
-        write_result(result, args.json)
-        print(f"wrote {args.json}", file=sys.stderr)
+    if not args.paper:
+        print(f"quick protocol ({_describe(cfg, False)}); --paper runs the papers' full protocol")
+    if json_out is not None:
+        if json_out == AUTO_JSON:
+            from trustmotion.paths import new_run_dir
+
+            json_out = new_run_dir(f"evaluate-{Path(str(args.model)).stem}-{args.split}") / "result.json"
+        write_result(result, json_out, overwrite=args.overwrite)
+        print(f"wrote {json_out}", file=sys.stderr)
     return 0
+
+
+def _describe(cfg, paper: bool) -> str:  # noqa: ANN001 - ProtocolConfig
+    mm = "no MultiModality" if not cfg.multimodality else (
+        f"MultiModality ({cfg.mm_texts} texts x {cfg.mm_generations} generations) in "
+        + ("every repetition" if cfg.mm_reps is None or cfg.mm_reps >= cfg.reps else f"the first {cfg.mm_reps}"))
+    return f"{cfg.reps} repetition{'s' if cfg.reps != 1 else ''}, {mm}"
