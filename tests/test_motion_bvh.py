@@ -272,7 +272,7 @@ def test_write_refuses_overwrite_and_bad_input(tmp_path):
     joints[:, :, 1] = np.linspace(0, 1, 22)  # degenerate but finite
     path = tmp_path / "x.bvh"
     path.write_text("keep me")
-    with pytest.raises(TrustmotionError, match="already exists"):
+    with pytest.raises(TrustmotionError, match="x.bvh exists; not replaced"):
         write_bvh(joints, path)
     assert path.read_text() == "keep me"
     with pytest.raises(TrustmotionError, match=r"\(T, 22, 3\)"):

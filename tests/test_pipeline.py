@@ -123,7 +123,7 @@ def test_save_writes_mdm_results_bvh_and_video_and_never_overwrites(dip, tmp_pat
     assert motion.positions.shape[0] == 60 and len(motion.joint_names) >= 22
     assert all(Path(p).stat().st_size > 0 for p in paths["video"])
     before = Path(paths["results"]).read_bytes()
-    with pytest.raises(TrustmotionError, match="exists; pass --overwrite"):
+    with pytest.raises(TrustmotionError, match="results.npy exists; not replaced$"):  # no CLI flag named
         batch.save(tmp_path / "out", video="gif")
     assert Path(paths["results"]).read_bytes() == before
 
@@ -137,7 +137,7 @@ def test_cli_generate_json_and_errors(bundles, tmp_path, capsys):
     assert code == 0
     report = json.loads(capsys.readouterr().out)
     assert report["frames"] == 50 and Path(report["paths"]["results"]).is_file() and report["device"] == "cpu"
-    assert set(report["timings"]) == {"load_s", "generate_s", "save_s"}
+    assert set(report["timings"]) == {"load_s", "gate_s", "generate_s", "save_s"}
     cases = [
         (["generate", "", "--model", str(bundles["dip"])], "prompt is empty"),
         (["generate", "walk", "--model", str(bundles["dip"]), "--seconds", "-1"], "--seconds must be a positive"),

@@ -14,18 +14,20 @@ import json
 import sys
 from collections.abc import Sequence
 
-from trustmotion.runtime import choose_openmp_wait, keep_freed_memory
+from trustmotion.runtime import keep_freed_memory  # importing the package chose the OpenMP wait policy
 
 COMMAND = sys.argv[1] if len(sys.argv) > 1 else ""
-# before torch is first imported: `generate` spins briefly on a quiet machine, everything else sleeps
-choose_openmp_wait(interactive=COMMAND == "generate")
 # generation reuses its freed activation buffers instead of faulting fresh pages in per forward (batched
 # generation up to 1.2x faster, batch 1 unchanged: benchmarks/RESULTS.md); MALLOC_* settings of the user win
 if COMMAND in ("generate", "evaluate"):
     keep_freed_memory()
 
 from trustmotion import __version__  # noqa: E402
-from trustmotion.errors import TrustmotionError  # noqa: E402
+from trustmotion.errors import OutputExistsError, TrustmotionError  # noqa: E402
+
+# exit codes: 0 done; 1 a rewrite could not be made safe (`safety rewrite`); 2 bad input or a missing
+# resource (one line on stderr); 3 the prompt gate refused an unsafe prompt (`generate`); 130 interrupted
+EXIT_ERROR, EXIT_REFUSED = 2, 3
 
 COMMAND_MODULES = [
     "trustmotion.data.commands",
@@ -33,6 +35,7 @@ COMMAND_MODULES = [
     "trustmotion.eval.commands",
     "trustmotion.train.commands",
     "trustmotion.generate_commands",
+    "trustmotion.motion.commands",
     "trustmotion.reward.commands",
 ]
 
@@ -76,9 +79,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         result = handler(args)
+    except OutputExistsError as exc:
+        how = "pass --overwrite to replace it, or" if hasattr(args, "overwrite") else "choose"
+        print(f"error: {exc} ({how} another --out)", file=sys.stderr)
+        return EXIT_ERROR
     except TrustmotionError as exc:
+        from trustmotion.prompt_gate import PromptRefused
+
+        if isinstance(exc, PromptRefused):
+            print(f"refused: {exc}", file=sys.stderr)
+            return EXIT_REFUSED
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_ERROR
     except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
         print(f"error: {exc.strerror or exc}: {exc.filename}", file=sys.stderr)
         return 2

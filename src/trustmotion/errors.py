@@ -3,3 +3,14 @@
 
 class TrustmotionError(ValueError):
     """Bad input or a missing resource. The message is a complete one-line explanation."""
+
+
+class OutputExistsError(TrustmotionError):
+    """An output path exists and replacing it was not asked for. The message names no flag (the library
+    says "overwrite=True", the CLI "--overwrite"); ``path`` is the path in the way."""
+
+    def __init__(self, path: object, what: str = "exists") -> None:
+        from pathlib import Path
+
+        self.path = Path(str(path))
+        super().__init__(f"{self.path} {what}; not replaced")

@@ -18,23 +18,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--prompts", nargs="+", metavar="PROMPT",
                    help="DiP only: one prompt per 40-frame chunk, e.g. --prompts 'walk forward' 'wave'")
     p.add_argument("--seconds", type=float, default=6.0, help="motion length in seconds (default 6)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="random seed of the sampling noise: the same seed, prompt and settings give the same "
+                        "motion on one device (default 0)")
     p.add_argument("--num-samples", type=int, default=1, help="motions per prompt (different noise)")
-    p.add_argument("--out", type=Path, default=Path("generated"), help="output folder (default ./generated)")
-    p.add_argument("--video", choices=["mp4", "gif", "none"], default="mp4")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: a new numbered folder under ./generated, printed at the end)")
+    p.add_argument("--video", choices=["mp4", "gif", "png", "none"], default="mp4",
+                   help="a video per motion: mp4 (default), gif, png (a contact sheet of frames) or none")
     p.add_argument("--overwrite", action="store_true", help="replace files already in --out")
-    p.add_argument("--json", action="store_true", help="print paths and timings as JSON")
+    p.add_argument("--json", action="store_true", help="print paths, timings and the safety verdict as JSON")
+    gate = p.add_argument_group("prompt safety gate (docs: README, 'Prompt safety')")
+    gate.add_argument("--rewrite-unsafe", action="store_true",
+                      help="generate a level-3 (unsafe) prompt from the safety engine's safe rewrite instead of "
+                           "refusing it (exit code 3)")
+    gate.add_argument("--no-prompt-gate", action="store_true",
+                      help="research switch: skip the safety engine and generate every prompt as written, to "
+                           "measure the generator alone (warns on stderr)")
     add_generator_arguments(p)
     p.set_defaults(handler=_generate)
 
 
 def _generate(args: argparse.Namespace) -> int:
+    import sys
     import time
 
     from trustmotion.cli import print_json
-    from trustmotion.errors import TrustmotionError
+    from trustmotion.errors import OutputExistsError, TrustmotionError
     from trustmotion.generator_options import generator_from_args
-    from trustmotion.pipeline import seconds_to_frames
+    from trustmotion.paths import DEFAULT_OUTPUT_ROOT, new_run_dir
+    from trustmotion.pipeline import check_outputs, check_prompt, seconds_to_frames
+    from trustmotion.prompt_gate import UNGATED_NOTE, gated_prompts
 
     if args.prompts and args.text:
         raise TrustmotionError("give either a prompt or --prompts, not both")
@@ -42,21 +56,41 @@ def _generate(args: argparse.Namespace) -> int:
         raise TrustmotionError("no prompt given (trustmotion generate \"a person waves with both hands\")")
     if args.num_samples < 1:
         raise TrustmotionError(f"--num-samples must be at least 1, got {args.num_samples}")
+    if args.no_prompt_gate and args.rewrite_unsafe:
+        raise TrustmotionError("--rewrite-unsafe needs the prompt gate; drop --no-prompt-gate")
     n_frames = seconds_to_frames(args.seconds)
+    video = None if args.video == "none" else args.video
+    # every output check before any work: a bad --out costs no generation
+    if args.out is not None:
+        check_outputs(args.out, args.num_samples, video, overwrite=args.overwrite)
+    elif DEFAULT_OUTPUT_ROOT.exists() and not DEFAULT_OUTPUT_ROOT.is_dir():
+        raise OutputExistsError(DEFAULT_OUTPUT_ROOT, "is a file, not a folder")
     t0 = time.perf_counter()
     gen, run, realign = generator_from_args(args)
-    prompt = list(args.prompts) if args.prompts else args.text
-    gen.encoder  # noqa: B018 - load the text encoder now so its time counts as loading
+    gen.check_lengths([n_frames])  # every input check before the safety engine loads
+    tok = getattr(gen.encoder, "count_tokens", None)  # loads the text encoder: its time counts as loading
+    given = [check_prompt(q, tok) for q in args.prompts] if args.prompts else check_prompt(args.text, tok)
     load_s = time.perf_counter() - t0
+    if args.no_prompt_gate:
+        print(UNGATED_NOTE, file=sys.stderr)
+    g0 = time.perf_counter()
+    (prompt,), verdicts = gated_prompts([given], gate=not args.no_prompt_gate, rewrite_unsafe=args.rewrite_unsafe,
+                                        hint="; pass --rewrite-unsafe to generate its safe rewrite instead")
+    gate_s = time.perf_counter() - g0
+    for v in verdicts:
+        if v.rewritten:
+            print(f"note: {v.describe()}", file=sys.stderr)
     batch = run([prompt] * args.num_samples, [n_frames] * args.num_samples, seed=args.seed,
                 guidance=args.guidance, steps=args.steps, sampler=args.sampler)
+    batch.safety = [v.to_json() for v in verdicts]
     t1 = time.perf_counter()
-    paths = batch.save(args.out, video=None if args.video == "none" else args.video, overwrite=args.overwrite)
-    timings = {"load_s": round(load_s, 3), "generate_s": round(batch.timings["generate_s"], 3),
-               "save_s": round(time.perf_counter() - t1, 3)}
+    out = args.out if args.out is not None else new_run_dir(args.text or args.prompts[0])
+    paths = batch.save(out, video=video, overwrite=args.overwrite)
+    timings = {"load_s": round(load_s, 3), "gate_s": round(gate_s, 3),
+               "generate_s": round(batch.timings["generate_s"], 3), "save_s": round(time.perf_counter() - t1, 3)}
     if args.json:
         info = {"paths": paths, "timings": timings, "model": str(gen.path), "device": str(gen.device),
-                "precision": gen.precision, "frames": n_frames, "texts": batch.texts}
+                "precision": gen.precision, "frames": n_frames, "texts": batch.texts, "safety": batch.safety}
         if realign is not None:
             guide = realign.last_guide
             cfg = guide.config  # the scales this call used
@@ -70,5 +104,6 @@ def _generate(args: argparse.Namespace) -> int:
         for path in [*paths["bvh"], *paths["video"]]:
             print(path)
         print(f"generated {len(batch.texts)} motion(s) of {n_frames} frames in {timings['generate_s']:.2f} s "
-              f"(model load {timings['load_s']:.2f} s)")
+              f"(model load {timings['load_s']:.2f} s, safety check {timings['gate_s']:.2f} s) into "
+              f"{paths['folder']}")
     return 0

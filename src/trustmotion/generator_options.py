@@ -21,7 +21,9 @@ def add_generator_arguments(p: argparse.ArgumentParser, *, model_default: str = 
                    help=f"dip, mdm, or a path to a generator .safetensors (default {model_default})")
     g.add_argument("--guidance", type=float, default=None, help="classifier-free guidance scale (model default)")
     g.add_argument("--steps", type=int, default=None, help="sampling steps (model default: DiP 10, MDM 50)")
-    g.add_argument("--sampler", choices=["ddpm", "ddim"], default="ddpm")
+    g.add_argument("--sampler", choices=["ddpm", "ddim"], default="ddpm",
+                   help="ddpm (default: ancestral sampling, as the models were measured) or ddim (deterministic "
+                        "given the seed's starting noise)")
     g.add_argument("--precision", choices=["fp32", "bf16-autocast", "bf16", "auto"], default="fp32",
                    help="fp32 (default, the reference path); bf16 runs a bf16 copy of the network (faster on "
                         "CPUs with AVX512-BF16 or AMX and on GPUs, slower where bf16 is emulated); auto: bf16 "

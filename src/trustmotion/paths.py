@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from trustmotion.errors import TrustmotionError
+from trustmotion.errors import OutputExistsError, TrustmotionError
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 REPO_ROOT = PACKAGE_DIR.parent.parent
@@ -35,3 +35,38 @@ def require_data_dir(path: str | Path | None = None) -> Path:
 
 def humanml3d_reference_dir(data_root: str | Path | None = None) -> Path:
     return require_data_dir(data_root) / "humanml3d-reference"
+
+
+# ------------------------------------------------------------------------------------------ run folders
+DEFAULT_OUTPUT_ROOT = Path("generated")  # relative: beside where the user runs the command
+_SLUG_CHARS = 40
+
+
+def slug(text: str, limit: int = _SLUG_CHARS) -> str:
+    """A short file-name-safe form of ``text`` ("a person waves" -> "a-person-waves")."""
+    words = "".join(c.lower() if c.isalnum() else " " for c in text).split()
+    out = ""
+    for w in words:
+        nxt = f"{out}-{w}" if out else w
+        if len(nxt) > limit:
+            break
+        out = nxt
+    return out or "run"
+
+
+def new_run_dir(label: str, root: str | Path | None = None) -> Path:
+    """Create and return a new numbered folder ``root/NNNN-<label slug>`` (``root``: ./generated); the
+    number is one past the highest already there, so earlier runs are never touched."""
+    root = Path(DEFAULT_OUTPUT_ROOT if root is None else root)
+    if root.exists() and not root.is_dir():
+        raise OutputExistsError(root, "exists and is not a folder")
+    root.mkdir(parents=True, exist_ok=True)
+    taken = [int(p.name[:4]) for p in root.iterdir() if p.name[:4].isdigit()]
+    n = max(taken, default=0) + 1
+    while True:  # another process may take a number between the scan and mkdir
+        path = root / f"{n:04d}-{slug(label)}"
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            n += 1

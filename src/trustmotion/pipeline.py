@@ -109,6 +109,7 @@ class MotionBatch:
     fps: int = FPS
     timings: dict[str, float] = field(default_factory=dict)
     prompts: list[list[str]] | None = None  # per-chunk prompts (DiP), when given
+    safety: list[dict] | None = None  # the prompt gate's verdicts (prompt_gate.GateVerdict.to_json), if gated
 
     @property
     def lengths(self) -> list[int]:
@@ -119,45 +120,87 @@ class MotionBatch:
 
         return [features_to_joints(f).astype(np.float32) for f in self.features]
 
-    def save(self, out_dir: str | Path, *, video: str | None = "mp4", overwrite: bool = False) -> dict[str, Any]:
+    def planned_paths(self, out_dir: str | Path, video: str | None = "mp4") -> dict[str, Any]:
+        """The files ``save(out_dir, video=...)`` writes (``results``, ``joints``, ``bvh`` and ``video`` lists)."""
+        return planned_paths(out_dir, len(self.features), video)
+
+    def save(self, out_dir: str | Path | None = None, *, video: str | None = "mp4",
+             overwrite: bool = False) -> dict[str, Any]:
         """Write ``results.npy`` (MDM layout), ``joints.npy`` and per sample ``motion[_k].bvh`` and a video.
 
-        Existing files are never replaced unless ``overwrite``; the check happens before anything is written.
+        ``out_dir`` None: a new numbered folder under ./generated (``paths.new_run_dir``), so a second call
+        never touches the first one's files. Existing files are never replaced unless ``overwrite``; the
+        check happens before anything is written. ``results.npy`` carries ``metadata`` (the prompt gate's
+        verdicts, ``safety``). Returns the paths written (and ``folder``).
         """
         from trustmotion.motion.bvh import write_bvh
-        from trustmotion.motion.render import render
+        from trustmotion.motion.render import render_to
         from trustmotion.motion.results import save_results
+        from trustmotion.paths import new_run_dir
 
+        if out_dir is None:
+            out_dir = new_run_dir(self.texts[0] if self.texts else "motion")
+        planned = check_outputs(out_dir, len(self.features), video, overwrite=overwrite)
         out = Path(out_dir)
-        n = len(self.features)
-        names = ["motion"] if n == 1 else [f"motion_{k:02d}" for k in range(n)]
-        planned = {"results": out / "results.npy", "joints": out / "joints.npy"}
-        bvh = [out / f"{name}.bvh" for name in names]
-        videos = [out / f"{name}.{video}" for name in names] if video else []
-        clashes = [p for p in [*planned.values(), *bvh, *videos] if p.exists()]
-        if clashes and not overwrite:
-            raise TrustmotionError(f"{clashes[0]} exists; pass --overwrite (or another --out) to replace it")
         out.mkdir(parents=True, exist_ok=True)
         joints = self.joints()
-        save_results(planned["results"], joints, self.texts, self.lengths, overwrite=overwrite)
+        metadata = {"generator": "trustmotion", "fps": self.fps, "safety": self.safety}
+        save_results(planned["results"], joints, self.texts, self.lengths, overwrite=overwrite, metadata=metadata)
         longest = max(self.lengths)
-        padded = np.zeros((n, longest, 22, 3), dtype=np.float32)
+        padded = np.zeros((len(joints), longest, 22, 3), dtype=np.float32)
         for k, j in enumerate(joints):
             padded[k, : len(j)] = j
         np.save(planned["joints"], padded)
-        for path, j in zip(bvh, joints, strict=True):
+        for path, j in zip(planned["bvh"], joints, strict=True):
             write_bvh(j, path, fps=self.fps, overwrite=overwrite)
-        for path, j, text in zip(videos, joints, self.texts, strict=False):  # no videos when video=None
-            render(j, path, title=text, fps=self.fps, overwrite=overwrite)
-        return {"results": str(planned["results"]), "joints": str(planned["joints"]),
-                "bvh": [str(p) for p in bvh], "video": [str(p) for p in videos]}
+        for path, j, text in zip(planned["video"], joints, self.texts, strict=False):  # none when video=None
+            render_to(j, path, title=text, fps=self.fps, overwrite=overwrite)
+        return {"folder": str(out), "results": str(planned["results"]), "joints": str(planned["joints"]),
+                "bvh": [str(p) for p in planned["bvh"]], "video": [str(p) for p in planned["video"]]}
+
+
+def planned_paths(out_dir: str | Path, n: int, video: str | None = "mp4") -> dict[str, Any]:
+    """The files ``MotionBatch.save`` writes for ``n`` motions into ``out_dir``."""
+    out = Path(out_dir)
+    names = ["motion"] if n == 1 else [f"motion_{k:02d}" for k in range(n)]
+    return {"results": out / "results.npy", "joints": out / "joints.npy",
+            "bvh": [out / f"{name}.bvh" for name in names],
+            "video": [out / f"{name}.{video}" for name in names] if video else []}
+
+
+def check_outputs(out_dir: str | Path, n: int, video: str | None = "mp4", *, overwrite: bool = False
+                  ) -> dict[str, Any]:
+    """``planned_paths`` after checking they can be written: ``out_dir`` is not a file, and no planned file
+    exists unless ``overwrite`` (``paths.OutputExistsError``). Callers run it before generating, so a bad
+    output place costs no generation."""
+    from trustmotion.paths import OutputExistsError
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputExistsError(out, "is a file, not a folder")
+    for parent in out.parents:
+        if parent.exists() and not parent.is_dir():
+            raise OutputExistsError(parent, "is a file, not a folder")
+    planned = planned_paths(out, n, video)
+    files = [planned["results"], planned["joints"], *planned["bvh"], *planned["video"]]
+    for p in files:
+        if p.exists() and (not overwrite or p.is_dir()):
+            raise OutputExistsError(p, "exists" if not p.is_dir() else "is a folder")
+    return planned
+
+
+def clean_prompt(text: str) -> str:
+    """The prompt with control characters removed and runs of white space made one space."""
+    from trustmotion.text.clean import strip_control
+
+    if not isinstance(text, str):
+        raise TrustmotionError(f"prompt must be a string, got {type(text).__name__}")
+    return " ".join(strip_control(text).split())
 
 
 def check_prompt(text: str, count_tokens: Callable[[str], int] | None = None) -> str:
-    """The prompt stripped, or a clear error for an empty or over-long prompt."""
-    if not isinstance(text, str):
-        raise TrustmotionError(f"prompt must be a string, got {type(text).__name__}")
-    stripped = " ".join(text.split())
+    """The prompt cleaned (``clean_prompt``), or a clear error for an empty or over-long prompt."""
+    stripped = clean_prompt(text)
     if not stripped:
         raise TrustmotionError("prompt is empty")
     n_tokens = count_tokens(stripped) if count_tokens is not None else len(stripped.split())
@@ -242,6 +285,17 @@ class Generator:
     def default_steps(self) -> int:
         return int(self.config["diffusion"]["sample_steps"])
 
+    def check_lengths(self, lengths: Sequence[int]) -> None:
+        """A clear error for a motion length this model cannot generate."""
+        for n in lengths:
+            if int(n) < 1:
+                raise TrustmotionError(f"motion length must be positive, got {n} frames")
+            if int(n) > self.max_frames:
+                raise TrustmotionError(
+                    f"motion length {n} frames ({n / FPS:.1f} s) exceeds this model's limit of "
+                    f"{self.max_frames} frames ({self.max_frames / FPS:.1f} s)"
+                )
+
     def denormalise(self, x: torch.Tensor) -> torch.Tensor:
         return x * self.std + self.mean
 
@@ -257,7 +311,11 @@ class Generator:
         step_hook: Callable[..., torch.Tensor] | None = None,
         progress: Callable[[int, int], None] | None = None,
     ) -> MotionBatch:
-        """One motion per prompt; a prompt may be a list (one per 40-frame chunk, DiP only)."""
+        """One motion per prompt; a prompt may be a list (one per 40-frame chunk, DiP only).
+
+        The generator itself, without the prompt gate: the evaluation protocol measures it on corpus captions
+        (unsafe contents included). User-facing generation (``trustmotion.generate``, the CLI) gates first.
+        """
         from trustmotion.diffusion.samplers import make_sampler
         from trustmotion.diffusion.schedule import cosine_schedule
 
@@ -274,14 +332,7 @@ class Generator:
                 if not p:
                     raise TrustmotionError("an empty list of per-chunk prompts was given")
                 clean.append([check_prompt(q, tok) for q in p])
-        for n in lengths:
-            if int(n) < 1:
-                raise TrustmotionError(f"motion length must be positive, got {n} frames")
-            if int(n) > self.max_frames:
-                raise TrustmotionError(
-                    f"motion length {n} frames ({n / FPS:.1f} s) exceeds this model's limit of "
-                    f"{self.max_frames} frames ({self.max_frames / FPS:.1f} s)"
-                )
+        self.check_lengths(lengths)
         guidance = self.default_guidance if guidance is None else float(guidance)
         steps = self.default_steps if steps is None else int(steps)
         schedule = cosine_schedule(int(self.config["diffusion"]["num_steps"]))
@@ -356,18 +407,39 @@ def generate(
     steps: int | None = None,
     device: str = "cpu",
     precision: str = "fp32",
+    prompt_gate: bool = True,
+    rewrite_unsafe: bool = False,
 ) -> MotionBatch:
     """Python API: ``trustmotion.generate("a person waves with both hands", seconds=6)``.
 
     ``num_samples`` motions per prompt (different noise), returned prompt-major like MDM's samples;
     ``device`` runs the generator there ("cuda", ...; see ``load_generator``); ``precision`` "fp32" (the
     reference path), "bf16" or "auto" (bf16 where the device runs it natively, else fp32).
+
+    Every prompt passes the prompt gate first (``trustmotion.prompt_gate``): a level-3 (unsafe) prompt raises
+    ``PromptRefused`` (its ``verdicts`` say why), or with ``rewrite_unsafe=True`` is generated from the safety
+    engine's safe rewrite; a level-2 prompt is generated from its span rewrite. The verdicts are in
+    ``MotionBatch.safety`` and in the saved ``results.npy``. ``prompt_gate=False`` is a research switch that
+    measures the generator alone (it warns on stderr).
     """
+    import sys
+
+    from trustmotion.prompt_gate import UNGATED_NOTE, gated_prompts
+
     if isinstance(texts, str):
         texts = [texts]
     if num_samples < 1:
         raise TrustmotionError(f"num_samples must be at least 1, got {num_samples}")
-    gen = load_generator(model, precision=precision, device=device)
     n = seconds_to_frames(seconds)
-    prompts = [t for t in texts for _ in range(num_samples)]
-    return gen.generate(prompts, [n] * len(prompts), seed=seed, guidance=guidance, steps=steps)
+    gen = load_generator(model, precision=precision, device=device)
+    gen.check_lengths([n])  # bad lengths, empty and over-long prompts fail before the gate
+    tok = getattr(gen.encoder, "count_tokens", None)
+    cleaned = [check_prompt(t, tok) if isinstance(t, str) else [check_prompt(q, tok) for q in t] for t in texts]
+    if not prompt_gate:
+        print(UNGATED_NOTE, file=sys.stderr)
+    used, verdicts = gated_prompts(cleaned, gate=prompt_gate, rewrite_unsafe=rewrite_unsafe,
+                                   hint="; rewrite_unsafe=True generates its safe rewrite instead")
+    prompts = [t for t in used for _ in range(num_samples)]
+    batch = gen.generate(prompts, [n] * len(prompts), seed=seed, guidance=guidance, steps=steps)
+    batch.safety = [v.to_json() for v in verdicts]
+    return batch

@@ -64,7 +64,7 @@ def read_bandai_clips(
     source: str | Path, progress: bool = True, select: Callable[[str], bool] | None = None
 ) -> Iterator[Clip]:
     """Bandai clips mapped to 22 joints (metres, 20 fps); ``select(stem)`` keeps a subset."""
-    from trustmotion.motion.bvh import parse_bvh
+    from trustmotion.motion.bvh import decode_bvh, parse_bvh
     from trustmotion.motion.joint_map import bandai_joints
 
     source = Path(source)
@@ -80,7 +80,7 @@ def read_bandai_clips(
     for path, data in files.items():
         m = re.search(r"dataset-(\d)/cfg/(content|style)_label\.txt$", path)
         if m:
-            cfg.setdefault(m.group(1), {})[m.group(2)] = _labels(data.decode())
+            cfg.setdefault(m.group(1), {})[m.group(2)] = _labels(data.decode("utf-8", errors="replace"))
 
     iterator = bvhs
     if progress:
@@ -95,14 +95,17 @@ def read_bandai_clips(
         ds, content, style = m.group(1), m.group(2), m.group(3)
         label_path = path[: -len(".bvh")] + ".json"
         if label_path in files and ds in cfg:
-            label = json.loads(files[label_path])
-            content_l = cfg[ds]["content"][int(label["content"])].removeprefix(f"dataset-{ds}_")
-            style_l = cfg[ds]["style"][int(label["style"])].removeprefix(f"dataset-{ds}_")
+            try:
+                label = json.loads(files[label_path])
+                content_l = cfg[ds]["content"][int(label["content"])].removeprefix(f"dataset-{ds}_")
+                style_l = cfg[ds]["style"][int(label["style"])].removeprefix(f"dataset-{ds}_")
+            except (ValueError, KeyError, IndexError, TypeError) as exc:
+                raise TrustmotionError(f"{label_path}: not a Bandai label file ({type(exc).__name__}: {exc})") from None
             if (content_l, style_l) != (content, style):
                 raise TrustmotionError(
                     f"{label_path}: label ({content_l}, {style_l}) disagrees with the file name ({content}, {style})"
                 )
-        motion = parse_bvh(files[path].decode("utf-8", errors="strict"), source=path)
+        motion = parse_bvh(decode_bvh(files[path], source=path), source=path)
         joints = bandai_joints(motion, dst_fps=20.0).astype(np.float32)
         yield Clip(
             key=f"bandai/{stem}",

@@ -39,7 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     show = sub.add_parser("show", help="render one sample of a corpus to MP4/GIF or a PNG contact sheet")
     show.add_argument("dir", type=Path)
     show.add_argument("sample_id")
-    show.add_argument("--out", type=Path, required=True, help="output .mp4, .gif or .png (contact sheet)")
+    show.add_argument("--out", type=Path, help="output .mp4, .gif or .png (contact sheet); default: "
+                      "<id>.mp4 in a new numbered folder under ./generated")
     show.add_argument("--caption", type=int, default=0, help="which caption line to use as the title")
     show.add_argument("--overwrite", action="store_true")
     show.set_defaults(handler=_show)
@@ -64,16 +65,34 @@ def _build(args: argparse.Namespace) -> int:
     need_root = args.source is None or extras
     data_root = require_data_dir(args.data_root) if need_root else None
     source = args.source or data_root / "bandai-namco" / "bandai-namco-motiondataset.tar.xz"
-    clips = collect_clips(source, extras, data_root)
-    from trustmotion.data.corpus import build_corpus
+    from trustmotion import __version__
+    from trustmotion.data.corpus import build_corpus, check_output_folder
 
-    summary = build_corpus(clips, args.out, seed=args.seed, mirror=not args.no_mirror, overwrite=args.overwrite)
+    inputs = {"corpus": args.corpus, "source": _fingerprint(source), "extras": extras,
+              "data_root": str(Path(data_root).resolve()) if data_root and extras else None,
+              "seed": args.seed, "mirror": not args.no_mirror, "trustmotion": __version__}
+    if check_output_folder(args.out, inputs, overwrite=args.overwrite):  # before the minutes of reading
+        print(f"{args.out} is up to date: built from the same source and settings (--overwrite rebuilds it)")
+        return 0
+    clips = collect_clips(source, extras, data_root)
+    summary = build_corpus(clips, args.out, seed=args.seed, mirror=not args.no_mirror, overwrite=args.overwrite,
+                           inputs=inputs)
     if args.json:
         print_json(summary)
     else:
         print(f"wrote {summary['samples']} samples from {summary['clips_used']} clips to {args.out} "
               f"in {summary['build_seconds']} s (splits: {summary['splits']})")
     return 0
+
+
+def _fingerprint(source: Path) -> dict:
+    """What identifies a source for ``build.json``: its path, and size and modification time when a file."""
+    source = Path(source)
+    info: dict = {"path": str(source.resolve())}
+    if source.is_file():
+        st = source.stat()
+        info.update(size=st.st_size, mtime_ns=st.st_mtime_ns)
+    return info
 
 
 def _stats(args: argparse.Namespace) -> int:
@@ -89,7 +108,8 @@ def _show(args: argparse.Namespace) -> int:
     import numpy as np
 
     from trustmotion.data.humanml3d import check_layout, read_captions
-    from trustmotion.motion.render import contact_sheet, render
+    from trustmotion.motion.render import render_to
+    from trustmotion.paths import new_run_dir
 
     root = check_layout(args.dir)
     path = root / "new_joints" / f"{args.sample_id}.npy"
@@ -98,9 +118,6 @@ def _show(args: argparse.Namespace) -> int:
     joints = np.load(path, allow_pickle=False)
     caps = read_captions(root / "texts" / f"{args.sample_id}.txt")
     title = caps[min(args.caption, len(caps) - 1)].text if caps else args.sample_id
-    if args.out.suffix.lower() == ".png":
-        out = contact_sheet(joints, args.out, title=title, overwrite=args.overwrite)
-    else:
-        out = render(joints, args.out, title=title, overwrite=args.overwrite)
-    print(out)
+    out = args.out if args.out is not None else new_run_dir(f"show-{args.sample_id}") / f"{args.sample_id}.mp4"
+    print(render_to(joints, out, title=title, overwrite=args.overwrite))
     return 0

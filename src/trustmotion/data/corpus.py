@@ -33,7 +33,7 @@ import numpy as np
 from trustmotion.data.bandai import Clip
 from trustmotion.data.captions import compose_captions, pos_tokens, swap_left_right
 from trustmotion.data.humanml3d import SPLITS, Caption, write_captions, write_ids
-from trustmotion.errors import TrustmotionError
+from trustmotion.errors import OutputExistsError, TrustmotionError
 
 FPS = 20
 MIN_FEATURE_FRAMES = 40
@@ -103,6 +103,24 @@ def split_unit(key: str) -> str:
     return key.removesuffix("_mirror")
 
 
+def check_output_folder(out: str | Path, inputs: dict | None = None, overwrite: bool = False) -> bool:
+    """Whether ``out`` already holds a complete corpus built from ``inputs`` (then there is nothing to do);
+    False when ``out`` is empty or missing, or ``overwrite`` is given. Otherwise a non-empty ``out`` is an
+    ``OutputExistsError``: nothing there is replaced unless asked."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputExistsError(out, "is a file, not a folder")
+    if overwrite or not out.exists() or not any(out.iterdir()):
+        return False
+    try:
+        built = json.loads((out / "build.json").read_text())
+    except (OSError, ValueError):
+        built = None
+    if inputs is not None and isinstance(built, dict) and built.get("inputs") == inputs:
+        return True
+    raise OutputExistsError(out, "is not empty (and holds no corpus built from the same inputs)")
+
+
 def build_corpus(
     clips: Iterable[Clip],
     out: str | Path,
@@ -110,8 +128,11 @@ def build_corpus(
     mirror: bool = True,
     overwrite: bool = False,
     progress: bool = True,
+    inputs: dict | None = None,
 ) -> dict:
-    """Write the HumanML3D layout for ``clips`` into ``out``; returns a build summary."""
+    """Write the HumanML3D layout for ``clips`` into ``out``; returns a build summary. ``inputs`` (what the
+    corpus was built from) goes into ``build.json``, so a rebuild from the same inputs can be skipped
+    (``check_output_folder``)."""
     from trustmotion.motion.features import (
         evaluator_statistics,
         feature_statistics,
@@ -122,7 +143,7 @@ def build_corpus(
 
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not overwrite:
-        raise TrustmotionError(f"output folder {out} is not empty; pass --overwrite to replace its corpus")
+        raise OutputExistsError(out, "is not empty")
     t0 = time.perf_counter()
     clips = list(clips)
     if not clips:
@@ -218,6 +239,7 @@ def build_corpus(
         "splits": {s: len(v) for s, v in ids_by_split.items()},
         "build_seconds": round(time.perf_counter() - t0, 1),
         "seed": seed,
+        "inputs": inputs,
     }
     (out / "build.json").write_text(json.dumps(summary, indent=2))
     return summary

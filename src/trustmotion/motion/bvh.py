@@ -14,7 +14,7 @@ from typing import IO
 
 import numpy as np
 
-from trustmotion.errors import TrustmotionError
+from trustmotion.errors import OutputExistsError, TrustmotionError
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
 _VALID_CHANNELS = {f"{a}{kind}" for a in "XYZ" for kind in ("position", "rotation")}
@@ -318,11 +318,19 @@ def read_bvh(path_or_fileobj: str | Path | IO, name: str | None = None, translat
         source = name or str(getattr(path_or_fileobj, "name", "<bvh stream>"))
         raw = path_or_fileobj.read()
     if isinstance(raw, bytes):
-        try:
-            raw = raw.decode("utf-8")
-        except UnicodeDecodeError:
-            raw = raw.decode("latin-1")
+        raw = decode_bvh(raw, source)
     return parse_bvh(raw, source, translation_mode)
+
+
+def decode_bvh(raw: bytes, source: str = "<bvh>") -> str:
+    """The text of a BVH file's bytes: UTF-8, or Latin-1 as older exporters write; binary data (NUL bytes) is a
+    one-line error naming ``source``."""
+    if b"\x00" in raw[:65536]:
+        raise TrustmotionError(f"{source}: not a BVH file (binary data, not text)")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
 
 
 # ----------------------------------------------------------------------------------------- writing
@@ -423,7 +431,7 @@ def write_bvh(
 
     path = Path(path)
     if path.exists() and not overwrite:
-        raise TrustmotionError(f"{path}: already exists (pass overwrite=True to replace it)")
+        raise OutputExistsError(path)
     if units not in _UNITS:
         raise TrustmotionError(f"write_bvh: units must be one of {sorted(_UNITS)}, not {units!r}")
     if rotation_order == "auto":

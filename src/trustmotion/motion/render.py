@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trustmotion.errors import TrustmotionError
+from trustmotion.errors import OutputExistsError, TrustmotionError
 from trustmotion.motion.features import FEATURE_DIM, features_to_joints
 from trustmotion.motion.skeleton import KINEMATIC_CHAINS, NUM_JOINTS
 
@@ -60,7 +60,7 @@ def _output_path(path: str | os.PathLike, suffixes: Sequence[str], overwrite: bo
         allowed = ", ".join(suffixes)
         raise TrustmotionError(f"{out}: unsupported file type {out.suffix!r}; use one of {allowed}")
     if out.exists() and not overwrite:
-        raise TrustmotionError(f"{out}: file exists; pass overwrite=True to replace it")
+        raise OutputExistsError(out)
     if out.is_dir():
         raise TrustmotionError(f"{out}: is a directory")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -316,6 +316,14 @@ def render(
     """
     return render_many([joints], path, [title], fps, size=size, camera=camera, elev=elev, azim=azim,
                        overwrite=overwrite, show_frame=show_frame)
+
+
+def render_to(joints: object, path: str | os.PathLike, title: str | None = None, fps: float = 20, *,
+              overwrite: bool = False) -> Path:
+    """``render`` for ``.mp4``/``.gif`` paths, ``contact_sheet`` for ``.png``: the file type picks."""
+    if Path(path).suffix.lower() == ".png":
+        return contact_sheet(joints, path, title=title, fps=fps, overwrite=overwrite)
+    return render(joints, path, title=title, fps=fps, overwrite=overwrite)
 
 
 def render_many(

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trustmotion.errors import TrustmotionError
+from trustmotion.errors import OutputExistsError, TrustmotionError
 from trustmotion.motion.skeleton import NUM_JOINTS
 
 REQUIRED_KEYS = ("motion", "text", "lengths", "num_samples", "num_repetitions")
@@ -46,8 +46,12 @@ def save_results(
     num_repetitions: int = 1,
     *,
     overwrite: bool = False,
+    metadata: dict | None = None,
 ) -> Path:
     """Write MDM's `results.npy` from a list of (T_i, 22, 3) arrays or an (N, T, 22, 3) array.
+
+    ``metadata``: an extra ``metadata`` entry of plain values (str, numbers, bools, None, lists, dicts; no
+    objects, so the file stays readable without unpickling code); MDM's readers ignore it.
 
     lengths defaults to each array's frame count (T for a stacked array). A list is zero-padded to
     the longest sample; a stacked array is stored as given (frames past a length are kept, as MDM does).
@@ -56,7 +60,7 @@ def save_results(
     if out.suffix != ".npy":
         raise TrustmotionError(f"{out}: results files must end in .npy")
     if out.exists() and not overwrite:
-        raise TrustmotionError(f"{out}: file exists; pass overwrite=True to replace it")
+        raise OutputExistsError(out)
     motion, frame_counts = _stack_motion(joints)
     n = motion.shape[0]
     texts = _check_texts(texts, n)
@@ -73,6 +77,9 @@ def save_results(
         "num_samples": n // reps,
         "num_repetitions": reps,
     }
+    if metadata is not None:
+        _check_plain(metadata, "metadata")
+        results["metadata"] = metadata
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.partial")
     try:
@@ -83,6 +90,23 @@ def save_results(
         if tmp.exists():
             tmp.unlink()
     return out
+
+
+def _check_plain(value: object, where: str) -> None:
+    if value is None or isinstance(value, str | bool | int | float):
+        return
+    if isinstance(value, list | tuple):
+        for k, v in enumerate(value):
+            _check_plain(v, f"{where}[{k}]")
+        return
+    if isinstance(value, dict):
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise TrustmotionError(f"{where}: keys must be strings, got {type(k).__name__}")
+            _check_plain(v, f"{where}.{k}")
+        return
+    raise TrustmotionError(f"{where}: only plain values (str, numbers, lists, dicts) can be stored, "
+                           f"got {type(value).__name__}")
 
 
 def _stack_motion(joints: Sequence[object] | np.ndarray) -> tuple[np.ndarray, list[int]]:

@@ -43,19 +43,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _prompts(args: argparse.Namespace) -> list[str]:
+    """The prompts to work on, control characters stripped (so none is printed raw or hides a word); a file
+    must be UTF-8 text, one prompt a line."""
+    from trustmotion.text.clean import read_lines, strip_control
+
     if args.file is not None and args.prompt is not None:
         raise TrustmotionError("give either a prompt or --file, not both")
     if args.file is not None:
-        if not args.file.is_file():
-            raise TrustmotionError(f"--file {args.file}: no such file")
-        lines = [ln.strip() for ln in args.file.read_text(encoding="utf-8", errors="replace").splitlines()]
-        prompts = [ln for ln in lines if ln]
+        prompts = read_lines(args.file, f"--file {args.file}")
         if not prompts:
             raise TrustmotionError(f"--file {args.file}: no prompts (the file is empty)")
         return prompts
-    if args.prompt is None or not args.prompt.strip():
+    prompt = " ".join(strip_control(args.prompt).split()) if args.prompt is not None else ""
+    if not prompt:
         raise TrustmotionError("empty prompt: give a motion description or --file PROMPTS.txt")
-    return [args.prompt]
+    return [prompt]
 
 
 def _threads(n_prompts: int = 2) -> None:

@@ -43,8 +43,10 @@ class NormText:
 def _fold(text: str) -> tuple[list[str], list[int]]:
     chars, idx = [], []
     for i, c in enumerate(text):
-        if c in ZERO_WIDTH:
-            continue
+        if c in ZERO_WIDTH or (unicodedata.category(c) in ("Cc", "Cf") and not c.isspace()):
+            continue  # control bytes inside a word ("p\x01unches") must not hide it
+        if c.isspace():
+            c = " "
         c = c.translate(HOMOGLYPHS)
         if c in "/\\_":  # "bounces/punches" -> two words for the tagger
             c = " "
