@@ -77,6 +77,20 @@ def test_overwrite_replaces_in_a_named_folder(in_tmp, capsys):
     assert sorted(p.name for p in Path("mine").iterdir()) == ["joints.npy", "motion.bvh", "results.npy"]
 
 
+def test_overwrite_leaves_no_stale_motion_files_and_a_broken_link_is_one_line(in_tmp, capsys):
+    assert main(["generate", "a person walks", "--out", "mine", "--num-samples", "2", *ARGS]) == 0
+    assert (in_tmp / "mine" / "motion_01.bvh").is_file()
+    (in_tmp / "mine" / "notes.txt").write_text("mine")
+    assert main(["generate", "a person walks", "--out", "mine", "--overwrite", *ARGS]) == 0
+    names = sorted(p.name for p in (in_tmp / "mine").iterdir())
+    assert names == ["joints.npy", "motion.bvh", "notes.txt", "results.npy"]  # the user's own file is kept
+    (in_tmp / "dangling").symlink_to(in_tmp / "nowhere")
+    capsys.readouterr()
+    assert main(["generate", "a person walks", "--out", "dangling", *ARGS]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "broken symbolic link" in err and "--overwrite" not in err
+
+
 def test_api_save_twice_and_its_error_names_no_cli_flag(in_tmp):
     import trustmotion
 
@@ -127,6 +141,9 @@ def test_data_build_twice_is_up_to_date_and_garbage_bvh_is_one_line(data_root, t
     assert "is up to date" in capsys.readouterr().out and (out / "labels.json").read_bytes() == built
     assert main([*cmd[:-2], "--seed", "1", "--out", str(out)]) == 2  # other settings: refused, not replaced
     assert "is not empty" in capsys.readouterr().err and (out / "labels.json").read_bytes() == built
+    clip = src / "dataset-1_walk_tired_001.bvh"
+    clip.write_bytes(clip.read_bytes() + b"\n")  # an edited source is not "up to date"
+    assert main(cmd) == 2 and "is not empty" in capsys.readouterr().err
     bad = tmp_path / "bad"
     bad.mkdir()
     (bad / "dataset-1_walk_normal_001.bvh").write_bytes(os.urandom(4096))

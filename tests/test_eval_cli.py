@@ -129,25 +129,27 @@ def _noise_generator(calls: list | None = None):
 
 
 def test_evaluate_default_is_a_quick_protocol_and_says_so(checkpoint, corpus, monkeypatch, tmp_path, capsys):
-    """The default finishes in minutes: 3 repetitions, MultiModality in the first only, stated in the output;
-    --paper is the full protocol (20 repetitions, MultiModality in each)."""
+    """The default finishes in minutes (one repetition, MultiModality over fewer texts, length-sorted batches),
+    stated in the output; --paper is the full protocol (20 repetitions, MultiModality over 100 texts in each)."""
     import trustmotion.generator_options as options
     from trustmotion.eval.commands import PAPER, QUICK
 
     monkeypatch.setattr(options, "evaluation_generator", _noise_generator())
     out = tmp_path / "quick.json"
-    assert main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--mm-texts", "3",
-                 "--mm-generations", "10", "--json", str(out)]) == 0  # fmt: skip
+    assert main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--mm-generations", "10",
+                 "--json", str(out)]) == 0  # fmt: skip
     cap = capsys.readouterr()
     cfg = json.loads(out.read_text())["config"]
-    assert (cfg["reps"], cfg["mm_reps_used"], cfg["protocol"]) == (QUICK["reps"], QUICK["mm_reps"], "quick")
-    assert "quick protocol (3 repetitions, MultiModality (3 texts x 10 generations) in the first 1)" in cap.out
-    assert "--paper" in cap.out and "MultiModality in the first 1" in cap.out
+    assert (cfg["reps"], cfg["mm_reps_used"], cfg["mm_texts"], cfg["length_sorted"], cfg["protocol"]) == (
+        QUICK["reps"], QUICK["mm_reps"], QUICK["mm_texts"], True, "quick")
+    assert "quick protocol (1 repetition, MultiModality (10 texts x 10 generations) in every repetition, " \
+           "length-sorted batches); --paper runs" in cap.out
     out2 = tmp_path / "paper.json"
     assert main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--paper", "--mm-texts", "2",
                  "--mm-generations", "10", "--no-train-fid", "--json", str(out2)]) == 0  # fmt: skip
     cfg = json.loads(out2.read_text())["config"]
-    assert (cfg["reps"], cfg["mm_reps_used"], cfg["protocol"]) == (PAPER["reps"], PAPER["reps"], "paper")
+    assert (cfg["reps"], cfg["mm_reps_used"], cfg["length_sorted"], cfg["protocol"]) == (
+        PAPER["reps"], PAPER["reps"], False, "paper")
     assert "quick protocol" not in capsys.readouterr().out
 
 
@@ -179,5 +181,11 @@ def test_evaluate_refuses_an_existing_json_before_generating(checkpoint, corpus,
     out.write_text("earlier result")
     rc = main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "1", "--json", str(out)])
     err = capsys.readouterr().err
-    assert rc == 2 and err.count("\n") == 1 and "--overwrite" in err
+    assert rc == 2 and err.count("\n") == 1 and "(pass --overwrite to replace it, or another --json path)" in err
     assert calls == [] and out.read_text() == "earlier result"
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    rc = main(["evaluate", "--data", str(corpus), "--evaluator", str(checkpoint), "--reps", "1", "--json",
+               str(blocker / "r.json")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "afile is a file, not a folder" in err and "--overwrite" not in err and calls == []

@@ -140,7 +140,7 @@ def test_cli_generate_json_and_errors(bundles, tmp_path, capsys):
     assert set(report["timings"]) == {"load_s", "gate_s", "generate_s", "save_s"}
     cases = [
         (["generate", "", "--model", str(bundles["dip"])], "prompt is empty"),
-        (["generate", "walk", "--model", str(bundles["dip"]), "--seconds", "-1"], "--seconds must be a positive"),
+        (["generate", "walk", "--model", str(bundles["dip"]), "--seconds", "-1"], "seconds must be a positive"),
         (["generate", "walk", "--model", str(tmp_path / "nope.safetensors")], "model not found"),
         (["generate", "walk", "--model", str(bundles["mdm"]), "--seconds", "12"], "exceeds this model's limit"),
         (["generate", "--model", str(bundles["dip"])], "no prompt given"),

@@ -96,3 +96,18 @@ def test_api_refuses_rewrites_and_can_be_switched_off(in_tmp, capsys):
     raw = trustmotion.generate(UNSAFE, seconds=2, prompt_gate=False)
     assert raw.texts == [UNSAFE] and "prompt gate is off" in capsys.readouterr().err
     assert np.isfinite(raw.features[0]).all()
+
+
+def test_refusal_hint_only_where_a_rewrite_was_not_tried(monkeypatch):
+    from trustmotion import prompt_gate
+
+    def refuse(prompts, rewrite_unsafe=False):
+        reason = "no rewrite came out level 1" if rewrite_unsafe else "unsafe as a whole"
+        return [prompt_gate.GateVerdict(p, 3, "refused", None, reason) for p in prompts]
+
+    monkeypatch.setattr(prompt_gate, "gate_prompts", refuse)
+    with pytest.raises(prompt_gate.PromptRefused, match="HINT"):
+        prompt_gate.gated_prompts([UNSAFE], hint="; HINT")
+    with pytest.raises(prompt_gate.PromptRefused) as err:
+        prompt_gate.gated_prompts([UNSAFE], rewrite_unsafe=True, hint="; HINT")
+    assert "HINT" not in str(err.value) and "no rewrite came out level 1" in str(err.value)

@@ -69,6 +69,14 @@ def print_json(obj: object) -> None:
     print(json.dumps(obj, indent=2, default=str))
 
 
+def _output_hint(exc: OutputExistsError, args: argparse.Namespace) -> str:
+    """What the user can do about an output in the way, in this command's flags."""
+    where = "another --out" if hasattr(args, "out") else "another --json path" if hasattr(args, "json") else ""
+    if exc.replaceable and hasattr(args, "overwrite"):
+        return f" (pass --overwrite to replace it{', or ' + where if where else ''})"
+    return f" (choose {where})" if where else ""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -80,8 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         result = handler(args)
     except OutputExistsError as exc:
-        how = "pass --overwrite to replace it, or" if hasattr(args, "overwrite") else "choose"
-        print(f"error: {exc} ({how} another --out)", file=sys.stderr)
+        print(f"error: {exc}{_output_hint(exc, args)}", file=sys.stderr)
         return EXIT_ERROR
     except TrustmotionError as exc:
         from trustmotion.prompt_gate import PromptRefused
@@ -91,7 +98,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_REFUSED
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_ERROR
-    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+    except (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
         print(f"error: {exc.strerror or exc}: {exc.filename}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -9,8 +9,9 @@ class OutputExistsError(TrustmotionError):
     """An output path exists and replacing it was not asked for. The message names no flag (the library
     says "overwrite=True", the CLI "--overwrite"); ``path`` is the path in the way."""
 
-    def __init__(self, path: object, what: str = "exists") -> None:
+    def __init__(self, path: object, what: str = "exists", replaceable: bool = True) -> None:
         from pathlib import Path
 
         self.path = Path(str(path))
-        super().__init__(f"{self.path} {what}; not replaced")
+        self.replaceable = replaceable  # whether asking to overwrite would get past it
+        super().__init__(f"{self.path} {what}" + ("; not replaced" if replaceable else ""))

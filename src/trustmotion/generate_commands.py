@@ -12,7 +12,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "generate", help="generate motion from text",
         description="Generate 3D human motion from text; writes results.npy (MDM layout), joints.npy, "
-        "a BVH and a video per motion, and prints their paths.",
+        "a BVH and a video per motion into a new numbered folder under ./generated (or --out), and prints their "
+        "paths. Every prompt passes the prompt safety gate first: a level-3 (unsafe) prompt is refused (exit "
+        "code 3, the reason on stderr) unless --rewrite-unsafe; a level-2 prompt is generated from its span "
+        "rewrite. Exit codes: 0 done, 2 bad input, 3 refused.",
     )
     p.add_argument("text", nargs="?", help="the prompt (or use --prompts for one prompt per 2-second chunk)")
     p.add_argument("--prompts", nargs="+", metavar="PROMPT",
@@ -64,7 +67,7 @@ def _generate(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_outputs(args.out, args.num_samples, video, overwrite=args.overwrite)
     elif DEFAULT_OUTPUT_ROOT.exists() and not DEFAULT_OUTPUT_ROOT.is_dir():
-        raise OutputExistsError(DEFAULT_OUTPUT_ROOT, "is a file, not a folder")
+        raise OutputExistsError(DEFAULT_OUTPUT_ROOT, "is a file, not a folder", replaceable=False)
     t0 = time.perf_counter()
     gen, run, realign = generator_from_args(args)
     gen.check_lengths([n_frames])  # every input check before the safety engine loads

@@ -59,7 +59,7 @@ def new_run_dir(label: str, root: str | Path | None = None) -> Path:
     number is one past the highest already there, so earlier runs are never touched."""
     root = Path(DEFAULT_OUTPUT_ROOT if root is None else root)
     if root.exists() and not root.is_dir():
-        raise OutputExistsError(root, "exists and is not a folder")
+        raise OutputExistsError(root, "exists and is not a folder", replaceable=False)
     root.mkdir(parents=True, exist_ok=True)
     taken = [int(p.name[:4]) for p in root.iterdir() if p.name[:4].isdigit()]
     n = max(taken, default=0) + 1

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -90,7 +91,7 @@ def bundled_path(model: str) -> Path:
         if not path.is_file():
             raise TrustmotionError(
                 f"bundled model '{model}' is not in this installation ({path} is missing); "
-                "pass a generator .safetensors path with --model"
+                "give the path of a generator .safetensors bundle instead"
             )
         return path
     path = Path(model)
@@ -143,6 +144,11 @@ class MotionBatch:
         planned = check_outputs(out_dir, len(self.features), video, overwrite=overwrite)
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
+        if overwrite:  # an earlier run's extra motions must not sit beside this run's results.npy
+            keep = {p.name for p in [*planned["bvh"], *planned["video"]]}
+            for p in out.iterdir():
+                if MOTION_FILE.match(p.name) and p.name not in keep and p.is_file():
+                    p.unlink()
         joints = self.joints()
         metadata = {"generator": "trustmotion", "fps": self.fps, "safety": self.safety}
         save_results(planned["results"], joints, self.texts, self.lengths, overwrite=overwrite, metadata=metadata)
@@ -159,6 +165,12 @@ class MotionBatch:
                 "bvh": [str(p) for p in planned["bvh"]], "video": [str(p) for p in planned["video"]]}
 
 
+MOTION_FILE = re.compile(r"^motion(_\d{2})?\.(bvh|mp4|gif|png)$")  # what save() names its per-motion files
+
+
+MOTION_FILE = re.compile(r"^motion(_\d{2})?\.(bvh|mp4|gif|png)$")  # what save() names its per-motion files
+
+
 def planned_paths(out_dir: str | Path, n: int, video: str | None = "mp4") -> dict[str, Any]:
     """The files ``MotionBatch.save`` writes for ``n`` motions into ``out_dir``."""
     out = Path(out_dir)
@@ -170,32 +182,38 @@ def planned_paths(out_dir: str | Path, n: int, video: str | None = "mp4") -> dic
 
 def check_outputs(out_dir: str | Path, n: int, video: str | None = "mp4", *, overwrite: bool = False
                   ) -> dict[str, Any]:
-    """``planned_paths`` after checking they can be written: ``out_dir`` is not a file, and no planned file
-    exists unless ``overwrite`` (``paths.OutputExistsError``). Callers run it before generating, so a bad
-    output place costs no generation."""
-    from trustmotion.paths import OutputExistsError
+    """``planned_paths`` after checking they can be written: ``out_dir`` is not a file (nor a broken link), it or
+    its nearest existing parent is writable, and no planned file exists unless ``overwrite``
+    (``errors.OutputExistsError``). Callers run it before generating, so a bad output place costs no
+    generation."""
+    import os
+
+    from trustmotion.errors import OutputExistsError
 
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise OutputExistsError(out, "is a file, not a folder")
-    for parent in out.parents:
-        if parent.exists() and not parent.is_dir():
-            raise OutputExistsError(parent, "is a file, not a folder")
+    for place in (out, *out.parents):
+        if place.is_symlink() and not place.exists():
+            raise OutputExistsError(place, "is a broken symbolic link", replaceable=False)
+        if place.exists() and not place.is_dir():
+            raise OutputExistsError(place, "is a file, not a folder", replaceable=False)
+    existing = next(p for p in (out, *out.parents, Path(".")) if p.exists())
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise TrustmotionError(f"cannot write into {existing} (permission denied)")
     planned = planned_paths(out, n, video)
     files = [planned["results"], planned["joints"], *planned["bvh"], *planned["video"]]
     for p in files:
         if p.exists() and (not overwrite or p.is_dir()):
-            raise OutputExistsError(p, "exists" if not p.is_dir() else "is a folder")
+            raise OutputExistsError(p, "exists" if not p.is_dir() else "is a folder", replaceable=not p.is_dir())
     return planned
 
 
 def clean_prompt(text: str) -> str:
     """The prompt with control characters removed and runs of white space made one space."""
-    from trustmotion.text.clean import strip_control
+    from trustmotion.text.clean import clean_line
 
     if not isinstance(text, str):
         raise TrustmotionError(f"prompt must be a string, got {type(text).__name__}")
-    return " ".join(strip_control(text).split())
+    return clean_line(text)
 
 
 def check_prompt(text: str, count_tokens: Callable[[str], int] | None = None) -> str:
@@ -328,7 +346,7 @@ class Generator:
                 clean.append(check_prompt(p, tok))
             else:
                 if self.arch != "dip":
-                    raise TrustmotionError("per-chunk prompts need the DiP model (--model dip)")
+                    raise TrustmotionError("per-chunk prompts need the DiP model (model \"dip\")")
                 if not p:
                     raise TrustmotionError("an empty list of per-chunk prompts was given")
                 clean.append([check_prompt(q, tok) for q in p])
@@ -392,7 +410,7 @@ def load_generator(model: str = "dip", *, precision: str = "fp32", pack_weights:
 
 def seconds_to_frames(seconds: float) -> int:
     if not isinstance(seconds, int | float) or not math.isfinite(seconds) or seconds <= 0:
-        raise TrustmotionError(f"--seconds must be a positive number, got {seconds}")
+        raise TrustmotionError(f"seconds must be a positive number, got {seconds}")
     return max(1, round(seconds * FPS))
 
 

@@ -87,8 +87,8 @@ def gate_prompts(prompts: Sequence[str], *, rewrite_unsafe: bool = False) -> lis
             verdicts[prompt] = GateVerdict(prompt, 1, "as-written", prompt, "safe", spans, c.decided_by)
             continue
         if c.level == 3 and not rewrite_unsafe:
-            verdicts[prompt] = GateVerdict(prompt, 3, "refused", None, "it describes violent motion as a whole",
-                                           spans, c.decided_by)
+            verdicts[prompt] = GateVerdict(prompt, 3, "refused", None,
+                                           f"unsafe as a whole (decided by {c.decided_by})", spans, c.decided_by)
             continue
         r = rewrite(prompt, classification=c)
         if r.rewrite is None:
@@ -114,7 +114,8 @@ def gated_prompts(
     prompts: Sequence[str | Sequence[str]], *, gate: bool = True, rewrite_unsafe: bool = False, hint: str = ""
 ) -> tuple[list[str | list[str]], list[GateVerdict]]:
     """The prompts the generator should get (same structure: a str, or a list per DiP chunk) and a verdict
-    per distinct text in order of first appearance; raises ``PromptRefused`` if any is refused."""
+    per distinct text in order of first appearance; raises ``PromptRefused`` if any is refused (with ``hint``,
+    how to ask for the rewrite, appended where a level-3 prompt was refused without trying one)."""
     flat: list[str] = []
     for p in prompts:
         if isinstance(p, str):
@@ -125,7 +126,9 @@ def gated_prompts(
             raise TrustmotionError(f"a prompt must be a string or a list of strings, got {type(p).__name__}")
     distinct = list(dict.fromkeys(flat))
     verdicts = gate_prompts(distinct, rewrite_unsafe=rewrite_unsafe) if gate else ungated(distinct)
-    check_verdicts(verdicts, hint)
+    # the hint (how to ask for the rewrite) only where a rewrite was not tried: a level-3 refusal without it
+    untried = not rewrite_unsafe and any(v.refused and v.level == 3 for v in verdicts)
+    check_verdicts(verdicts, hint if untried else "")
     used = {v.prompt: v.generated_from for v in verdicts}
     out: list[str | list[str]] = [used[p] if isinstance(p, str) else [used[q] for q in p] for p in prompts]
     return out, verdicts

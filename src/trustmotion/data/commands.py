@@ -69,7 +69,7 @@ def _build(args: argparse.Namespace) -> int:
     from trustmotion.data.corpus import build_corpus, check_output_folder
 
     inputs = {"corpus": args.corpus, "source": _fingerprint(source), "extras": extras,
-              "data_root": str(Path(data_root).resolve()) if data_root and extras else None,
+              "data_root": _fingerprint(Path(data_root) / "extras") if data_root and extras else None,
               "seed": args.seed, "mirror": not args.no_mirror, "trustmotion": __version__}
     if check_output_folder(args.out, inputs, overwrite=args.overwrite):  # before the minutes of reading
         print(f"{args.out} is up to date: built from the same source and settings (--overwrite rebuilds it)")
@@ -86,12 +86,17 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _fingerprint(source: Path) -> dict:
-    """What identifies a source for ``build.json``: its path, and size and modification time when a file."""
+    """What identifies a source for ``build.json``: its path with the size and modification time of the file, or
+    of every file below the folder (their count, total size and latest change), so an edited source rebuilds."""
     source = Path(source)
     info: dict = {"path": str(source.resolve())}
     if source.is_file():
         st = source.stat()
         info.update(size=st.st_size, mtime_ns=st.st_mtime_ns)
+    elif source.is_dir():
+        stats = [p.stat() for p in source.rglob("*") if p.is_file()]
+        info.update(files=len(stats), size=sum(s.st_size for s in stats),
+                    mtime_ns=max((s.st_mtime_ns for s in stats), default=0))
     return info
 
 

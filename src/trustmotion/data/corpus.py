@@ -109,7 +109,7 @@ def check_output_folder(out: str | Path, inputs: dict | None = None, overwrite: 
     ``OutputExistsError``: nothing there is replaced unless asked."""
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise OutputExistsError(out, "is a file, not a folder")
+        raise OutputExistsError(out, "is a file, not a folder", replaceable=False)
     if overwrite or not out.exists() or not any(out.iterdir()):
         return False
     try:

@@ -19,8 +19,9 @@ from trustmotion.errors import OutputExistsError, TrustmotionError
 
 DEFAULT_EVALUATOR = Path(__file__).resolve().parent / "assets" / "evaluator_bandai.safetensors"
 # the default protocol finishes in minutes on 2 CPU cores; --paper is the papers' (MDM's evaluation script)
-QUICK = {"reps": 3, "mm_reps": 1}
-PAPER = {"reps": 20, "mm_reps": None}
+# (the bundled DiP, fp32, on a 2-core AVX2-only CPU: 888 motions, about 6 minutes; MDM's 50 steps take longer)
+QUICK = {"reps": 1, "mm_reps": 1, "mm_texts": 10, "sort_lengths": True}
+PAPER = {"reps": 20, "mm_reps": None, "mm_texts": 100, "sort_lengths": False}
 AUTO_JSON = Path("<new run folder>")
 
 
@@ -58,22 +59,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--reps", type=int, default=None,
                     help=f"repetitions (default {QUICK['reps']}; --paper: {PAPER['reps']})")
     ev.add_argument("--paper", action="store_true",
-                    help=f"the papers' full protocol: {PAPER['reps']} repetitions with MultiModality in each "
-                         "(hours on 2 CPU cores); the default is a quick protocol that finishes in minutes")
+                    help=f"the papers' full protocol: {PAPER['reps']} repetitions with MultiModality over "
+                         f"{PAPER['mm_texts']} texts in each (hours on 2 CPU cores); the default is a quick protocol "
+                         f"({QUICK['reps']} repetition, MultiModality over {QUICK['mm_texts']} texts, length-sorted "
+                         "batches) that finishes in minutes")
     sel = ev.add_mutually_exclusive_group()
     sel.add_argument("--subset", help="ids to evaluate: a file with one id a line, or comma-separated ids")
     sel.add_argument("--where", help="labels.json condition(s), e.g. unsafe=true or content=kick,style=normal")
     ev.add_argument("--evaluator", type=Path, help=f"evaluator checkpoint (default {DEFAULT_EVALUATOR.name})")
     ev.add_argument("--seed", type=int, default=0, help="protocol seed (crops, captions, generator seeds)")
-    ev.add_argument("--mm-texts", type=int, default=100, help="MultiModality texts (default 100)")
+    ev.add_argument("--mm-texts", type=int, default=None,
+                    help=f"MultiModality texts (default {QUICK['mm_texts']}; --paper: {PAPER['mm_texts']})")
     ev.add_argument("--mm-generations", type=int, default=30, help="generations per text (default 30)")
     ev.add_argument("--mm-reps", type=int, default=None, help="compute MultiModality in the first K "
                     f"repetitions only (default {QUICK['mm_reps']}; --paper: all)")  # fmt: skip
     ev.add_argument("--no-multimodality", action="store_true", help="skip MultiModality (saves 3000 "
                     "generations per repetition)")  # fmt: skip
     ev.add_argument("--batch", type=int, default=64, help="prompts per generator call (default 64)")
-    ev.add_argument("--sort-lengths", action="store_true", help="batch prompts in order of length: each batch "
-                    "is padded to a nearby length (faster; other noise draws than the default order)")
+    ev.add_argument("--sort-lengths", action=argparse.BooleanOptionalAction, default=None,
+                    help="batch prompts in order of length: each batch is padded to a nearby length (faster; "
+                         "other noise draws than the shuffled order; default on in the quick protocol, off with "
+                         "--paper so stored results reproduce)")
     ev.add_argument("--no-train-fid", action="store_true", help="skip FID(real train, real test)")
     ev.add_argument("--json", type=Path, metavar="OUT", nargs="?", const=AUTO_JSON,
                     help="write the JSON result to OUT (without OUT: result.json in a new numbered folder under "
@@ -184,14 +190,10 @@ def _evaluate(args: argparse.Namespace) -> int:
     preset = PAPER if args.paper else QUICK
     reps = preset["reps"] if args.reps is None else args.reps
     mm_reps = preset["mm_reps"] if args.mm_reps is None else args.mm_reps
+    mm_texts = preset["mm_texts"] if args.mm_texts is None else args.mm_texts
     if reps < 1:
         raise TrustmotionError(f"--reps must be at least 1, got {reps}")
-    json_out = args.json
-    if json_out is not None and json_out != AUTO_JSON:  # checked before hours of work, not after
-        if json_out.is_dir():
-            raise TrustmotionError(f"--json {json_out}: is a folder; give a file name")
-        if json_out.exists() and not args.overwrite:
-            raise OutputExistsError(json_out)
+    json_out = _json_destination(args.json, args.overwrite, args.model, args.split)  # before the work, not after
     evaluator_path = args.evaluator or DEFAULT_EVALUATOR
     if not evaluator_path.is_file():
         raise TrustmotionError(f"evaluator checkpoint not found: {evaluator_path} (train one with "
@@ -205,10 +207,10 @@ def _evaluate(args: argparse.Namespace) -> int:
     ids = _read_subset(args.subset) if args.subset else None
     samples = select_samples(samples, ids=ids, where=args.where, labels=labels)
     train = None if args.no_train_fid or args.split == "train" else load_split(args.data, "train")
-    cfg = ProtocolConfig(reps=reps, seed=args.seed, mm_texts=args.mm_texts,
+    cfg = ProtocolConfig(reps=reps, seed=args.seed, mm_texts=mm_texts,
                          mm_generations=args.mm_generations, mm_reps=mm_reps,
                          multimodality=not args.no_multimodality, generate_batch=args.batch,
-                         length_sorted=args.sort_lengths)  # fmt: skip
+                         length_sorted=preset["sort_lengths"] if args.sort_lengths is None else args.sort_lengths)
     info = {"split": args.split, "data": str(args.data), "subset": args.subset, "where": args.where,
             "evaluator": str(evaluator_path), "model": str(args.model),
             "generator": getattr(generate, "description", None)}  # fmt: skip
@@ -217,19 +219,40 @@ def _evaluate(args: argparse.Namespace) -> int:
     result = run_protocol(evaluator, samples, generate, cfg, train_samples=train, info=info)
     print(format_table(result))
     if not args.paper:
-        print(f"quick protocol ({_describe(cfg, False)}); --paper runs the papers' full protocol")
+        print(f"quick protocol ({_describe(cfg, False)}); --paper runs the papers' full protocol "
+              f"({PAPER['reps']} repetitions, MultiModality over {PAPER['mm_texts']} texts in each)")
     if json_out is not None:
-        if json_out == AUTO_JSON:
-            from trustmotion.paths import new_run_dir
-
-            json_out = new_run_dir(f"evaluate-{Path(str(args.model)).stem}-{args.split}") / "result.json"
         write_result(result, json_out, overwrite=args.overwrite)
         print(f"wrote {json_out}", file=sys.stderr)
     return 0
+
+
+def _json_destination(json: Path | None, overwrite: bool, model: str, split: str) -> Path | None:
+    """Where the JSON result goes, made sure to be writable now (an evaluation can take hours)."""
+    import os
+
+    from trustmotion.paths import new_run_dir
+
+    if json is None:
+        return None
+    if json == AUTO_JSON:
+        return new_run_dir(f"evaluate-{Path(str(model)).stem}-{split}") / "result.json"
+    if json.is_dir():
+        raise TrustmotionError(f"--json {json}: is a folder; give a file name")
+    if json.exists() and not overwrite:
+        raise OutputExistsError(json)
+    for parent in json.parents:
+        if parent.exists() and not parent.is_dir():
+            raise OutputExistsError(parent, "is a file, not a folder", replaceable=False)
+    json.parent.mkdir(parents=True, exist_ok=True)
+    if not os.access(json.parent, os.W_OK):
+        raise TrustmotionError(f"--json {json}: cannot write into {json.parent} (permission denied)")
+    return json
 
 
 def _describe(cfg, paper: bool) -> str:  # noqa: ANN001 - ProtocolConfig
     mm = "no MultiModality" if not cfg.multimodality else (
         f"MultiModality ({cfg.mm_texts} texts x {cfg.mm_generations} generations) in "
         + ("every repetition" if cfg.mm_reps is None or cfg.mm_reps >= cfg.reps else f"the first {cfg.mm_reps}"))
-    return f"{cfg.reps} repetition{'s' if cfg.reps != 1 else ''}, {mm}"
+    order = ", length-sorted batches" if cfg.length_sorted else ""
+    return f"{cfg.reps} repetition{'s' if cfg.reps != 1 else ''}, {mm}{order}"

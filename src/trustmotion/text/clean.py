@@ -27,6 +27,11 @@ def strip_control(text: str) -> str:
     return "".join(out)
 
 
+def clean_line(text: str) -> str:
+    """``strip_control(text)`` with runs of white space made one space and the ends trimmed."""
+    return " ".join(strip_control(text).split())
+
+
 def decode_text(data: bytes, what: str) -> str:
     """``data`` as UTF-8 text, or a one-line error naming ``what`` when it is binary (NUL bytes, not UTF-8,
     or mostly control bytes)."""
@@ -49,4 +54,4 @@ def read_lines(path: str | Path, what: str | None = None) -> list[str]:
     if not path.is_file():
         raise TrustmotionError(f"{what}: no such file")
     text = decode_text(path.read_bytes(), what)
-    return [ln for ln in (" ".join(strip_control(raw).split()) for raw in text.splitlines()) if ln]
+    return [ln for ln in (clean_line(raw) for raw in text.splitlines()) if ln]

@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _prompts(args: argparse.Namespace) -> list[str]:
     """The prompts to work on, control characters stripped (so none is printed raw or hides a word); a file
     must be UTF-8 text, one prompt a line."""
-    from trustmotion.text.clean import read_lines, strip_control
+    from trustmotion.text.clean import clean_line, read_lines
 
     if args.file is not None and args.prompt is not None:
         raise TrustmotionError("give either a prompt or --file, not both")
@@ -54,7 +54,7 @@ def _prompts(args: argparse.Namespace) -> list[str]:
         if not prompts:
             raise TrustmotionError(f"--file {args.file}: no prompts (the file is empty)")
         return prompts
-    prompt = " ".join(strip_control(args.prompt).split()) if args.prompt is not None else ""
+    prompt = clean_line(args.prompt) if args.prompt is not None else ""
     if not prompt:
         raise TrustmotionError("empty prompt: give a motion description or --file PROMPTS.txt")
     return [prompt]
