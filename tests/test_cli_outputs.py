@@ -48,7 +48,7 @@ def test_a_second_generate_keeps_the_first(in_tmp, capsys):
 
 
 def test_out_is_checked_before_generating(in_tmp, capsys, monkeypatch):
-    import trustmotion.generator_options as options
+    import trustmotion.cli.generator_options as options
 
     def no_generation(args):
         raise AssertionError("the output check must come before the generator is even loaded")

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from trustmotion.eval.commands import DEFAULT_EVALUATOR
+from trustmotion.eval import DEFAULT_EVALUATOR
 from trustmotion.eval.evaluator import load_evaluator, sidecar_path
 
 pytestmark = pytest.mark.skipif(not DEFAULT_EVALUATOR.is_file(), reason="bundled evaluator not built yet")

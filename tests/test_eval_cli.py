@@ -64,7 +64,7 @@ def test_evaluate_with_a_missing_generator_says_so(checkpoint, corpus, tmp_path,
 
 
 def test_evaluate_with_a_plugged_generator(checkpoint, corpus, monkeypatch, tmp_path, capsys):
-    import trustmotion.generator_options as options
+    import trustmotion.cli.generator_options as options
 
     calls = {}
 
@@ -94,7 +94,7 @@ def test_evaluate_with_a_plugged_generator(checkpoint, corpus, monkeypatch, tmp_
 
 
 def test_evaluate_sort_lengths_batches_prompts_by_length(checkpoint, corpus, monkeypatch, tmp_path, capsys):
-    import trustmotion.generator_options as options
+    import trustmotion.cli.generator_options as options
 
     seen: list[list[int]] = []
 
@@ -131,8 +131,8 @@ def _noise_generator(calls: list | None = None):
 def test_evaluate_default_is_a_quick_protocol_and_says_so(checkpoint, corpus, monkeypatch, tmp_path, capsys):
     """The default finishes in minutes (one repetition, MultiModality over fewer texts, length-sorted batches),
     stated in the output; --paper is the full protocol (20 repetitions, MultiModality over 100 texts in each)."""
-    import trustmotion.generator_options as options
-    from trustmotion.eval.commands import PAPER, QUICK
+    import trustmotion.cli.generator_options as options
+    from trustmotion.cli.evaluate import PAPER, QUICK
 
     monkeypatch.setattr(options, "evaluation_generator", _noise_generator())
     out = tmp_path / "quick.json"
@@ -155,7 +155,7 @@ def test_evaluate_default_is_a_quick_protocol_and_says_so(checkpoint, corpus, mo
 
 def test_evaluate_progress_counts_motions_and_one_repetition_has_no_interval(checkpoint, corpus, monkeypatch,
                                                                              tmp_path, capsys):  # fmt: skip
-    import trustmotion.generator_options as options
+    import trustmotion.cli.generator_options as options
 
     calls: list[int] = []
     monkeypatch.setattr(options, "evaluation_generator", _noise_generator(calls))
@@ -173,7 +173,7 @@ def test_evaluate_progress_counts_motions_and_one_repetition_has_no_interval(che
 
 
 def test_evaluate_refuses_an_existing_json_before_generating(checkpoint, corpus, monkeypatch, tmp_path, capsys):
-    import trustmotion.generator_options as options
+    import trustmotion.cli.generator_options as options
 
     calls: list[int] = []
     monkeypatch.setattr(options, "evaluation_generator", _noise_generator(calls))

@@ -5,7 +5,8 @@ import json
 import numpy as np
 import torch
 
-from trustmotion.train.loop import build_corpus_datasets, main
+from trustmotion.cli.train import main
+from trustmotion.train.loop import build_corpus_datasets
 from trustmotion.train.synthetic import HashTextEncoder, synthetic_samples
 
 torch.set_num_threads(1)

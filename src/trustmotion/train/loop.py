@@ -328,25 +328,3 @@ def train_from_corpus(
     train_set, val_set = build_corpus_datasets(config, data_root)
     summary = train(config, train_set, run_dir, val_set=val_set, cfg=cfg, resume=not fresh)
     return {k: v for k, v in summary.items() if k not in ("model", "ema")}
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m trustmotion.train.loop --config dip_default --data DIR --out RUN`` (or under torchrun)."""
-    import argparse
-
-    from trustmotion.train.commands import add_train_arguments
-
-    parser = argparse.ArgumentParser(prog="python -m trustmotion.train.loop", description=main.__doc__)
-    add_train_arguments(parser)
-    args = parser.parse_args(argv)
-    summary = train_from_corpus(args.config, args.data, args.out, overrides=args.set, threads=args.threads,
-                                fresh=args.fresh)
-    if int(os.environ.get("RANK", "0")) == 0:
-        print(json.dumps(summary))
-    if dist.is_initialized():
-        dist.destroy_process_group()
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from trustmotion.generator_options import add_generator_arguments
+from trustmotion.cli.generator_options import add_generator_arguments
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -47,8 +47,8 @@ def _generate(args: argparse.Namespace) -> int:
     import time
 
     from trustmotion.cli import print_json
+    from trustmotion.cli.generator_options import generator_from_args
     from trustmotion.errors import OutputExistsError, TrustmotionError
-    from trustmotion.generator_options import generator_from_args
     from trustmotion.paths import DEFAULT_OUTPUT_ROOT, new_run_dir
     from trustmotion.pipeline import check_outputs, check_prompt, seconds_to_frames
     from trustmotion.prompt_gate import UNGATED_NOTE, gated_prompts

@@ -14,7 +14,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     gen = sub.add_parser(
         "generator", help="train an MDM or DiP denoiser on a HumanML3D-layout corpus (resumable)",
         description="Train (or resume) a generator run. Under torchrun it trains data-parallel "
-        "(gloo on CPU, NCCL on GPU): torchrun --nproc_per_node 2 -m trustmotion.train.loop ...",
+        "(gloo on CPU, NCCL on GPU): torchrun --nproc_per_node 2 -m trustmotion.cli.train ...",
     )
     add_train_arguments(gen)
     gen.add_argument("--json", action="store_true", help="print the run summary as JSON")
@@ -30,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
-    """The training arguments shared by `trustmotion train generator` and `python -m trustmotion.train.loop`."""
+    """The training arguments shared by `trustmotion train generator` and `python -m trustmotion.cli.train`."""
     parser.add_argument("--config", required=True, help="model config name (configs/models) or YAML path")
     parser.add_argument("--data", required=True, help="HumanML3D-layout corpus folder")
     parser.add_argument("--out", required=True, help="run folder (resumed when it has checkpoints)")
@@ -64,3 +64,28 @@ def _export(args: argparse.Namespace) -> int:
     recipe = json.loads(args.recipe.read_text()) if args.recipe else None
     print(export_bundle(args.run, args.data, args.out, recipe=recipe))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m trustmotion.cli.train --config dip_default --data DIR --out RUN`` (or under torchrun)."""
+    import json
+    import os
+
+    import torch.distributed as dist
+
+    from trustmotion.train.loop import train_from_corpus
+
+    parser = argparse.ArgumentParser(prog="python -m trustmotion.cli.train", description=main.__doc__)
+    add_train_arguments(parser)
+    args = parser.parse_args(argv)
+    summary = train_from_corpus(args.config, args.data, args.out, overrides=args.set, threads=args.threads,
+                                fresh=args.fresh)
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(json.dumps(summary))
+    if dist.is_initialized():
+        dist.destroy_process_group()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
 """`trustmotion evaluator train ...` (the judge) and `trustmotion evaluate ...` (the protocol).
 
 The generator evaluated by `trustmotion evaluate` comes from
-``trustmotion.generator_options.evaluation_generator(args)`` (a callable
+``trustmotion.cli.generator_options.evaluation_generator(args)`` (a callable
 ``generate(texts, lengths, seed) -> list[(T_i, 263) un-normalised features]``); its switches (model, guidance,
 steps, precision, ReAlign, ...) come from ``add_generator_arguments``, shared with `trustmotion generate`, so
 method issues only add flags there.
@@ -16,8 +16,8 @@ from pathlib import Path
 
 from trustmotion.cli import add_group
 from trustmotion.errors import OutputExistsError, TrustmotionError
+from trustmotion.eval import DEFAULT_EVALUATOR
 
-DEFAULT_EVALUATOR = Path(__file__).resolve().parent / "assets" / "evaluator_bandai.safetensors"
 # the default protocol finishes in minutes on 2 CPU cores; --paper is the papers' (MDM's evaluation script)
 # (the bundled DiP, fp32, on a 2-core AVX2-only CPU: 888 motions, about 6 minutes; MDM's 50 steps take longer)
 QUICK = {"reps": 1, "mm_reps": 1, "mm_texts": 10, "sort_lengths": True}
@@ -86,7 +86,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          "./generated)")
     ev.add_argument("--overwrite", action="store_true", help="replace the --json file if it exists")
     ev.set_defaults(handler=_evaluate)
-    from trustmotion.generator_options import add_generator_arguments
+    from trustmotion.cli.generator_options import add_generator_arguments
 
     add_generator_arguments(ev)
 
@@ -199,7 +199,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         raise TrustmotionError(f"evaluator checkpoint not found: {evaluator_path} (train one with "
                                "`trustmotion evaluator train` and pass --evaluator)")  # fmt: skip
     evaluator = load_evaluator(evaluator_path)
-    from trustmotion.generator_options import evaluation_generator
+    from trustmotion.cli.generator_options import evaluation_generator
 
     generate = evaluation_generator(args)  # before the corpus loads: a bad --model fails fast
     samples = load_split(args.data, args.split, progress=True)

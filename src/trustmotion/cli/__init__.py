@@ -1,7 +1,8 @@
-"""The `trustmotion` command line.
+"""The `trustmotion` command line: all argument parsing and printing lives in this package, and no library
+module imports it. Library errors name the problem; the commands here name the flags.
 
-Each concern registers its own sub-commands from a small `commands.py` module (listed in
-COMMAND_MODULES) with `register(subparsers)`; handlers import heavy libraries lazily so that
+Each concern registers its own sub-commands from a module of this package (listed in COMMAND_MODULES) with
+`register(subparsers)`; handlers import heavy libraries lazily so that
 `trustmotion --help` stays fast. Every user-facing failure is a TrustmotionError (or an OSError
 about a file) and is printed as one line, never as a traceback.
 """
@@ -30,13 +31,13 @@ from trustmotion.errors import OutputExistsError, TrustmotionError  # noqa: E402
 EXIT_ERROR, EXIT_REFUSED = 2, 3
 
 COMMAND_MODULES = [
-    "trustmotion.data.commands",
-    "trustmotion.text.commands",
-    "trustmotion.eval.commands",
-    "trustmotion.train.commands",
-    "trustmotion.generate_commands",
-    "trustmotion.motion.commands",
-    "trustmotion.reward.commands",
+    "trustmotion.cli.data",
+    "trustmotion.cli.safety",
+    "trustmotion.cli.evaluate",
+    "trustmotion.cli.train",
+    "trustmotion.cli.generate",
+    "trustmotion.cli.render",
+    "trustmotion.cli.reward",
 ]
 
 
