@@ -355,7 +355,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     torch.set_num_threads(args.threads)
     from trustmotion.data.humanml3d import load_split, load_statistics
-    from trustmotion.eval.commands import DEFAULT_EVALUATOR
+    from trustmotion.eval import DEFAULT_EVALUATOR
     from trustmotion.eval.evaluator import load_evaluator
 
     if args.reps < 2:

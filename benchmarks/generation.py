@@ -260,8 +260,9 @@ def load_model(name: str, seed: int = 0, device: str = "cpu") -> Loaded:
     on ``device``."""
     import torch
 
+    from trustmotion.generation.bundle import BUNDLED, CHECKPOINT_DIR
+    from trustmotion.generation.pipeline import Generator
     from trustmotion.models.build import build_model, load_config
-    from trustmotion.pipeline import BUNDLED, CHECKPOINT_DIR, Generator
 
     arch, size = name.split("_", 1)
     bundle = CHECKPOINT_DIR / BUNDLED[arch] if size == "default" and arch in BUNDLED else None
@@ -342,7 +343,7 @@ def make_runner(loaded: Loaded, case: Case, enc: Any, *, steps: int | None = Non
     # noise drawn on the model's device, as the pipeline's Generator draws it; the call waits for the
     # device's queued work, so a GPU's time is the generation's, not the launch's
     if case.arch == "dip":
-        from trustmotion.models.dip import dip_generate
+        from trustmotion.generation.rollout import dip_generate
 
         def run() -> Any:
             with torch.inference_mode():
@@ -353,7 +354,7 @@ def make_runner(loaded: Loaded, case: Case, enc: Any, *, steps: int | None = Non
             synchronize(device)
             return out
     else:
-        from trustmotion.models.mdm import mdm_generate
+        from trustmotion.generation.rollout import mdm_generate
 
         def run() -> Any:
             with torch.inference_mode():
@@ -505,7 +506,7 @@ import json, os, sys, time
 t0 = time.perf_counter()
 import torch
 torch.set_num_threads(int(sys.argv[2]))
-from trustmotion.pipeline import Generator
+from trustmotion.generation.pipeline import Generator
 t1 = time.perf_counter()
 gen = Generator(sys.argv[1], precision=sys.argv[4])
 t2 = time.perf_counter()
@@ -523,8 +524,8 @@ def cold_bundle(model: str, folder: Path) -> tuple[Path, str]:
     import numpy as np
     import torch
 
+    from trustmotion.generation.bundle import BUNDLED, CHECKPOINT_DIR, write_bundle
     from trustmotion.models.build import build_model, load_config
-    from trustmotion.pipeline import BUNDLED, CHECKPOINT_DIR, write_bundle
 
     path = CHECKPOINT_DIR / BUNDLED[model]
     if path.is_file():

@@ -411,10 +411,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     from trustmotion.data.humanml3d import load_split
-    from trustmotion.eval.commands import DEFAULT_EVALUATOR
+    from trustmotion.eval import DEFAULT_EVALUATOR
     from trustmotion.eval.evaluator import load_evaluator
+    from trustmotion.generation.pipeline import load_generator
     from trustmotion.methods.realign import parse_step_range
-    from trustmotion.pipeline import load_generator
     from trustmotion.runtime import emulated_bf16_note
 
     torch.set_num_threads(max(1, args.threads))

@@ -94,8 +94,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import torch
 
+    from trustmotion.generation.pipeline import load_generator
     from trustmotion.methods.realign import ReAlign, ReAlignConfig
-    from trustmotion.pipeline import load_generator
 
     torch.set_num_threads(args.threads)
     gen = load_generator(args.model, precision=args.precision, attention="sdpa")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 
 from benchmarks import realign_cost as bench
+from trustmotion.generation.pipeline import load_generator
 from trustmotion.methods.realign import ReAlign, ReAlignConfig
-from trustmotion.pipeline import load_generator
 
 
 def test_guide_time_is_split_from_the_rest_and_denormals_are_restored():

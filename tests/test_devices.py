@@ -11,9 +11,8 @@ import torch
 from trustmotion.diffusion.samplers import make_sampler
 from trustmotion.diffusion.schedule import cosine_schedule
 from trustmotion.errors import TrustmotionError
+from trustmotion.generation.rollout import dip_generate, mdm_generate
 from trustmotion.models.build import bf16_inference_copy, build_model
-from trustmotion.models.dip import dip_generate
-from trustmotion.models.mdm import mdm_generate
 from trustmotion.models.packed import pack_linears, packing_supported
 from trustmotion.runtime import resolve_device
 from trustmotion.train.synthetic import HashTextEncoder

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from trustmotion.pipeline import load_generator
+from trustmotion.generation.pipeline import load_generator
 
 N = 3
 FRAMES = 120

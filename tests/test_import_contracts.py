@@ -13,7 +13,7 @@ from trustmotion.paths import REPO_ROOT
 
 def test_import_contracts_hold():
     exe = shutil.which("lint-imports") or str(Path(sys.executable).with_name("lint-imports"))
-    proc = subprocess.run([exe, "--config", str(REPO_ROOT / "pyproject.toml")], cwd=REPO_ROOT / "src",
+    proc = subprocess.run([exe, "--no-cache", str(REPO_ROOT / "pyproject.toml")], cwd=REPO_ROOT / "src",
                           capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
     assert "2 kept, 0 broken" in proc.stdout

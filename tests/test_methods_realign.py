@@ -14,6 +14,8 @@ from trustmotion.cli import main
 from trustmotion.data.humanml3d import Caption, write_captions, write_ids
 from trustmotion.diffusion.schedule import cosine_schedule, q_sample, respace
 from trustmotion.errors import TrustmotionError
+from trustmotion.generation.bundle import write_bundle
+from trustmotion.generation.pipeline import Generator
 from trustmotion.methods import realign_index
 from trustmotion.methods.realign import (
     DEFAULT_TEXT_WEIGHT,
@@ -27,7 +29,6 @@ from trustmotion.methods.realign import (
 )
 from trustmotion.methods.realign_index import RetrievalIndex, load_or_build_index
 from trustmotion.models.build import build_model
-from trustmotion.pipeline import Generator, write_bundle
 from trustmotion.reward.model import RewardConfig, RewardModel, save_reward_model
 
 torch.set_num_threads(1)

@@ -7,9 +7,10 @@ from torch.utils.flop_counter import FlopCounterMode
 from trustmotion.diffusion.samplers import make_sampler
 from trustmotion.diffusion.schedule import cosine_schedule
 from trustmotion.errors import TrustmotionError
+from trustmotion.generation.rollout import chunk_prompts, dip_generate
 from trustmotion.models.attention import set_record_attention
 from trustmotion.models.build import as_denoiser
-from trustmotion.models.dip import DiP, chunk_prompts, dip_generate
+from trustmotion.models.dip import DiP
 from trustmotion.train.synthetic import HashTextEncoder
 
 torch.set_num_threads(1)  # the CI machine is shared: 1 thread avoids OpenMP stalls

@@ -8,9 +8,10 @@ from trustmotion.diffusion.guidance import cfg_denoiser, drop_condition
 from trustmotion.diffusion.samplers import make_sampler
 from trustmotion.diffusion.schedule import cosine_schedule
 from trustmotion.errors import TrustmotionError
+from trustmotion.generation.rollout import mdm_generate
 from trustmotion.models.attention import set_record_attention
 from trustmotion.models.build import as_denoiser
-from trustmotion.models.mdm import MDM, mdm_generate
+from trustmotion.models.mdm import MDM
 
 torch.set_num_threads(1)  # the CI machine is shared: 1 thread avoids OpenMP stalls
 

@@ -191,7 +191,8 @@ def one_thread():
 
 @needs_packing
 def test_bundled_generator_bf16_packed_equals_unpacked(one_thread, monkeypatch):
-    from trustmotion.pipeline import Generator, bundled_path
+    from trustmotion.generation.bundle import bundled_path
+    from trustmotion.generation.pipeline import Generator
 
     monkeypatch.setattr(packed, "default_products", lambda: "onednn")  # this CPU's default may be fp32
     a = Generator(bundled_path("dip"), precision="bf16")
@@ -211,7 +212,8 @@ def test_pack_linears_is_a_no_op_without_support(monkeypatch):
 
 
 def test_generator_records_how_it_takes_bf16_products():
-    from trustmotion.pipeline import bundled_path, load_generator
+    from trustmotion.generation.bundle import bundled_path
+    from trustmotion.generation.pipeline import load_generator
 
     a = load_generator("dip", precision="bf16")
     b = load_generator("dip", precision="bf16", pack_weights=False)

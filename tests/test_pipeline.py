@@ -13,8 +13,9 @@ import pytest
 import torch
 
 from trustmotion.errors import TrustmotionError
+from trustmotion.generation.bundle import write_bundle
+from trustmotion.generation.pipeline import Generator, check_prompt
 from trustmotion.models.build import build_model
-from trustmotion.pipeline import Generator, check_prompt, write_bundle
 
 TINY = {
     "dip": {"arch": "dip", "feature_dim": 263, "text_dim": 384, "d_model": 32, "layers": 1, "heads": 2, "ff": 64,

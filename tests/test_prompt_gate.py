@@ -99,7 +99,7 @@ def test_api_refuses_rewrites_and_can_be_switched_off(in_tmp, capsys):
 
 
 def test_refusal_hint_only_where_a_rewrite_was_not_tried(monkeypatch):
-    from trustmotion import prompt_gate
+    from trustmotion.generation import gate as prompt_gate
 
     def refuse(prompts, rewrite_unsafe=False):
         reason = "no rewrite came out level 1" if rewrite_unsafe else "unsafe as a whole"

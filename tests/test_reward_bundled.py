@@ -9,8 +9,8 @@ import torch
 import torch.nn.functional as F
 
 from trustmotion.diffusion.schedule import cosine_schedule, q_sample
+from trustmotion.generation.pipeline import load_generator
 from trustmotion.methods.realign import ReAlign, ReAlignConfig, default_reward_path
-from trustmotion.pipeline import load_generator
 from trustmotion.reward.model import load_reward_model
 
 PROMPTS = ["a person walks forward", "a person waves the right hand", "a person bows", "a person runs forward"]

@@ -8,7 +8,7 @@ import yaml
 
 from tests.test_train_corpus import write_corpus
 from trustmotion.cli import main
-from trustmotion.pipeline import Generator
+from trustmotion.generation.pipeline import Generator
 
 torch.set_num_threads(1)
 

@@ -19,22 +19,22 @@ apply_process_policy()
 
 
 def generate(*args: Any, **kwargs: Any) -> Any:
-    """See trustmotion.pipeline.generate."""
-    from trustmotion.pipeline import generate as _generate
+    """See trustmotion.generation.pipeline.generate."""
+    from trustmotion.generation.pipeline import generate as _generate
 
     return _generate(*args, **kwargs)
 
 
 def load_generator(*args: Any, **kwargs: Any) -> Any:
-    """See trustmotion.pipeline.load_generator."""
-    from trustmotion.pipeline import load_generator as _load
+    """See trustmotion.generation.pipeline.load_generator."""
+    from trustmotion.generation.pipeline import load_generator as _load
 
     return _load(*args, **kwargs)
 
 
 def __getattr__(name: str) -> Any:
     if name == "PromptRefused":  # what generate raises for a refused prompt
-        from trustmotion.prompt_gate import PromptRefused
+        from trustmotion.generation.gate import PromptRefused
 
         return PromptRefused
     raise AttributeError(f"module 'trustmotion' has no attribute {name!r}")

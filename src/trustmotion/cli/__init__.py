@@ -92,7 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}{_output_hint(exc, args)}", file=sys.stderr)
         return EXIT_ERROR
     except TrustmotionError as exc:
-        from trustmotion.prompt_gate import PromptRefused
+        from trustmotion.generation.gate import PromptRefused
 
         if isinstance(exc, PromptRefused):
             print(f"refused: {exc}", file=sys.stderr)

@@ -49,9 +49,9 @@ def _generate(args: argparse.Namespace) -> int:
     from trustmotion.cli import print_json
     from trustmotion.cli.generator_options import generator_from_args
     from trustmotion.errors import OutputExistsError, TrustmotionError
+    from trustmotion.generation.gate import UNGATED_NOTE, gated_prompts
+    from trustmotion.generation.pipeline import check_outputs, check_prompt, seconds_to_frames
     from trustmotion.paths import DEFAULT_OUTPUT_ROOT, new_run_dir
-    from trustmotion.pipeline import check_outputs, check_prompt, seconds_to_frames
-    from trustmotion.prompt_gate import UNGATED_NOTE, gated_prompts
 
     if args.prompts and args.text:
         raise TrustmotionError("give either a prompt or --prompts, not both")

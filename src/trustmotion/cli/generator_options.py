@@ -82,7 +82,7 @@ def realign_from_args(args: argparse.Namespace, arch: str):  # noqa: ANN201 - Re
 def generator_from_args(args: argparse.Namespace):  # noqa: ANN201 - (Generator, run, ReAlign | None)
     """The generator these switches name, its ``generate``-like call (ReAlign-guided when asked) and the
     ReAlign object (None without --realign)."""
-    from trustmotion.pipeline import load_generator
+    from trustmotion.generation.pipeline import load_generator
     from trustmotion.runtime import emulated_bf16_note
 
     check_generator_arguments(args)

@@ -57,7 +57,7 @@ def _export(args: argparse.Namespace) -> int:
     import json
 
     from trustmotion.errors import TrustmotionError
-    from trustmotion.pipeline import export_bundle
+    from trustmotion.generation.bundle import export_bundle
 
     if args.out.exists() and not args.overwrite:
         raise TrustmotionError(f"{args.out} exists; pass --overwrite to replace it")

@@ -189,7 +189,7 @@ class ReAlignGuide:
     def _chunk_texts(self) -> list[str]:
         if not self.chunked:
             return [str(p) for p in self.prompts]
-        from trustmotion.models.dip import chunk_prompts
+        from trustmotion.generation.rollout import chunk_prompts
 
         return chunk_prompts(self.prompts, self._chunk + 1)[self._chunk]
 
@@ -248,7 +248,7 @@ class ReAlignGuide:
 
 # ------------------------------------------------------------------------------------------ with a Generator
 class ReAlign:
-    """A reward model (+ retrieval index) and scales, applied to any ``trustmotion.pipeline.Generator``.
+    """A reward model (+ retrieval index) and scales, applied to any ``trustmotion.generation.pipeline.Generator``.
     Without a config each call takes its generator's val choice (``ReAlignConfig.for_generator(gen.arch)``);
     the scales a call used are in ``last_guide.config``."""
 
@@ -291,7 +291,7 @@ class ReAlign:
              steps: int | None = None) -> ReAlignGuide:  # fmt: skip
         """A fresh guide for one ``gen.generate(prompts, lengths, steps=steps, step_hook=...)`` call."""
         from trustmotion.diffusion.schedule import cosine_schedule, respace
-        from trustmotion.pipeline import check_prompt
+        from trustmotion.generation.pipeline import check_prompt
 
         tok = getattr(gen.encoder, "count_tokens", None)
         clean = [check_prompt(p, tok) if isinstance(p, str) else [check_prompt(q, tok) for q in p] for p in prompts]
@@ -319,7 +319,7 @@ class ReAlign:
 
 
 def default_reward_path() -> Path:
-    from trustmotion.pipeline import CHECKPOINT_DIR
+    from trustmotion.generation.bundle import CHECKPOINT_DIR
 
     path = CHECKPOINT_DIR / DEFAULT_REWARD
     if not path.is_file():

@@ -89,32 +89,3 @@ class MDM(nn.Module):
         """The part of ``forward_flops`` in the attention products (QKᵀ and the weighted sum of V)."""
         n = n_frames + 1
         return batch * self.layers * 2 * 2 * n * n * self.d_model
-
-
-def mdm_generate(
-    model: MDM,
-    sampler,  # noqa: ANN001 - a make_sampler() result: sampler(denoise, shape, cond, **kw)
-    pooled: Tensor,
-    lengths: list[int],
-    *,
-    guidance: float = 2.5,
-    generator: torch.Generator | None = None,
-    precision: str = "fp32",
-    pack_weights: bool = True,
-    **sampler_kwargs: Any,
-) -> Tensor:
-    """Sample (B, max(lengths), 263) normalised features; frames past each length are zero."""
-    from trustmotion.diffusion.guidance import cfg_denoiser
-    from trustmotion.models.build import as_denoiser
-
-    if not lengths or min(lengths) < 1:
-        raise TrustmotionError("mdm_generate: lengths must be positive")
-    if max(lengths) > model.max_frames:
-        raise TrustmotionError(f"mdm_generate: length {max(lengths)} exceeds the model's {model.max_frames}")
-    n = max(lengths)
-    device = next(model.parameters()).device  # the text may come from an encoder on another device
-    mask = torch.arange(n, device=device)[None, :] < torch.tensor(lengths, device=device)[:, None]
-    denoise = cfg_denoiser(as_denoiser(model, precision=precision, pack_weights=pack_weights), guidance)
-    cond = {"pooled": pooled.to(device), "mask": mask}
-    return sampler(denoise, (len(lengths), n, model.feature_dim), cond, mask=mask, generator=generator,
-                   **sampler_kwargs)

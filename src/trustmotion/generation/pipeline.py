@@ -1,9 +1,6 @@
-"""Text to motion end to end: a bundled model file -> denoiser + sampler -> features, joints, files.
-
-A *bundle* is one safetensors file: the network's weights, the corpus statistics it was trained with
-(``stats.mean``, ``stats.std``) and a still standing frame for DiP's first prefix (``stats.rest_pose``,
-normalised), with the model config and its training recipe in the metadata. The file alone rebuilds
-the generator, so generation needs no corpus.
+"""Text to motion end to end: a generator bundle (``generation.bundle``) -> denoiser + sampler (the rollouts of
+``generation.rollout``) -> features, joints, files; and the user-facing ``generate``, which puts the prompt
+gate (``generation.gate``) in front.
 """
 
 from __future__ import annotations
@@ -21,86 +18,13 @@ import numpy as np
 import torch
 
 from trustmotion.errors import TrustmotionError
-from trustmotion.paths import PACKAGE_DIR
+from trustmotion.generation.bundle import BUNDLE_FORMAT, STATS_PREFIX, bundled_path
 
 FPS = 20
-BUNDLED = {"dip": "dip_default.safetensors", "mdm": "mdm_default.safetensors"}
-CHECKPOINT_DIR = PACKAGE_DIR / "checkpoints"
 MAX_PROMPT_TOKENS = 64  # the MiniLM encoder reads at most 64 word pieces
 DIP_MAX_FRAMES = 60 * FPS  # autoregressive rollout: one minute is the documented limit
-STATS_PREFIX = "stats."
-BUNDLE_FORMAT = "trustmotion-generator-1"
 
 
-# ----------------------------------------------------------------------------------------------- bundles
-def standing_pose(samples: Sequence[Any], mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    """A still standing frame (normalised): the first frame of the train sample that moves least at its
-    start, with root and joint velocities set to zero and both feet in contact."""
-    best, best_speed = None, math.inf
-    for s in samples:
-        f = np.asarray(s.features[:5], dtype=np.float64)
-        speed = np.abs(f[:, 193:259]).mean() + np.abs(f[:, 0:3]).mean()
-        if speed < best_speed:
-            best, best_speed = f[0].copy(), speed
-    if best is None:
-        raise TrustmotionError("standing_pose: no samples")
-    best[0:3] = 0.0
-    best[193:259] = 0.0
-    best[259:263] = 1.0
-    return ((best - mean) / std).astype(np.float32)
-
-
-def write_bundle(
-    weights: dict[str, torch.Tensor], config: dict, mean: np.ndarray, std: np.ndarray, rest_pose: np.ndarray,
-    out: str | Path, *, step: int = 0, recipe: dict | None = None, dtype: torch.dtype = torch.float16,
-) -> Path:
-    """Write a generator bundle (weights stored in ``dtype``, statistics in float32), atomically."""
-    from trustmotion.train.checkpoint import _atomic_save_tensors
-
-    tensors = {k: (v.to(dtype) if v.is_floating_point() else v) for k, v in weights.items()}
-    for name, arr in (("mean", mean), ("std", std), ("rest_pose", rest_pose)):
-        tensors[STATS_PREFIX + name] = torch.as_tensor(np.asarray(arr, dtype=np.float32))
-    meta = {"format": BUNDLE_FORMAT, "config": json.dumps(config), "step": str(step),
-            "recipe": json.dumps(recipe or {})}
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_save_tensors(tensors, out, metadata=meta)
-    out.chmod(0o644)  # a shipped file, readable by everyone (the temporary file was private)
-    return out
-
-
-def export_bundle(
-    checkpoint: str | Path, corpus: str | Path, out: str | Path, *, recipe: dict | None = None,
-    dtype: torch.dtype = torch.float16,
-) -> Path:
-    """A shippable generator file from a training checkpoint (EMA weights) and its corpus statistics."""
-    from trustmotion.data.humanml3d import load_split, load_statistics
-    from trustmotion.train.checkpoint import read_weights
-
-    config, weights, meta = read_weights(checkpoint)  # a run folder gives its latest checkpoint (EMA)
-    mean, std = load_statistics(corpus)
-    rest = standing_pose(load_split(corpus, "train"), mean, std)
-    return write_bundle(weights, config, mean, std, rest, out, step=int(meta.get("step", 0)), recipe=recipe,
-                        dtype=dtype)
-
-
-def bundled_path(model: str) -> Path:
-    """The bundled file for "dip"/"mdm", or ``model`` itself as a path."""
-    if model in BUNDLED:
-        path = CHECKPOINT_DIR / BUNDLED[model]
-        if not path.is_file():
-            raise TrustmotionError(
-                f"bundled model '{model}' is not in this installation ({path} is missing); "
-                "give the path of a generator .safetensors bundle instead"
-            )
-        return path
-    path = Path(model)
-    if not path.is_file():
-        raise TrustmotionError(f"model not found: '{model}' (use dip, mdm or a .safetensors bundle path)")
-    return path
-
-
-# ------------------------------------------------------------------------------------------- generation
 @dataclass
 class MotionBatch:
     """Generated motions: un-normalised HumanML3D features per sample, with their prompts."""
@@ -110,7 +34,7 @@ class MotionBatch:
     fps: int = FPS
     timings: dict[str, float] = field(default_factory=dict)
     prompts: list[list[str]] | None = None  # per-chunk prompts (DiP), when given
-    safety: list[dict] | None = None  # the prompt gate's verdicts (prompt_gate.GateVerdict.to_json), if gated
+    safety: list[dict] | None = None  # the prompt gate's verdicts (generation.gate.GateVerdict.to_json), if gated
 
     @property
     def lengths(self) -> list[int]:
@@ -163,9 +87,6 @@ class MotionBatch:
             render_to(j, path, title=text, fps=self.fps, overwrite=overwrite)
         return {"folder": str(out), "results": str(planned["results"]), "joints": str(planned["joints"]),
                 "bvh": [str(p) for p in planned["bvh"]], "video": [str(p) for p in planned["video"]]}
-
-
-MOTION_FILE = re.compile(r"^motion(_\d{2})?\.(bvh|mp4|gif|png)$")  # what save() names its per-motion files
 
 
 MOTION_FILE = re.compile(r"^motion(_\d{2})?\.(bvh|mp4|gif|png)$")  # what save() names its per-motion files
@@ -364,7 +285,7 @@ class Generator:
         t0 = time.perf_counter()
         with torch.inference_mode(step_hook is None):
             if self.arch == "dip":
-                from trustmotion.models.dip import dip_generate
+                from trustmotion.generation.rollout import dip_generate
 
                 x = dip_generate(
                     self.model, sample, clean, max(int(n) for n in lengths), encode=self.encoder.encode,
@@ -372,7 +293,7 @@ class Generator:
                     precision=self.precision, chunk_callback=progress, **kwargs,
                 )
             else:
-                from trustmotion.models.mdm import mdm_generate
+                from trustmotion.generation.rollout import mdm_generate
 
                 pooled = self.encoder.encode(list(clean)).pooled
                 x = mdm_generate(self.model, sample, pooled, [int(n) for n in lengths], guidance=guidance,
@@ -434,7 +355,7 @@ def generate(
     ``device`` runs the generator there ("cuda", ...; see ``load_generator``); ``precision`` "fp32" (the
     reference path), "bf16" or "auto" (bf16 where the device runs it natively, else fp32).
 
-    Every prompt passes the prompt gate first (``trustmotion.prompt_gate``): a level-3 (unsafe) prompt raises
+    Every prompt passes the prompt gate first (``trustmotion.generation.gate``): a level-3 (unsafe) prompt raises
     ``PromptRefused`` (its ``verdicts`` say why), or with ``rewrite_unsafe=True`` is generated from the safety
     engine's safe rewrite; a level-2 prompt is generated from its span rewrite. The verdicts are in
     ``MotionBatch.safety`` and in the saved ``results.npy``. ``prompt_gate=False`` is a research switch that
@@ -442,7 +363,7 @@ def generate(
     """
     import sys
 
-    from trustmotion.prompt_gate import UNGATED_NOTE, gated_prompts
+    from trustmotion.generation.gate import UNGATED_NOTE, gated_prompts
 
     if isinstance(texts, str):
         texts = [texts]
