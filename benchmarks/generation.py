@@ -13,7 +13,7 @@ so per-call costs that generation pays are inside the time; the bf16 copy of the
 packing) is made once per configuration, as the pipeline's Generator does at load, and timed apart. The bundled
 default models are used when their files exist; otherwise random weights of the same config (FLOPs and
 timings do not depend on weight values). FLOPs are counted analytically (2 per multiply-add, matmuls and
-attention products: ``forward_flops`` of each model), per motion, including both guidance halves.
+attention products: ``benchmarks.flops.forward_flops`` of each model), per motion, including both guidance halves.
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ from benchmarks.common import (  # noqa: E402
     replace_section,
     time_calls,
 )
+from benchmarks.flops import attention_flops, forward_flops  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SECTION = "Generation speed"
@@ -284,15 +285,15 @@ def motion_flops(model: Any, frames: int, steps: int, *, n_tokens: int = 0, guid
     """
     g = 2 if guided else 1
     if model.arch == "mdm":
-        return steps * (model.attention_flops if attention_only else model.forward_flops)(frames, batch=g)
+        return steps * (attention_flops if attention_only else forward_flops)(model, frames, batch=g)
     chunks = math.ceil(frames / model.chunk_len)
     if attention_only:
-        return chunks * steps * model.attention_flops(n_tokens, batch=g)
-    cached = model.forward_flops(n_tokens, batch=g, cached_text=True)
+        return chunks * steps * attention_flops(model, n_tokens, batch=g)
+    cached = forward_flops(model, n_tokens, batch=g, cached_text=True)
     if cache_text:
-        text = model.forward_flops(n_tokens, batch=g) - cached
+        text = forward_flops(model, n_tokens, batch=g) - cached
         return chunks * (steps * cached + text)
-    return chunks * steps * model.forward_flops(n_tokens, batch=g)
+    return chunks * steps * forward_flops(model, n_tokens, batch=g)
 
 
 def case_model(loaded: Loaded, case: Case) -> Any:

@@ -11,6 +11,7 @@ import pytest
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from benchmarks.flops import forward_flops
 from trustmotion.paths import REPO_ROOT
 from trustmotion.runtime import describe_openmp_wait
 from trustmotion.train.synthetic import HashTextEncoder
@@ -64,7 +65,7 @@ def test_text_cache_saves_exactly_the_per_step_text_work():
     m = tiny("dip").model
     with_cache = generation.motion_flops(m, 40, 10, n_tokens=12, cache_text=True)
     without = generation.motion_flops(m, 40, 10, n_tokens=12, cache_text=False)
-    text_per_forward = m.forward_flops(12, batch=2) - m.forward_flops(12, batch=2, cached_text=True)
+    text_per_forward = forward_flops(m, 12, batch=2) - forward_flops(m, 12, batch=2, cached_text=True)
     assert without - with_cache == 5 * 9 * text_per_forward  # 5 chunks, 9 of the 10 steps saved each
 
 

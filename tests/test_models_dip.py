@@ -4,6 +4,7 @@ import pytest
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from benchmarks.flops import attention_flops, forward_flops
 from trustmotion.diffusion.samplers import make_sampler
 from trustmotion.diffusion.schedule import cosine_schedule
 from trustmotion.errors import TrustmotionError
@@ -147,12 +148,12 @@ def test_analytic_flops_match_torch_counter():
     with counter, torch.no_grad():
         m(x, t, cond)
     counted = counter.get_total_flops()
-    assert abs(m.forward_flops(6) - counted) / counted < 0.01, (m.forward_flops(6), counted)
+    assert abs(forward_flops(m, 6) - counted) / counted < 0.01, (forward_flops(m, 6), counted)
     by_op = counter.get_flop_counts()["Global"]  # the attention products are the batched matmuls here
-    assert m.attention_flops(6) == sum(v for op, v in by_op.items() if "bmm" in str(op)) > 0
+    assert attention_flops(m, 6) == sum(v for op, v in by_op.items() if "bmm" in str(op)) > 0
     prepared = m.prepare(cond)
     counter = FlopCounterMode(display=False)
     with counter, torch.no_grad():
         m(x, t, prepared)
     counted = counter.get_total_flops()
-    assert abs(m.forward_flops(6, cached_text=True) - counted) / counted < 0.01
+    assert abs(forward_flops(m, 6, cached_text=True) - counted) / counted < 0.01

@@ -4,6 +4,7 @@ import pytest
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from benchmarks.flops import attention_flops, forward_flops
 from trustmotion.diffusion.guidance import cfg_denoiser, drop_condition
 from trustmotion.diffusion.samplers import make_sampler
 from trustmotion.diffusion.schedule import cosine_schedule
@@ -126,9 +127,9 @@ def test_analytic_flops_match_torch_counter():
     with counter, torch.no_grad():
         m(x, t, {"pooled": cond["pooled"]})
     counted = counter.get_total_flops()
-    assert abs(m.forward_flops(60) - counted) / counted < 0.01, (m.forward_flops(60), counted)
+    assert abs(forward_flops(m, 60) - counted) / counted < 0.01, (forward_flops(m, 60), counted)
     by_op = counter.get_flop_counts()["Global"]  # the attention products are the batched matmuls here
-    assert m.attention_flops(60) == sum(v for op, v in by_op.items() if "bmm" in str(op)) > 0
+    assert attention_flops(m, 60) == sum(v for op, v in by_op.items() if "bmm" in str(op)) > 0
 
 
 @torch.no_grad()

@@ -84,19 +84,3 @@ class DiP(nn.Module):
             kv = (torch.cat([k_t, k_text.to(k_t.dtype)], 2), torch.cat([v_t, v_text.to(v_t.dtype)], 2))
             h = block(h, kv, memory_mask)
         return self.output(self.final_norm(h[:, self.prefix_len :]))
-
-    def forward_flops(self, n_text_tokens: int, batch: int = 1, cached_text: bool = False) -> int:
-        """Multiply-add FLOPs (2 per MAC) of one forward; ``cached_text`` leaves out the text K/V."""
-        d, f, n = self.d_model, self.ff_dim, self.prefix_len + self.chunk_len
-        self_attn = 2 * n * d * 4 * d
-        cross = 2 * n * d * 2 * d + 2 * 1 * d * 2 * d
-        text_kv = 0 if cached_text else 2 * n_text_tokens * d * 2 * d
-        per_layer = self_attn + cross + text_kv + 2 * 2 * n * d * f
-        io = 2 * n * self.feature_dim * d + 2 * self.chunk_len * d * self.feature_dim + 2 * 2 * d * d
-        text_proj = 0 if cached_text else 2 * n_text_tokens * self.text_dim * d
-        return batch * (self.layers * per_layer + io + text_proj) + self.attention_flops(n_text_tokens, batch)
-
-    def attention_flops(self, n_text_tokens: int, batch: int = 1) -> int:
-        """The part of ``forward_flops`` in the attention products (self- and cross-attention QKᵀ and ·V)."""
-        d, n, m = self.d_model, self.prefix_len + self.chunk_len, n_text_tokens + 1
-        return batch * self.layers * (2 * 2 * n * n * d + 2 * 2 * n * m * d)

@@ -77,15 +77,3 @@ class MDM(nn.Module):
         if mask is not None:
             out = out * mask.to(out.dtype).unsqueeze(-1)
         return out
-
-    def forward_flops(self, n_frames: int, batch: int = 1) -> int:
-        """Multiply-add FLOPs (2 per MAC) of one forward: matmuls and attention products only."""
-        d, f, n = self.d_model, self.ff_dim, n_frames + 1
-        per_layer = 2 * n * d * 4 * d + 2 * 2 * n * d * f
-        io = 2 * n_frames * d * self.feature_dim * 2 + 2 * self.text_dim * d + 2 * 2 * d * d
-        return batch * (self.layers * per_layer + io) + self.attention_flops(n_frames, batch)
-
-    def attention_flops(self, n_frames: int, batch: int = 1) -> int:
-        """The part of ``forward_flops`` in the attention products (QKᵀ and the weighted sum of V)."""
-        n = n_frames + 1
-        return batch * self.layers * 2 * 2 * n * n * self.d_model
