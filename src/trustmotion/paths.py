@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 from pathlib import Path
 
 from trustmotion.errors import OutputExistsError, TrustmotionError
 
-PACKAGE_DIR = Path(__file__).resolve().parent
-REPO_ROOT = PACKAGE_DIR.parent.parent
+PACKAGE_DIR = Path(str(importlib.resources.files("trustmotion")))  # installed package data lives below it
+REPO_ROOT = PACKAGE_DIR.parent.parent  # a source checkout's root (tests, benchmarks); not in an installed package
+CONFIG_DIR = PACKAGE_DIR / "configs"  # models/, reward/, eval/: YAML recipes, package data
+
+
+def config_path(kind: str, name_or_path: str | Path) -> Path:
+    """A config by name (``dip_default`` -> configs/<kind>/dip_default.yaml, from the installed package) or a
+    path to a YAML file."""
+    path = Path(name_or_path)
+    if path.suffix:
+        return path
+    return CONFIG_DIR / kind / f"{name_or_path}.yaml"
 
 
 def default_data_dir() -> Path | None:

@@ -35,8 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     tr.add_argument("--data", type=Path, required=True, help="corpus folder (HumanML3D layout)")
     tr.add_argument("--out", type=Path, required=True, help="output checkpoint (.safetensors)")
-    tr.add_argument("--config", type=Path, help="YAML with 'model:' and 'train:' sections "
-                    "(default configs/eval/evaluator.yaml values)")  # fmt: skip
+    tr.add_argument("--config", type=Path, help="a YAML path with 'model:' and 'train:' sections, or a name "
+                    "of the package's configs/eval/ (the bundled evaluator's: evaluator)")  # fmt: skip
     tr.add_argument("--epochs", type=int, help="override train.epochs")
     tr.add_argument("--seed", type=int, help="override train.seed")
     tr.add_argument("--lr", type=float, help="override train.lr")
@@ -91,11 +91,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_generator_arguments(ev)
 
 
-def _load_yaml(path: Path | None) -> dict:
+def _load_yaml(name_or_path: Path | None) -> dict:
     import yaml
 
-    if path is None:
+    from trustmotion.paths import config_path
+
+    if name_or_path is None:
         return {}
+    path = config_path("eval", name_or_path)
     if not path.is_file():
         raise TrustmotionError(f"--config: file not found: {path}")
     try:

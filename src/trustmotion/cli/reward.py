@@ -20,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     train.add_argument("--data", type=Path, required=True, help="corpus folder (HumanML3D layout)")
     train.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, log.jsonl, bundle)")
-    train.add_argument("--config", default="default", help="configs/reward/<name>.yaml or a path (default: default)")
+    train.add_argument("--config", default="default",
+                       help="a name of the package's configs/reward/ or a YAML path (default: default)")
     train.add_argument("--no-step-aware", action="store_true",
                        help="the paper's 'RM' ablation: no noise and no timestep token")
     train.add_argument("--steps", type=int, help="total optimisation steps (overrides the config)")

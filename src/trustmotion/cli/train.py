@@ -31,7 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     """The training arguments shared by `trustmotion train generator` and `python -m trustmotion.cli.train`."""
-    parser.add_argument("--config", required=True, help="model config name (configs/models) or YAML path")
+    parser.add_argument("--config", required=True,
+                        help="a model config name (the package's configs/models/) or a YAML path")
     parser.add_argument("--data", required=True, help="HumanML3D-layout corpus folder")
     parser.add_argument("--out", required=True, help="run folder (resumed when it has checkpoints)")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",

@@ -1,6 +1,6 @@
 """Model configs -> models, and models -> denoiser callables for the samplers.
 
-A config is a dict (one YAML file under configs/models/, also stored inside every checkpoint) with
+A config is a dict (one YAML file under the package's configs/models/, also stored inside every checkpoint) with
 sections ``model`` (``arch: mdm|dip`` plus the constructor's arguments), ``diffusion`` (training steps,
 sampler, sampling steps, guidance) and ``train`` (training defaults). The ``model`` section alone
 rebuilds the network.
@@ -19,21 +19,20 @@ from torch import Tensor, nn
 from trustmotion.errors import TrustmotionError
 from trustmotion.models.dip import DiP
 from trustmotion.models.mdm import MDM
-from trustmotion.paths import REPO_ROOT
+from trustmotion.paths import CONFIG_DIR as PACKAGE_CONFIGS
+from trustmotion.paths import config_path
 
-CONFIG_DIR = REPO_ROOT / "configs" / "models"
+CONFIG_DIR = PACKAGE_CONFIGS / "models"
 ARCHS: dict[str, type[nn.Module]] = {"mdm": MDM, "dip": DiP}
 DIFFUSION_DEFAULTS = {"num_steps": 1000, "schedule": "cosine", "sampler": "ddpm", "sample_steps": 50,
                       "guidance": 2.5, "cond_drop": 0.1}
 
 
 def load_config(name_or_path: str | Path) -> dict[str, Any]:
-    """A config by name (``dip_default`` -> configs/models/dip_default.yaml) or by path."""
+    """A config by name (``dip_default`` -> the package's configs/models/dip_default.yaml) or by path."""
     import yaml
 
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = CONFIG_DIR / f"{name_or_path}.yaml"
+    path = config_path("models", name_or_path)
     if not path.is_file():
         known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")) if CONFIG_DIR.is_dir() else []
         raise TrustmotionError(f"model config {name_or_path!r} not found (known: {', '.join(known) or 'none'})")

@@ -268,14 +268,12 @@ def build_reward_model(config: dict[str, Any]) -> RewardModel:
 
 
 def load_reward_config(name_or_path: str | Path) -> dict[str, Any]:
-    """A YAML config by name (``default`` -> configs/reward/default.yaml) or path."""
+    """A YAML config by name (``default`` -> the package's configs/reward/default.yaml) or path."""
     import yaml
 
-    from trustmotion.paths import REPO_ROOT
+    from trustmotion.paths import config_path
 
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = REPO_ROOT / "configs" / "reward" / f"{name_or_path}.yaml"
+    path = config_path("reward", name_or_path)
     if not path.is_file():
         raise TrustmotionError(f"reward config not found: {path}")
     with open(path) as fh:

@@ -1,0 +1,41 @@
+"""A non-editable install (the built wheel, outside the checkout) generates and finds its configs: everything it
+needs is package data, nothing is read from the source tree."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import zipfile
+
+from trustmotion.paths import REPO_ROOT
+
+CHECK = """
+import sys, trustmotion
+from pathlib import Path
+site = Path(sys.argv[1]).resolve()
+assert Path(trustmotion.__file__).resolve().is_relative_to(site), trustmotion.__file__
+from trustmotion.models.build import load_config
+from trustmotion.reward.model import load_reward_config
+assert load_config("dip_default")["model"]["arch"] == "dip" and load_reward_config("default")
+batch = trustmotion.generate("a person waves with both hands", seconds=2)
+paths = batch.save(video=None)
+print(paths["results"], batch.safety[0]["action"])
+"""
+
+
+def test_a_built_wheel_generates_outside_the_checkout(tmp_path):
+    wheels = tmp_path / "wheels"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO_ROOT), "--no-deps", "--no-build-isolation",
+                    "-q", "-w", str(wheels)], check=True, capture_output=True, timeout=300)  # fmt: skip
+    (wheel,) = wheels.glob("trustmotion-*.whl")
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    proc = subprocess.run([sys.executable, "-c", CHECK, str(site)], cwd=work, env=env, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results, action = proc.stdout.split()
+    assert (work / results).is_file() and action == "as-written"
