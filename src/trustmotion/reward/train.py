@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -24,7 +23,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 
 from trustmotion.diffusion.schedule import Schedule, cosine_schedule, q_sample
 from trustmotion.errors import TrustmotionError
@@ -32,9 +31,9 @@ from trustmotion.reward.losses import LossWeights, duplicate_negatives, reward_l
 from trustmotion.reward.model import BUNDLE_NAME, RewardConfig, RewardModel, build_reward_model
 from trustmotion.reward.retrieval import eval_pairs, retrieval_table
 from trustmotion.runtime import autocast_bf16_note
-from trustmotion.train.checkpoint import export_model, latest_checkpoint, load_checkpoint, restore, save_checkpoint
+from trustmotion.train.checkpoint import export_model, latest_checkpoint
 from trustmotion.train.dataset import TRAIN_STREAM, TextBank, plan_batch
-from trustmotion.train.ema import EMA
+from trustmotion.train.engine import FitConfig, fit
 
 
 @dataclass
@@ -147,16 +146,6 @@ def batch_losses(model: RewardModel, batch: dict[str, Any], weights: LossWeights
     return reward_losses(out, batch["x0"], batch["mask"], exclude, weights)
 
 
-def lr_at(cfg: RewardTrainConfig, step: int) -> float:
-    return cfg.lr * min(1.0, (step + 1) / cfg.warmup_steps) if cfg.warmup_steps > 0 else cfg.lr
-
-
-def _trim_log(path: Path, step: int) -> None:
-    if path.is_file():
-        keep = [ln for ln in path.read_text().splitlines() if ln.strip() and json.loads(ln).get("step", 0) <= step]
-        path.write_text("".join(ln + "\n" for ln in keep))
-
-
 def validate(model: RewardModel, samples: Sequence[Any], mean: np.ndarray, std: np.ndarray,
              cfg: RewardTrainConfig, encode: Callable) -> dict[str, float]:  # fmt: skip
     """Batch-of-32 t2m/m2t R@1 and R@3 on (at most ``val_samples``) validation pairs at the val noise levels."""
@@ -200,78 +189,35 @@ def train_reward(config: dict[str, Any], train_samples: Sequence[Any], run_dir: 
         raise TrustmotionError(f"train.t_min/t_max must satisfy 0 <= t_min <= t_max < {model.cfg.num_train_steps}")
     schedule = cosine_schedule(model.cfg.num_train_steps)
     pairs = RewardPairs(train_samples, mean, std, TextBank(encode), groups if cfg.filter_groups else None)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    ema = EMA(model, cfg.ema_decay)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    log_path = run_dir / "log.jsonl"
-    start = 0
-    ckpt_path = latest_checkpoint(run_dir) if resume else None
-    if ckpt_path is not None:
-        ckpt = load_checkpoint(ckpt_path)
-        if ckpt["state"]["config"].get("model") != model_section:
-            raise TrustmotionError(f"{run_dir}: checkpoint was trained with another model config; use a new --out")
-        start = restore(ckpt, model, ema, optimizer)
-        _trim_log(log_path, start)
-    else:
-        log_path.write_text("")
     (run_dir / "config.json").write_text(json.dumps({k: v for k, v in full_config.items() if k != "normalisation"},
                                                     indent=1))  # fmt: skip
     note = autocast_bf16_note(model.device, "a config with autocast_bf16: false trains in fp32, faster here") \
         if cfg.autocast_bf16 else None  # fmt: skip
     if note is not None:
         print(note, file=sys.stderr)
-    bar = None
-    if cfg.progress:
-        from tqdm import tqdm
 
-        bar = tqdm(total=cfg.steps, initial=start, desc="train reward", unit="step", dynamic_ncols=True)
-    t0, step, parts = time.time(), start, {}
-    last_val: dict[str, float] = {}
-    model.train()
-    try:
-        for step in range(start, cfg.steps):
-            for group in optimizer.param_groups:
-                group["lr"] = lr_at(cfg, step)
-            plan = plan_batch(cfg.seed, TRAIN_STREAM, step, len(pairs), cfg.batch_size)
-            batch = make_batch(pairs, plan, schedule, cfg, step_aware)
-            losses = batch_losses(model, batch, weights, cfg.autocast_bf16)
-            optimizer.zero_grad(set_to_none=True)
-            losses["loss"].backward()
-            grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip))
-            optimizer.step()
-            ema.update(model)
-            parts = {k: float(v.detach()) for k, v in losses.items()}
-            done = step + 1
-            record: dict[str, Any] = {}
-            if done % cfg.log_every == 0 or done == cfg.steps:
-                record = {"step": done, **parts, "lr": lr_at(cfg, step), "grad_norm": grad_norm,
-                          "noisy_frac": float((batch["t"] > 0).float().mean()), "elapsed_s": round(time.time() - t0, 2)}
-            out_of_time = cfg.time_budget_s is not None and time.time() - t0 >= cfg.time_budget_s
-            if val_samples and (done % cfg.val_every == 0 or done == cfg.steps or out_of_time):
-                last_val = validate(ema.module, val_samples, mean, std, cfg, encode)
-                record = {**record, "step": done, **last_val}
-            if record:
-                with open(log_path, "a") as fh:
-                    fh.write(json.dumps(record) + "\n")
-            if done % cfg.ckpt_every == 0 or done == cfg.steps or out_of_time:
-                save_checkpoint(run_dir, done, model, ema, optimizer, full_config,
-                                extra={"loss": parts["loss"], **last_val}, keep=cfg.keep_checkpoints)
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(loss=f"{parts['loss']:.4f}", nce=f"{parts['contrastive']:.3f}")
-            if on_step is not None:
-                on_step(done, parts)
-            step = done
-            if out_of_time:
-                break
-    finally:
-        if bar is not None:
-            bar.close()
+    def loss_fn(net: nn.Module, step: int) -> dict[str, Tensor | float]:
+        plan = plan_batch(cfg.seed, TRAIN_STREAM, step, len(pairs), cfg.batch_size)
+        batch = make_batch(pairs, plan, schedule, cfg, step_aware)
+        return {**batch_losses(net, batch, weights, cfg.autocast_bf16),
+                "noisy_frac": float((batch["t"] > 0).float().mean())}
+
+    def same_model(ckpt: dict[str, Any]) -> None:
+        if ckpt["state"]["config"].get("model") != model_section:
+            raise TrustmotionError(f"{run_dir}: checkpoint was trained with another model config; use a new --out")
+
+    validate_ema = None if not val_samples else (
+        lambda ema_model: validate(ema_model, val_samples, mean, std, cfg, encode))
+    result = fit(model, loss_fn, run_dir, FitConfig.of(cfg), config=full_config, validate=validate_ema,
+                 resume=resume, check_checkpoint=same_model, on_step=on_step, desc="train reward",
+                 show={"contrastive": "nce"})
+    step, parts, last_val = result.step, result.terms, result.val
     # the bundle is (re)written whenever a sitting ends cleanly, finished or out of time (its metadata has the step)
     final = latest_checkpoint(run_dir)
     bundle = export_model(final, run_dir / BUNDLE_NAME, use_ema=True, dtype=torch.float16) if final else None
     return {"run_dir": str(run_dir), "step": step, "steps": cfg.steps, "finished": step >= cfg.steps,
             "losses": parts, "val": last_val,
-            "wall_s": time.time() - t0, "bundle": str(bundle) if bundle else None,
-            "parameters": model.parameter_count(), "model": model, "ema": ema.module}
+            "wall_s": result.wall_s, "bundle": str(bundle) if bundle else None,
+            "parameters": model.parameter_count(), "model": model, "ema": result.ema}

@@ -1,4 +1,5 @@
-"""The training loop: AdamW with linear warm-up, gradient clipping, EMA, validation, checkpoints, DDP.
+"""Generator training: the diffusion loss of a denoiser on a corpus, through the training engine
+(``train.engine.fit``: AdamW with linear warm-up, gradient clipping, EMA, validation, checkpoints, resume).
 
 Runs in one process, or in several under ``torchrun`` (``WORLD_SIZE``/``RANK`` set; gloo on CPU, NCCL on
 GPU): each process takes a slice of the same global batch (``dataset.plan_batch``) and DDP averages the
@@ -11,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -26,9 +26,8 @@ from trustmotion.diffusion.schedule import Schedule, cosine_schedule, masked_l2,
 from trustmotion.errors import TrustmotionError
 from trustmotion.models.build import build_model, normalise_config
 from trustmotion.runtime import autocast_bf16_note
-from trustmotion.train.checkpoint import latest_checkpoint, load_checkpoint, restore, save_checkpoint
 from trustmotion.train.dataset import TRAIN_STREAM, VAL_STREAM, MotionWindows, plan_batch
-from trustmotion.train.ema import EMA
+from trustmotion.train.engine import FitConfig, fit
 
 
 @dataclass
@@ -59,13 +58,6 @@ class TrainConfig:
         if unknown:
             raise TrustmotionError(f"unknown training option(s): {', '.join(unknown)}")
         return cls(**values)
-
-
-def lr_at(cfg: TrainConfig, step: int) -> float:
-    """Linear warm-up to ``lr`` over ``warmup_steps``, then constant (as MDM); depends on the step only."""
-    if cfg.warmup_steps <= 0:
-        return cfg.lr
-    return cfg.lr * min(1.0, (step + 1) / cfg.warmup_steps)
 
 
 def _to(value: Any, device: torch.device) -> Any:
@@ -150,14 +142,6 @@ def validate(
     return float(total[0] / total[1])
 
 
-def _trim_log(log_path: Path, step: int) -> None:
-    """Drop log records past a resumed checkpoint's step: those steps are re-run."""
-    if not log_path.is_file():
-        return
-    keep = [ln for ln in log_path.read_text().splitlines() if ln.strip() and json.loads(ln).get("step", 0) <= step]
-    log_path.write_text("".join(ln + "\n" for ln in keep))
-
-
 def train(
     config: dict[str, Any],
     train_set: MotionWindows,
@@ -183,95 +167,47 @@ def train(
     if world > 1 and not dist.is_initialized():
         dist.init_process_group(backend="nccl" if device.type == "cuda" else "gloo")
     is_main = rank == 0
-    if is_main:
-        run_dir.mkdir(parents=True, exist_ok=True)
     full_config = {**config, "train": asdict(cfg)}
 
     torch.manual_seed(cfg.seed)  # same initial weights on every rank (DDP broadcasts them too)
     model = build_model(config).to(device)
     schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
-    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    ema = EMA(model, cfg.ema_decay)
-    start = 0
-    log_path = run_dir / "log.jsonl"
-    ckpt_path = latest_checkpoint(run_dir) if resume else None
-    if ckpt_path is not None:
-        start = restore(load_checkpoint(ckpt_path), model, ema, optimizer)
-        if is_main:
-            _trim_log(log_path, start)
-    elif is_main:
-        log_path.write_text("")
     if is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "config.json").write_text(json.dumps(full_config, indent=1))
-    if world > 1:  # dropout streams differ per rank; one process resumes the saved RNG state exactly
-        torch.manual_seed(cfg.seed + 1000003 * start + rank)
-    net: nn.Module = model
-    if world > 1:
-        net = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
-    model.train()
     note = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") \
         if cfg.autocast_bf16 and is_main else None  # fmt: skip
     if note is not None:
         print(note, file=sys.stderr)
-    bar = None
-    if is_main and cfg.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=cfg.steps, initial=start, desc=f"train {config['model']['arch']}", unit="step",
-                   dynamic_ncols=True)
-    t0, last_val, loss_value, step = time.time(), None, float("nan"), start
     autocast = torch.autocast(device.type, dtype=torch.bfloat16) if cfg.autocast_bf16 else None
-    try:
-        for step in range(start, cfg.steps):
-            for group in optimizer.param_groups:
-                group["lr"] = lr_at(cfg, step)
-            plan = plan_batch(cfg.seed, TRAIN_STREAM, step, len(train_set), cfg.batch_size, rank, world)
-            batch = diffusion_batch(train_set, plan, schedule, cfg.cond_drop, device)
-            if autocast is not None:
-                with autocast:
-                    loss = batch_loss(net, schedule, batch)
-            else:
-                loss = batch_loss(net, schedule, batch)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            grad_norm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip))
-            optimizer.step()
-            ema.update(model)
-            loss_value = _all_mean(loss.detach(), world)
-            done = step + 1
-            record: dict[str, Any] = {}
-            if done % cfg.log_every == 0 or done == cfg.steps:
-                record = {"step": done, "loss": loss_value, "lr": lr_at(cfg, step), "grad_norm": grad_norm,
-                          "elapsed_s": round(time.time() - t0, 3)}
-            if val_set is not None and (done % cfg.val_every == 0 or done == cfg.steps):
-                last_val = validate(ema.module, val_set, schedule, cfg, rank, world)
-                record = {**record, "step": done, "val_loss": last_val}
-            if record and is_main:
-                with open(log_path, "a") as fh:
-                    fh.write(json.dumps(record) + "\n")
-            out_of_time = cfg.time_budget_s is not None and time.time() - t0 >= cfg.time_budget_s
-            if done % cfg.ckpt_every == 0 or done == cfg.steps or out_of_time:
-                if is_main:
-                    save_checkpoint(run_dir, done, model, ema, optimizer, full_config,
-                                    extra={"loss": loss_value, "val_loss": last_val}, keep=cfg.keep_checkpoints)
-                if world > 1:
-                    dist.barrier()
-            if bar is not None:
-                bar.update(1)
-                shown = {"loss": f"{loss_value:.4f}"}
-                if last_val is not None:
-                    shown["val"] = f"{last_val:.4f}"
-                bar.set_postfix(**shown)
-            if on_step is not None:
-                on_step(done, loss_value)
-            step = done
-            if out_of_time:
-                break
-    finally:
-        if bar is not None:
-            bar.close()
-    return {"run_dir": str(run_dir), "step": step, "loss": loss_value, "val_loss": last_val,
-            "wall_s": time.time() - t0, "world_size": world, "model": model, "ema": ema.module}
+
+    def loss_fn(net: nn.Module, step: int) -> dict[str, Tensor]:
+        plan = plan_batch(cfg.seed, TRAIN_STREAM, step, len(train_set), cfg.batch_size, rank, world)
+        batch = diffusion_batch(train_set, plan, schedule, cfg.cond_drop, device)
+        if autocast is None:
+            return {"loss": batch_loss(net, schedule, batch)}
+        with autocast:
+            return {"loss": batch_loss(net, schedule, batch)}
+
+    def reseed(start: int) -> None:
+        if world > 1:  # dropout streams differ per rank; one process resumes the saved RNG state exactly
+            torch.manual_seed(cfg.seed + 1000003 * start + rank)
+
+    def ddp(m: nn.Module) -> nn.Module:
+        if world == 1:
+            return m
+        return nn.parallel.DistributedDataParallel(m, device_ids=[device.index] if device.type == "cuda" else None)
+
+    validate_ema = None if val_set is None else (
+        lambda ema_model: {"val_loss": validate(ema_model, val_set, schedule, cfg, rank, world)})
+    result = fit(model, loss_fn, run_dir, FitConfig.of(cfg), config=full_config, validate=validate_ema,
+                 resume=resume, on_resume=reseed, wrap=ddp, reduce=lambda v: _all_mean(v, world), is_main=is_main,
+                 barrier=dist.barrier if world > 1 else None,
+                 on_step=None if on_step is None else (lambda done, terms: on_step(done, terms["loss"])),
+                 desc=f"train {config['model']['arch']}")
+    return {"run_dir": str(run_dir), "step": result.step, "loss": result.terms.get("loss", float("nan")),
+            "val_loss": result.val.get("val_loss"), "wall_s": result.wall_s, "world_size": world,
+            "model": result.model, "ema": result.ema}
 
 
 def build_corpus_datasets(

@@ -1,0 +1,196 @@
+"""The one training engine: ``fit(model, loss_fn, run_dir, cfg)`` runs the steps every trainer here shares.
+
+A trainer brings a model (or just the parameters to train, e.g. an adapter's), a ``loss_fn(net, step)`` that
+draws its own batch for ``step`` and returns named loss terms (``"loss"`` is the total that is minimised; every
+term is logged), and optionally a ``validate(ema_model)`` callback. The engine owns the rest: AdamW with a
+linear warm-up, gradient clipping, an EMA of the weights, JSONL logs, a progress bar, atomic safetensors
+checkpoints every ``ckpt_every`` steps (and at the end, or when a sitting's ``time_budget_s`` runs out), and an
+exact resume from the run folder's latest checkpoint after a kill (only the steps since it are lost and
+re-run). Under ``torchrun`` the caller wraps the model for DDP (``wrap``) and the engine keeps the file writing
+to rank 0 (``is_main``) with a barrier after each checkpoint.
+
+The batches must be a function of the step (``train.dataset.plan_batch``), so a resumed run draws the same
+batches as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from trustmotion.train.checkpoint import latest_checkpoint, load_checkpoint, restore, save_checkpoint
+from trustmotion.train.ema import EMA
+
+LossFn = Callable[[nn.Module, int], dict[str, Tensor | float]]
+
+
+@dataclass
+class FitConfig:
+    """The engine's own options (each trainer's config carries them under the same names)."""
+
+    steps: int = 1000
+    lr: float = 1e-4
+    weight_decay: float = 0.0
+    warmup_steps: int = 0
+    grad_clip: float = 1.0
+    ema_decay: float = 0.999
+    log_every: int = 10
+    val_every: int = 250
+    ckpt_every: int = 250
+    keep_checkpoints: int = 2
+    time_budget_s: float | None = None  # stop (with a checkpoint) after this long: one "sitting"
+    progress: bool = True
+
+    @classmethod
+    def of(cls, trainer_config: Any) -> FitConfig:
+        """The engine's fields of a trainer's config dataclass."""
+        return cls(**{f: getattr(trainer_config, f) for f in cls.__dataclass_fields__})
+
+
+def lr_at(cfg: Any, step: int) -> float:
+    """Linear warm-up to ``lr`` over ``warmup_steps``, then constant (as MDM); depends on the step only."""
+    if cfg.warmup_steps <= 0:
+        return cfg.lr
+    return cfg.lr * min(1.0, (step + 1) / cfg.warmup_steps)
+
+
+def trim_log(log_path: Path, step: int) -> None:
+    """Drop log records past a resumed checkpoint's step: those steps are re-run."""
+    if not log_path.is_file():
+        return
+    keep = [ln for ln in log_path.read_text().splitlines() if ln.strip() and json.loads(ln).get("step", 0) <= step]
+    log_path.write_text("".join(ln + "\n" for ln in keep))
+
+
+def frozen_copy(model: nn.Module) -> nn.Module:
+    """A copy of ``model`` that never trains: eval mode, no gradients (a reference or a teacher)."""
+    return copy.deepcopy(model).eval().requires_grad_(False)
+
+
+@dataclass
+class FitResult:
+    step: int  # the last step done
+    terms: dict[str, float]  # the last step's loss terms
+    val: dict[str, float]  # the last validation's metrics
+    wall_s: float
+    model: nn.Module
+    ema: nn.Module
+
+
+def fit(
+    model: nn.Module,
+    loss_fn: LossFn,
+    run_dir: str | Path,
+    cfg: FitConfig,
+    *,
+    config: dict[str, Any],
+    params: Iterable[nn.Parameter] | None = None,
+    validate: Callable[[nn.Module], dict[str, float]] | None = None,
+    resume: bool = True,
+    check_checkpoint: Callable[[dict[str, Any]], None] | None = None,
+    on_resume: Callable[[int], None] | None = None,
+    wrap: Callable[[nn.Module], nn.Module] | None = None,
+    reduce: Callable[[Tensor], float] = float,
+    is_main: bool = True,
+    barrier: Callable[[], None] | None = None,
+    on_step: Callable[[int, dict[str, float]], None] | None = None,
+    desc: str = "train",
+    show: dict[str, str] | None = None,
+) -> FitResult:
+    """Train ``model`` for ``cfg.steps`` steps of ``loss_fn`` (see the module doc); returns the last state.
+
+    ``config`` is stored in every checkpoint. ``params`` (default: all of the model's) are the ones optimised.
+    ``check_checkpoint(ckpt)`` may refuse a checkpoint to resume from (another model's, say) by raising;
+    ``on_resume(start)`` runs once the start step is known (reseeding per rank, say). ``wrap`` builds the
+    network the loss runs through (DDP), ``reduce`` turns a loss term into the float all ranks log.
+    ``on_step(step, terms)`` runs after every step (tests use it to simulate a crash); ``show`` maps terms to
+    progress-bar labels beside the loss.
+    """
+    run_dir = Path(run_dir)
+    if is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    optimizer = torch.optim.AdamW(model.parameters() if params is None else params, lr=cfg.lr,
+                                  weight_decay=cfg.weight_decay)
+    ema = EMA(model, cfg.ema_decay)
+    log_path = run_dir / "log.jsonl"
+    start = 0
+    ckpt_path = latest_checkpoint(run_dir) if resume else None
+    if ckpt_path is not None:
+        ckpt = load_checkpoint(ckpt_path)
+        if check_checkpoint is not None:
+            check_checkpoint(ckpt)
+        start = restore(ckpt, model, ema, optimizer)
+        if is_main:
+            trim_log(log_path, start)
+    elif is_main:
+        log_path.write_text("")
+    if on_resume is not None:
+        on_resume(start)
+    net = model if wrap is None else wrap(model)
+    trainable = [p for group in optimizer.param_groups for p in group["params"]]
+    model.train()
+    bar = None
+    if is_main and cfg.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.steps, initial=start, desc=desc, unit="step", dynamic_ncols=True)
+    t0, step = time.time(), start
+    terms: dict[str, float] = {}
+    val: dict[str, float] = {}
+    try:
+        for step in range(start, cfg.steps):
+            for group in optimizer.param_groups:
+                group["lr"] = lr_at(cfg, step)
+            out = loss_fn(net, step)
+            optimizer.zero_grad(set_to_none=True)
+            out["loss"].backward()
+            grad_norm = float(torch.nn.utils.clip_grad_norm_(trainable, cfg.grad_clip))
+            optimizer.step()
+            ema.update(model)
+            losses = {k: reduce(v.detach()) for k, v in out.items() if isinstance(v, Tensor)}
+            extra = {k: float(v) for k, v in out.items() if not isinstance(v, Tensor)}
+            terms = {**losses, **extra}
+            done = step + 1
+            record: dict[str, Any] = {}
+            if done % cfg.log_every == 0 or done == cfg.steps:
+                record = {"step": done, **losses, "lr": lr_at(cfg, step), "grad_norm": grad_norm, **extra,
+                          "elapsed_s": round(time.time() - t0, 3)}
+            out_of_time = cfg.time_budget_s is not None and time.time() - t0 >= cfg.time_budget_s
+            if validate is not None and (done % cfg.val_every == 0 or done == cfg.steps or out_of_time):
+                val = validate(ema.module)
+                record = {**record, "step": done, **val}
+            if record and is_main:
+                with open(log_path, "a") as fh:
+                    fh.write(json.dumps(record) + "\n")
+            if done % cfg.ckpt_every == 0 or done == cfg.steps or out_of_time:
+                if is_main:
+                    save_checkpoint(run_dir, done, model, ema, optimizer, config,
+                                    extra={"loss": terms["loss"], **val}, keep=cfg.keep_checkpoints)
+                if barrier is not None:
+                    barrier()
+            if bar is not None:
+                bar.update(1)
+                shown = {"loss": f"{terms['loss']:.4f}"}
+                shown.update({label: f"{terms[k]:.3f}" for k, label in (show or {}).items() if k in terms})
+                shown.update({k: f"{v:.4f}" for k, v in list(val.items())[:1]})
+                bar.set_postfix(**shown)
+            if on_step is not None:
+                on_step(done, terms)
+            step = done
+            if out_of_time:
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    return FitResult(step, terms, val, time.time() - t0, model, ema.module)
+
+
+__all__ = ["FitConfig", "FitResult", "fit", "frozen_copy", "lr_at", "trim_log"]

@@ -1,0 +1,77 @@
+"""The training engine: a run killed with SIGKILL mid-way resumes from its last complete checkpoint and ends
+exactly where an uninterrupted run ends; the generator and reward trainers go through it; a frozen copy
+never trains."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file
+
+from trustmotion.train.checkpoint import latest_checkpoint
+from trustmotion.train.engine import FitConfig, frozen_copy, lr_at
+
+RUN = """
+import sys, time, torch
+sys.path.insert(0, sys.argv[2])
+from tests.test_train_loop import DIP_TINY, dataset
+from trustmotion.train.loop import TrainConfig, train
+torch.set_num_threads(1)
+cfg = TrainConfig(steps=30, batch_size=4, lr=1e-3, warmup_steps=3, log_every=1, val_every=1000, ckpt_every=4,
+                  progress=False, ema_decay=0.9)
+slow = float(sys.argv[3])
+s = train({"model": dict(DIP_TINY), "diffusion": {"num_steps": 100}, "train": {}}, dataset("dip"), sys.argv[1],
+          cfg=cfg, on_step=lambda step, loss: time.sleep(slow))
+from safetensors.torch import save_file
+save_file({k: v.contiguous() for k, v in s["ema"].state_dict().items()}, sys.argv[1] + "/final_ema.safetensors")
+"""
+
+
+def _start(run: Path, slow: float) -> subprocess.Popen:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.Popen([sys.executable, "-c", RUN, str(run), str(Path(__file__).resolve().parents[1]),
+                             str(slow)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+
+
+def test_sigkill_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
+    whole = _start(tmp_path / "whole", 0.0)
+    killed = _start(tmp_path / "killed", 0.15)
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait for a checkpoint past the first, then kill without warning
+        ckpt = latest_checkpoint(tmp_path / "killed") if (tmp_path / "killed").is_dir() else None
+        if ckpt is not None and int(ckpt.name.split("_")[-1]) >= 8:
+            break
+        time.sleep(0.05)
+    killed.send_signal(signal.SIGKILL)
+    killed.wait(30)
+    assert killed.returncode == -signal.SIGKILL
+    stopped_at = int(latest_checkpoint(tmp_path / "killed").name.split("_")[-1])
+    assert 8 <= stopped_at < 30
+    assert whole.wait(180) == 0, whole.stderr.read().decode()[-2000:]
+    resumed = _start(tmp_path / "killed", 0.0)
+    assert resumed.wait(180) == 0, resumed.stderr.read().decode()[-2000:]
+    a = load_file(tmp_path / "whole" / "final_ema.safetensors")
+    b = load_file(tmp_path / "killed" / "final_ema.safetensors")
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    logs = [[json.loads(ln) for ln in (tmp_path / r / "log.jsonl").read_text().splitlines()]
+            for r in ("whole", "killed")]
+    assert [r["step"] for r in logs[1]] == list(range(1, 31))  # the steps after the checkpoint were re-run once
+    assert [r["loss"] for r in logs[0]] == [r["loss"] for r in logs[1]]
+
+
+def test_warm_up_and_a_frozen_copy():
+    cfg = FitConfig(lr=1.0, warmup_steps=4)
+    assert [lr_at(cfg, s) for s in range(5)] == [0.25, 0.5, 0.75, 1.0, 1.0]
+    net = torch.nn.Linear(3, 2)
+    ref = frozen_copy(net)
+    assert not ref.training and not any(p.requires_grad for p in ref.parameters())
+    with torch.no_grad():
+        net.weight.add_(1.0)
+    assert not torch.equal(net.weight, ref.weight)  # a copy, not a view
