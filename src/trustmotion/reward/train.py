@@ -37,14 +37,12 @@ from trustmotion.train.engine import FitConfig, fit
 
 
 @dataclass
-class RewardTrainConfig:
+class RewardTrainConfig(FitConfig):
+    """The engine's options (``FitConfig``, with the reward model's defaults) and the reward trainer's own."""
+
     steps: int = 4000
     batch_size: int = 64
-    lr: float = 1e-4  # AdamW, as ReAlign
-    weight_decay: float = 0.0
-    warmup_steps: int = 100
-    grad_clip: float = 1.0
-    ema_decay: float = 0.999
+    warmup_steps: int = 100  # AdamW at lr 1e-4, as ReAlign
     noise_prob: float = 0.5  # ReAlign's paper (its code: 0.1)
     t_min: int = 0
     t_max: int = 999
@@ -52,14 +50,9 @@ class RewardTrainConfig:
     filter_groups: bool = True  # also drop same-label negatives when the corpus has labels
     autocast_bf16: bool = False  # bf16 matmuls on CPU: about 1.6x faster per step here
     seed: int = 0
-    log_every: int = 10
     val_every: int = 500
     val_samples: int = 256
     val_noise_levels: tuple[int, ...] = (0, 200, 500)
-    ckpt_every: int = 250
-    keep_checkpoints: int = 2
-    time_budget_s: float | None = None
-    progress: bool = True
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> RewardTrainConfig:
@@ -210,7 +203,7 @@ def train_reward(config: dict[str, Any], train_samples: Sequence[Any], run_dir: 
 
     validate_ema = None if not val_samples else (
         lambda ema_model: validate(ema_model, val_samples, mean, std, cfg, encode))
-    result = fit(model, loss_fn, run_dir, FitConfig.of(cfg), config=full_config, validate=validate_ema,
+    result = fit(model, loss_fn, run_dir, cfg, config=full_config, validate=validate_ema,
                  resume=resume, check_checkpoint=same_model, on_step=on_step, desc="train reward",
                  show={"contrastive": "nce"})
     step, parts, last_val = result.step, result.terms, result.val

@@ -34,7 +34,7 @@ LossFn = Callable[[nn.Module, int], dict[str, Tensor | float]]
 
 @dataclass
 class FitConfig:
-    """The engine's own options (each trainer's config carries them under the same names)."""
+    """The engine's own options; each trainer's config extends it with its own."""
 
     steps: int = 1000
     lr: float = 1e-4
@@ -48,11 +48,6 @@ class FitConfig:
     keep_checkpoints: int = 2
     time_budget_s: float | None = None  # stop (with a checkpoint) after this long: one "sitting"
     progress: bool = True
-
-    @classmethod
-    def of(cls, trainer_config: Any) -> FitConfig:
-        """The engine's fields of a trainer's config dataclass."""
-        return cls(**{f: getattr(trainer_config, f) for f in cls.__dataclass_fields__})
 
 
 def lr_at(cfg: Any, step: int) -> float:

@@ -31,25 +31,15 @@ from trustmotion.train.engine import FitConfig, fit
 
 
 @dataclass
-class TrainConfig:
-    steps: int = 1000
+class TrainConfig(FitConfig):
+    """The engine's options (``FitConfig``) and the generator trainer's own."""
+
     batch_size: int = 64  # global, over all processes
-    lr: float = 1e-4
-    weight_decay: float = 0.0
-    warmup_steps: int = 0
-    grad_clip: float = 1.0
-    ema_decay: float = 0.999
     cond_drop: float = 0.1
     seed: int = 0
-    log_every: int = 10
-    val_every: int = 250
     val_batches: int = 4
-    ckpt_every: int = 250
-    keep_checkpoints: int = 2
-    time_budget_s: float | None = None  # stop (with a checkpoint) after this long: one "sitting"
     autocast_bf16: bool = False
     device: str = "auto"  # auto: cuda:LOCAL_RANK when a GPU is present, else cpu
-    progress: bool = True
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
@@ -200,7 +190,7 @@ def train(
 
     validate_ema = None if val_set is None else (
         lambda ema_model: {"val_loss": validate(ema_model, val_set, schedule, cfg, rank, world)})
-    result = fit(model, loss_fn, run_dir, FitConfig.of(cfg), config=full_config, validate=validate_ema,
+    result = fit(model, loss_fn, run_dir, cfg, config=full_config, validate=validate_ema,
                  resume=resume, on_resume=reseed, wrap=ddp, reduce=lambda v: _all_mean(v, world), is_main=is_main,
                  barrier=dist.barrier if world > 1 else None,
                  on_step=None if on_step is None else (lambda done, terms: on_step(done, terms["loss"])),
