@@ -19,6 +19,8 @@ def forward_flops(model: nn.Module, n: int, batch: int = 1, cached_text: bool = 
         io = 2 * t * model.feature_dim * d + 2 * model.chunk_len * d * model.feature_dim + 2 * 2 * d * d
         text_proj = 0 if cached_text else 2 * n * model.text_dim * d
         return batch * (model.layers * per_layer + io + text_proj) + attention_flops(model, n, batch)
+    if cached_text:
+        raise ValueError("forward_flops: cached_text is DiP's (MDM has no text K/V to cache)")
     d, f, t = model.d_model, model.ff_dim, n + 1
     per_layer = 2 * t * d * 4 * d + 2 * 2 * t * d * f
     io = 2 * n * d * model.feature_dim * 2 + 2 * model.text_dim * d + 2 * 2 * d * d

@@ -1,6 +1,6 @@
-"""The training engine: a run killed with SIGKILL mid-way resumes from its last complete checkpoint and ends
-exactly where an uninterrupted run ends; the generator and reward trainers go through it; a frozen copy
-never trains."""
+"""The training engine: a run killed with SIGKILL between two checkpoints resumes from the last complete one and
+ends exactly where an uninterrupted run ends (the lost steps re-run, their log lines not doubled); a frozen copy
+never trains. (The reward trainer's crash-resume is tests/test_reward_train.py's.)"""
 
 from __future__ import annotations
 
@@ -43,17 +43,19 @@ def _start(run: Path, slow: float) -> subprocess.Popen:
 def test_sigkill_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
     whole = _start(tmp_path / "whole", 0.0)
     killed = _start(tmp_path / "killed", 0.15)
+    log = tmp_path / "killed" / "log.jsonl"
     deadline = time.time() + 120
-    while time.time() < deadline:  # wait for a checkpoint past the first, then kill without warning
-        ckpt = latest_checkpoint(tmp_path / "killed") if (tmp_path / "killed").is_dir() else None
-        if ckpt is not None and int(ckpt.name.split("_")[-1]) >= 8:
+    while time.time() < deadline:  # kill without warning two steps past the checkpoint of step 8
+        steps = [json.loads(ln)["step"] for ln in log.read_text().splitlines()] if log.is_file() else []
+        if steps and steps[-1] >= 10:
             break
-        time.sleep(0.05)
+        time.sleep(0.02)
     killed.send_signal(signal.SIGKILL)
     killed.wait(30)
     assert killed.returncode == -signal.SIGKILL
+    logged = [json.loads(ln)["step"] for ln in log.read_text().splitlines()]
     stopped_at = int(latest_checkpoint(tmp_path / "killed").name.split("_")[-1])
-    assert 8 <= stopped_at < 30
+    assert stopped_at == 8 and logged[-1] > stopped_at  # steps past the checkpoint were done, then lost
     assert whole.wait(180) == 0, whole.stderr.read().decode()[-2000:]
     resumed = _start(tmp_path / "killed", 0.0)
     assert resumed.wait(180) == 0, resumed.stderr.read().decode()[-2000:]
@@ -75,3 +77,25 @@ def test_warm_up_and_a_frozen_copy():
     with torch.no_grad():
         net.weight.add_(1.0)
     assert not torch.equal(net.weight, ref.weight)  # a copy, not a view
+
+
+def test_a_refused_resume_leaves_the_run_as_it_was(tmp_path):
+    """Resuming a reward run with another model config is refused before anything in the run folder changes."""
+    import numpy as np
+    import pytest
+
+    from tests.test_reward_train import class_data, config
+    from trustmotion.errors import TrustmotionError
+    from trustmotion.reward.train import train_reward
+    from trustmotion.train.synthetic import HashTextEncoder
+
+    train, _ = class_data(2, seed=0)
+    kw = {"mean": np.zeros(263), "std": np.ones(263), "encode": HashTextEncoder().encode}
+    train_reward(config(2), train, tmp_path / "run", **kw)
+    before = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
+    other = config(2)
+    other["model"]["latent_dim"] = 48
+    with pytest.raises(TrustmotionError, match="another model config"):
+        train_reward(other, train, tmp_path / "run", **kw)
+    after = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
+    assert after == before

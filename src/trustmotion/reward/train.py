@@ -14,7 +14,6 @@ normalisation statistics, training recipe) and the step in its metadata.
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
@@ -183,9 +182,6 @@ def train_reward(config: dict[str, Any], train_samples: Sequence[Any], run_dir: 
     schedule = cosine_schedule(model.cfg.num_train_steps)
     pairs = RewardPairs(train_samples, mean, std, TextBank(encode), groups if cfg.filter_groups else None)
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(json.dumps({k: v for k, v in full_config.items() if k != "normalisation"},
-                                                    indent=1))  # fmt: skip
     note = autocast_bf16_note(model.device, "a config with autocast_bf16: false trains in fp32, faster here") \
         if cfg.autocast_bf16 else None  # fmt: skip
     if note is not None:
@@ -204,6 +200,7 @@ def train_reward(config: dict[str, Any], train_samples: Sequence[Any], run_dir: 
     validate_ema = None if not val_samples else (
         lambda ema_model: validate(ema_model, val_samples, mean, std, cfg, encode))
     result = fit(model, loss_fn, run_dir, cfg, config=full_config, validate=validate_ema,
+                 run_config={k: v for k, v in full_config.items() if k != "normalisation"},
                  resume=resume, check_checkpoint=same_model, on_step=on_step, desc="train reward",
                  show={"contrastive": "nce"})
     step, parts, last_val = result.step, result.terms, result.val

@@ -89,6 +89,8 @@ def fit(
     config: dict[str, Any],
     params: Iterable[nn.Parameter] | None = None,
     validate: Callable[[nn.Module], dict[str, float]] | None = None,
+    validate_on_timeout: bool = True,
+    run_config: dict[str, Any] | None = None,
     resume: bool = True,
     check_checkpoint: Callable[[dict[str, Any]], None] | None = None,
     on_resume: Callable[[int], None] | None = None,
@@ -102,7 +104,9 @@ def fit(
 ) -> FitResult:
     """Train ``model`` for ``cfg.steps`` steps of ``loss_fn`` (see the module doc); returns the last state.
 
-    ``config`` is stored in every checkpoint. ``params`` (default: all of the model's) are the ones optimised.
+    ``config`` is stored in every checkpoint; ``run_config`` (default ``config``) is written to the run's
+    ``config.json`` once the checkpoint to resume from (if any) was accepted. ``params`` (default: all of the
+    model's) are the ones optimised. ``validate_on_timeout``: also validate when a sitting's time runs out.
     ``check_checkpoint(ckpt)`` may refuse a checkpoint to resume from (another model's, say) by raising;
     ``on_resume(start)`` runs once the start step is known (reseeding per rank, say). ``wrap`` builds the
     network the loss runs through (DDP), ``reduce`` turns a loss term into the float all ranks log.
@@ -127,6 +131,8 @@ def fit(
             trim_log(log_path, start)
     elif is_main:
         log_path.write_text("")
+    if is_main:
+        (run_dir / "config.json").write_text(json.dumps(config if run_config is None else run_config, indent=1))
     if on_resume is not None:
         on_resume(start)
     net = model if wrap is None else wrap(model)
@@ -159,7 +165,8 @@ def fit(
                 record = {"step": done, **losses, "lr": lr_at(cfg, step), "grad_norm": grad_norm, **extra,
                           "elapsed_s": round(time.time() - t0, 3)}
             out_of_time = cfg.time_budget_s is not None and time.time() - t0 >= cfg.time_budget_s
-            if validate is not None and (done % cfg.val_every == 0 or done == cfg.steps or out_of_time):
+            if validate is not None and (done % cfg.val_every == 0 or done == cfg.steps
+                                         or (out_of_time and validate_on_timeout)):
                 val = validate(ema.module)
                 record = {**record, "step": done, **val}
             if record and is_main:

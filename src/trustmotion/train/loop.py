@@ -9,7 +9,6 @@ gradients, so N processes follow the single-process loss curve. Only rank 0 writ
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -162,9 +161,6 @@ def train(
     torch.manual_seed(cfg.seed)  # same initial weights on every rank (DDP broadcasts them too)
     model = build_model(config).to(device)
     schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
-    if is_main:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps(full_config, indent=1))
     note = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") \
         if cfg.autocast_bf16 and is_main else None  # fmt: skip
     if note is not None:
@@ -190,7 +186,7 @@ def train(
 
     validate_ema = None if val_set is None else (
         lambda ema_model: {"val_loss": validate(ema_model, val_set, schedule, cfg, rank, world)})
-    result = fit(model, loss_fn, run_dir, cfg, config=full_config, validate=validate_ema,
+    result = fit(model, loss_fn, run_dir, cfg, config=full_config, validate=validate_ema, validate_on_timeout=False,
                  resume=resume, on_resume=reseed, wrap=ddp, reduce=lambda v: _all_mean(v, world), is_main=is_main,
                  barrier=dist.barrier if world > 1 else None,
                  on_step=None if on_step is None else (lambda done, terms: on_step(done, terms["loss"])),
@@ -254,3 +250,8 @@ def train_from_corpus(
     train_set, val_set = build_corpus_datasets(config, data_root)
     summary = train(config, train_set, run_dir, val_set=val_set, cfg=cfg, resume=not fresh)
     return {k: v for k, v in summary.items() if k not in ("model", "ema")}
+
+
+if __name__ == "__main__":  # the recipes recorded in the bundles name this entry point
+    raise SystemExit("python -m trustmotion.train.loop moved: run python -m trustmotion.cli.train with the same "
+                     "arguments (or trustmotion train generator)")
