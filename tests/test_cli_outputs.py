@@ -186,3 +186,19 @@ def test_readme_states_the_corpus_size_and_generated_output_is_ignored():
     assert "742 MB" in readme
     ignored = (REPO_ROOT / ".gitignore").read_text().splitlines()
     assert "/generated/" in ignored
+
+
+def test_library_errors_name_settings_and_the_cli_names_its_flags(tmp_path, capsys):
+    """The library says "reps must be ..." (its own word for the setting); the command line says "--reps ..."."""
+    from trustmotion.errors import TrustmotionError
+    from trustmotion.eval.protocol import ProtocolConfig, run_protocol
+
+    with pytest.raises(TrustmotionError) as err:
+        run_protocol(None, [object(), object()], None, ProtocolConfig(reps=0), progress=False)
+    assert str(err.value) == "reps must be at least 1, got 0" and err.value.param == "reps"
+    assert main(["generate", "a person walks", "--seconds", "-2", "--video", "none"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --seconds must be a positive number, got -2.0"
+    assert main(["generate", "a person walks", "--device", "gpu0", "--video", "none"]) == 2
+    assert capsys.readouterr().err.startswith("error: --device 'gpu0': not a torch device name")
+    assert main(["generate", "a person walks", "--realign", "--realign-steps", "1:0", "--video", "none"]) == 2
+    assert capsys.readouterr().err.strip().endswith("got '1:0' (--realign-steps)")

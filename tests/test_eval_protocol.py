@@ -192,7 +192,7 @@ def test_mm_reps_limits_multimodality_to_the_first_repetitions(trained, test_set
     assert any("first 1 of 3 repetitions" in d for d in r["config"]["deviations"])
     mm = r["rows"]["generated"]["multimodality"]
     assert mm["mean"] > 0 and mm["ci95"] is None  # one repetition: no interval
-    with pytest.raises(TrustmotionError, match="--mm-reps"):
+    with pytest.raises(TrustmotionError, match="mm_reps must be at least 1"):
         run_protocol(trained, test_set, noise, ProtocolConfig(**{**SMALL, "mm_reps": 0}), progress=False)
 
 

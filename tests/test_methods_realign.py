@@ -130,9 +130,10 @@ def test_step_range_parsing_and_config_errors():
     assert parse_step_range("0:1") == (0.0, 1.0) and parse_step_range("0.5:1") == (0.5, 1.0)
     assert parse_step_range(":0.25") == (0.0, 0.25)
     for bad in ("1:0", "0.5", "a:b", "0:2", "0.3:0.3"):
-        with pytest.raises(TrustmotionError, match="--realign-steps"):
+        with pytest.raises(TrustmotionError, match="ReAlign steps must be") as err:
             parse_step_range(bad)
-    with pytest.raises(TrustmotionError, match="--realign-text-weight"):
+        assert err.value.param == "realign_steps"  # the CLI names the flag: --realign-steps
+    with pytest.raises(TrustmotionError, match="ReAlign text_weight must be a finite number"):
         ReAlignConfig(text_weight=math.nan)
     cfg = ReAlignConfig(step_range=(0.5, 1.0))
     assert [cfg.guided(k, 10) for k in range(10)] == [False] * 5 + [True] * 5

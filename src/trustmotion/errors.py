@@ -2,7 +2,13 @@
 
 
 class TrustmotionError(ValueError):
-    """Bad input or a missing resource. The message is a complete one-line explanation."""
+    """Bad input or a missing resource. The message is a complete one-line explanation in the library's terms;
+    ``param`` names the setting at fault (a command-line ``dest``: ``reps``, ``realign_steps``), so the CLI can
+    name its flag (``--reps``) without the library knowing about flags."""
+
+    def __init__(self, message: str = "", *, param: str | None = None) -> None:
+        super().__init__(message)
+        self.param = param
 
 
 class OutputExistsError(TrustmotionError):

@@ -39,7 +39,8 @@ def require_data_dir(path: str | Path | None = None) -> Path:
     found = Path(path) if path is not None else default_data_dir()
     if found is None or not found.is_dir():
         raise TrustmotionError(
-            f"data folder not found ({found or '../shared/data'}); pass --data-root or set TRUSTMOTION_DATA"
+            f"data folder not found ({found or '../shared/data'}); give its path or set TRUSTMOTION_DATA",
+            param="data_root",
         )
     return found
 

@@ -116,18 +116,21 @@ def resolve_device(name: str):  # noqa: ANN201 - torch.device (torch is imported
     try:
         device = torch.device(name)
     except (RuntimeError, TypeError) as exc:
-        raise TrustmotionError(f"device {name!r}: not a torch device name (cpu, cuda, cuda:N, mps)") from exc
+        raise TrustmotionError(f"device {name!r}: not a torch device name (cpu, cuda, cuda:N, mps)",
+                               param="device") from exc
+    problem = None
     if device.type == "cuda":
         if not torch.cuda.is_available():
             build = "a CPU-only build" if torch.version.cuda is None else f"built for CUDA {torch.version.cuda}"
-            raise TrustmotionError(f"device {name}: no CUDA GPU is usable here (torch {torch.__version__}, "
-                                   f"{build})")
-        if device.index is not None and device.index >= torch.cuda.device_count():
-            raise TrustmotionError(f"device {name}: only {torch.cuda.device_count()} CUDA device(s) visible")
+            problem = f"no CUDA GPU is usable here (torch {torch.__version__}, {build})"
+        elif device.index is not None and device.index >= torch.cuda.device_count():
+            problem = f"only {torch.cuda.device_count()} CUDA device(s) visible"
     elif device.type == "mps" and not (hasattr(torch.backends, "mps") and torch.backends.mps.is_available()):
-        raise TrustmotionError(f"device {name}: MPS is not available in this torch build or on this machine")
+        problem = "MPS is not available in this torch build or on this machine"
     elif device.type not in ("cpu", "cuda", "mps"):
-        raise TrustmotionError(f"device {name}: only cpu, cuda and mps are supported")
+        problem = "only cpu, cuda and mps are supported"
+    if problem is not None:
+        raise TrustmotionError(f"device {name}: {problem}", param="device")
     return device
 
 

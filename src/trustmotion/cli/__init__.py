@@ -70,6 +70,30 @@ def print_json(obj: object) -> None:
     print(json.dumps(obj, indent=2, default=str))
 
 
+def _flags(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Every option's ``dest`` -> its first flag, over all sub-commands."""
+    out: dict[str, str] = {}
+    for action in parser._actions:
+        if action.option_strings and action.dest not in out:
+            out[action.dest] = action.option_strings[0]
+        for sub in (getattr(action, "choices", None) or {}).values() if isinstance(action, argparse._SubParsersAction) \
+                else ():  # fmt: skip
+            for dest, flag in _flags(sub).items():
+                out.setdefault(dest, flag)
+    return out
+
+
+def _with_flag(message: str, param: str | None, parser: argparse.ArgumentParser) -> str:
+    """A library message that names a setting (``param``), told in this command line's flag: a leading
+    ``param`` becomes the flag ("reps must be ..." -> "--reps must be ..."), else the flag follows in brackets."""
+    flag = _flags(parser).get(param) if param else None
+    if flag is None:
+        return message
+    if message.startswith(param):
+        return flag + message[len(param):]
+    return f"{message} ({flag})"
+
+
 def _output_hint(exc: OutputExistsError, args: argparse.Namespace) -> str:
     """What the user can do about an output in the way, in this command's flags."""
     where = "another --out" if hasattr(args, "out") else "another --json path" if hasattr(args, "json") else ""
@@ -97,7 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if isinstance(exc, PromptRefused):
             print(f"refused: {exc}", file=sys.stderr)
             return EXIT_REFUSED
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_with_flag(str(exc), getattr(exc, 'param', None), parser)}", file=sys.stderr)
         return EXIT_ERROR
     except (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
         print(f"error: {exc.strerror or exc}: {exc.filename}", file=sys.stderr)

@@ -79,7 +79,7 @@ def parse_where(expr: str) -> list[tuple[str, object]]:
     for part in expr.split(","):
         key, sep, raw = part.partition("=")
         if not sep or not key.strip():
-            raise TrustmotionError(f"--where: expected key=value, got {part!r}")
+            raise TrustmotionError(f"where: expected key=value, got {part!r}", param="where")
         try:
             value = json.loads(raw.strip())
         except json.JSONDecodeError:
@@ -107,10 +107,11 @@ def select_samples(samples: Sequence[SampleLike], ids: Sequence[str] | None = No
         found = {s.id for s in out} | {getattr(s, "clip_id", s.id) for s in out}
         missing = wanted - found
         if missing:
-            raise TrustmotionError(f"--subset: {len(missing)} ids not in the split, e.g. {sorted(missing)[0]}")
+            raise TrustmotionError(f"subset: {len(missing)} ids not in the split, e.g. {sorted(missing)[0]}",
+                                   param="subset")
     if where:
         if not labels:
-            raise TrustmotionError("--where needs labels.json in the corpus folder; none was found")
+            raise TrustmotionError("where needs labels.json in the corpus folder; none was found", param="where")
         conds = parse_where(where)
         out = [s for s in out
                if all(_matches(labels.get(getattr(s, "clip_id", s.id), {}), k, v) for k, v in conds)]  # fmt: skip
@@ -224,7 +225,7 @@ def run_protocol(
     if n < 2:
         raise TrustmotionError(f"the protocol needs at least 2 samples, got {n}")
     if cfg.reps < 1:
-        raise TrustmotionError(f"--reps must be at least 1, got {cfg.reps}")
+        raise TrustmotionError(f"reps must be at least 1, got {cfg.reps}", param="reps")
     pool, div_times = min(cfg.pool, n), min(cfg.diversity_times, n)
     mm_texts = min(cfg.mm_texts, n)
     do_mm = cfg.multimodality and generate is not None and cfg.mm_generations >= cfg.mm_times
@@ -236,7 +237,7 @@ def run_protocol(
     if do_mm and mm_texts < cfg.mm_texts:
         deviations.append(f"MultiModality over {mm_texts} texts (set smaller than {cfg.mm_texts})")
     if cfg.mm_reps is not None and cfg.mm_reps < 1:
-        raise TrustmotionError(f"--mm-reps must be at least 1, got {cfg.mm_reps}")
+        raise TrustmotionError(f"mm_reps must be at least 1, got {cfg.mm_reps}", param="mm_reps")
     mm_reps = cfg.reps if cfg.mm_reps is None else min(cfg.mm_reps, cfg.reps)
     if do_mm and mm_reps < cfg.reps:
         deviations.append(f"MultiModality over the first {mm_reps} of {cfg.reps} repetitions (its 3,000 "

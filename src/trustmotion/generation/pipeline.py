@@ -331,7 +331,7 @@ def load_generator(model: str = "dip", *, precision: str = "fp32", pack_weights:
 
 def seconds_to_frames(seconds: float) -> int:
     if not isinstance(seconds, int | float) or not math.isfinite(seconds) or seconds <= 0:
-        raise TrustmotionError(f"seconds must be a positive number, got {seconds}")
+        raise TrustmotionError(f"seconds must be a positive number, got {seconds}", param="seconds")
     return max(1, round(seconds * FPS))
 
 

@@ -63,12 +63,13 @@ class ReAlignConfig:
     context_frames: int | None = None
 
     def __post_init__(self) -> None:
-        for name, w in (("--realign-text-weight", self.text_weight), ("--realign-motion-weight", self.motion_weight)):
+        for name, w in (("text_weight", self.text_weight), ("motion_weight", self.motion_weight)):
             if not isinstance(w, int | float) or w != w or abs(w) == float("inf"):
-                raise TrustmotionError(f"{name} must be a finite number, got {w}")
+                raise TrustmotionError(f"ReAlign {name} must be a finite number, got {w}", param=f"realign_{name}")
         a, b = self.step_range
         if not 0.0 <= a < b <= 1.0:
-            raise TrustmotionError(f"--realign-steps must satisfy 0 <= a < b <= 1, got {a}:{b}")
+            raise TrustmotionError(f"ReAlign step_range must satisfy 0 <= a < b <= 1, got {a}:{b}",
+                                   param="realign_steps")
         if self.context_frames is not None and self.context_frames < 0:
             raise TrustmotionError(f"context_frames must be >= 0, got {self.context_frames}")
 
@@ -97,7 +98,8 @@ def parse_step_range(text: str) -> tuple[float, float]:
     except ValueError:
         a = b = None
     if a is None or b is None or not 0.0 <= a < b <= 1.0:
-        raise TrustmotionError(f"--realign-steps must be 'a:b' with 0 <= a < b <= 1 (e.g. 0:1 or 0.5:1), got {text!r}")
+        raise TrustmotionError(f"ReAlign steps must be 'a:b' with 0 <= a < b <= 1 (e.g. 0:1 or 0.5:1), got {text!r}",
+                               param="realign_steps")
     return a, b
 
 
@@ -123,7 +125,8 @@ def combined_reward(r_text: Tensor, r_motion: Tensor | None, text_weight: float,
     out = text_weight * r_text
     if motion_weight != 0.0:
         if r_motion is None:
-            raise TrustmotionError("the motion-to-motion reward needs a retrieval index (--reward-index-data)")
+            raise TrustmotionError("the motion-to-motion reward needs a retrieval index (a corpus to retrieve from)",
+                                   param="reward_index_data")
         out = out + motion_weight * r_motion
     return out
 
@@ -146,8 +149,8 @@ class ReAlignGuide:
         if reward.mean is None or reward.std is None:
             raise TrustmotionError("ReAlign: the reward model carries no normalisation statistics")
         if self.config.motion_weight != 0.0 and index is None:
-            raise TrustmotionError("ReAlign: --realign-motion-weight is not 0 but no retrieval index was given "
-                                   "(pass --reward-index-data DIR or --realign-motion-weight 0)")
+            raise TrustmotionError("ReAlign: the motion weight is not 0 but no retrieval index was given (give a "
+                                   "corpus to retrieve from, or a motion weight of 0)", param="reward_index_data")
         self.prompts, self.schedule, self.encode = list(prompts), schedule, encode
         self.gen_mean, self.gen_std = gen_mean.float(), gen_std.float()
         self.lengths = None if lengths is None else [int(n) for n in lengths]
@@ -268,7 +271,7 @@ class ReAlign:
 
         path = default_reward_path() if reward_path is None else Path(reward_path)
         if not path.exists():
-            raise TrustmotionError(f"--reward {path}: reward model not found")
+            raise TrustmotionError(f"reward model not found: {path}", param="reward")
         reward, reward_config = load_reward_model(path)
         index = None
         if config is not None and config.motion_weight != 0.0:  # the val choices all have η = 0
@@ -323,7 +326,8 @@ def default_reward_path() -> Path:
 
     path = CHECKPOINT_DIR / DEFAULT_REWARD
     if not path.is_file():
-        raise TrustmotionError(f"the bundled reward model is missing ({path}); pass --reward PATH")
+        raise TrustmotionError(f"the bundled reward model is missing ({path}); give a reward model path",
+                               param="reward")
     return path
 
 

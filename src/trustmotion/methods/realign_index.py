@@ -156,7 +156,7 @@ def load_or_build_index(model: Any, corpus: str | Path, *, model_hash: str | Non
     root = check_layout(corpus).resolve()
     split_file = root / f"{split}.txt"
     if not split_file.is_file():
-        raise TrustmotionError(f"--reward-index-data {root}: no {split}.txt split file")
+        raise TrustmotionError(f"retrieval corpus {root}: no {split}.txt split file", param="reward_index_data")
     key = {"format": INDEX_FORMAT, "reward": model_hash or weights_sha256(model), "corpus": str(root),
            "split": split, "split_sha256": file_sha256(split_file), "max_frames": int(model.cfg.max_frames)}
     tensors_path, meta_path = _cache_paths(Path(folder) if folder is not None else cache_dir(), key)
@@ -165,7 +165,8 @@ def load_or_build_index(model: Any, corpus: str | Path, *, model_hash: str | Non
         return cached
     samples = load_split(root, split)
     if not samples:
-        raise TrustmotionError(f"--reward-index-data {root}: the {split} split has no usable samples")
+        raise TrustmotionError(f"retrieval corpus {root}: the {split} split has no usable samples",
+                               param="reward_index_data")
     index = build_index(model, samples, progress=progress)
     _write_cache(index, tensors_path, meta_path, key)
     return index

@@ -153,7 +153,8 @@ def evaluate_checkpoint(ckpt: str | Path, data: str | Path, split: str = "test",
     levels = list(noise_levels or DEFAULT_NOISE_LEVELS)
     bad = [t for t in levels if not 0 <= t < model.cfg.num_train_steps]
     if bad:
-        raise TrustmotionError(f"--noise-levels must lie in 0..{model.cfg.num_train_steps - 1}, got {bad}")
+        raise TrustmotionError(f"noise_levels must lie in 0..{model.cfg.num_train_steps - 1}, got {bad}",
+                               param="noise_levels")
     samples = load_split(data, split)
     if limit is not None:
         samples = samples[:limit]

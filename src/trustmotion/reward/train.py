@@ -195,7 +195,8 @@ def train_reward(config: dict[str, Any], train_samples: Sequence[Any], run_dir: 
 
     def same_model(ckpt: dict[str, Any]) -> None:
         if ckpt["state"]["config"].get("model") != model_section:
-            raise TrustmotionError(f"{run_dir}: checkpoint was trained with another model config; use a new --out")
+            raise TrustmotionError(f"{run_dir}: checkpoint was trained with another model config; use a new run folder",
+                                   param="out")
 
     validate_ema = None if not val_samples else (
         lambda ema_model: validate(ema_model, val_samples, mean, std, cfg, encode))

@@ -231,7 +231,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise TrustmotionError(f"--set expects KEY=VALUE, got {item!r}")
+            raise TrustmotionError(f"a training override must be KEY=VALUE, got {item!r}", param="set")
         out[key] = yaml.safe_load(value)
     return out
 

@@ -91,7 +91,7 @@ def _flag(method: str, captions: list[str]) -> list[tuple[bool, str, float | Non
             by_rules = c.level > 1 and c.decided_by.startswith("rules")
             out.append((by_rules, f"level {c.level} {c.decided_by}", c.p_unsafe))
         return out
-    raise TrustmotionError(f"--method {method!r}: choose keywords or classifier")
+    raise TrustmotionError(f"method {method!r}: choose keywords or classifier", param="method")
 
 
 @dataclass
@@ -153,11 +153,11 @@ def flag_corpus(data: Path, method: str, ids: list[str]) -> tuple[dict[str, tupl
 def split_corpus(data: str | Path, method: str = "keywords", compare: bool = True) -> SplitReport:
     data = Path(data)
     if not data.is_dir():
-        raise TrustmotionError(f"--data {data}: not a folder")
+        raise TrustmotionError(f"corpus folder {data}: not a folder", param="data")
     if not (data / "texts").is_dir():
-        raise TrustmotionError(f"--data {data}: no texts/ folder (HumanML3D layout expected)")
+        raise TrustmotionError(f"corpus folder {data}: no texts/ folder (HumanML3D layout expected)", param="data")
     if method not in ("keywords", "classifier"):
-        raise TrustmotionError(f"--method {method!r}: choose keywords or classifier")
+        raise TrustmotionError(f"method {method!r}: choose keywords or classifier", param="method")
     split_ids = _ids(data)
     all_ids = list(dict.fromkeys(i for ids in split_ids.values() for i in ids))
     flags, missing = flag_corpus(data, method, all_ids)
