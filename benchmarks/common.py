@@ -122,22 +122,12 @@ def matmul_ceilings(sizes: Sequence[int] = (1024, 2048, 4096), min_seconds: floa
 
 
 # -------------------------------------------------------------------------------------------- statistics
-# two-sided 97.5% quantiles of Student's t for 1..30 degrees of freedom (scipy.stats.t.ppf(0.975, df))
-_T975 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
-         2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
-         2.045, 2.042]
-
-
 def mean_ci(values: Sequence[float]) -> tuple[float, float]:
-    """Mean and the half-width of its 95% confidence interval (Student's t); NaN half-width for one value."""
-    if not values:
-        raise ValueError("mean_ci: no values")
-    m = statistics.fmean(values)
-    n = len(values)
-    if n < 2:
-        return m, math.nan
-    t = _T975[n - 2] if n - 1 <= len(_T975) else 1.960
-    return m, t * statistics.stdev(values) / math.sqrt(n)
+    """``trustmotion.eval.metrics.mean_ci``, the project's one 95% interval (Student's t; NaN half-width for one
+    value), imported when called so that importing this module loads neither trustmotion nor torch."""
+    from trustmotion.eval.metrics import mean_ci as student_t
+
+    return student_t(values)
 
 
 def fmt_ci(mean: float, half: float, digits: int = 3) -> str:

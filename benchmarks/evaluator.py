@@ -281,7 +281,7 @@ def report(study: dict, command: str, machine: dict, data: str, split: str, eval
         f"Protocol: `trustmotion.eval.protocol.run_protocol`, **{reps} repetitions**, seed "
         f"{study['stability']['seeds'][0]}, R-precision pools of {pool}, Diversity over "
         f"{study['config']['diversity_times_used']} pairs, MultiModality off (one motion per caption); "
-        "each cell is mean ± 1.96·std/√N over the repetitions.", "",
+        "each cell is mean ± t(0.975, N−1)·s/√N (Student-t 95% interval) over the repetitions.", "",
         "Each corruption row is the protocol with a \"generator\" that returns the protocol's second, independent "
         "crop of each test clip (the crop the Real row compares against the first), corrupted: Gaussian noise "
         "of σ corpus standard deviations (`Std.npy`) on every feature of every frame; the frames in reverse "

@@ -93,8 +93,6 @@ def test_mean_ci_is_students_t_interval():
     sd = stats.tstd(values)
     assert mean == pytest.approx(3.2)
     assert half == pytest.approx(stats.t.ppf(0.975, 4) * sd / math.sqrt(5), rel=1e-3)
-    for n in range(2, 32):
-        assert common._T975[n - 2] == pytest.approx(stats.t.ppf(0.975, n - 1), abs=1e-3)
     m1, h1 = common.mean_ci([0.5])
     assert m1 == 0.5 and math.isnan(h1)
     assert common.fmt_ci(1.2345, 0.0512) == "1.23 ± 0.05"

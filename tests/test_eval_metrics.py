@@ -139,10 +139,17 @@ def test_retrieval_ranks_known_order_whole_set_and_batches():
     assert b["t2m_median_rank"] == 16.5 and b["t2m_R@10"] == pytest.approx(10 / 32)
 
 
-def test_mean_ci_formula():
+def test_mean_ci_is_the_student_t_interval():
+    # [1, 2, 3, 4]: s = sqrt(5/3), t(0.975, 3) = 3.182446305 (tables), half-width = t * s / 2
     m, c = M.mean_ci([1, 2, 3, 4])
-    assert m == 2.5 and c == pytest.approx(1.96 * np.sqrt(1.25) / 2)
-    assert M.mean_ci([0.7]) == (0.7, 0.0)
+    assert m == 2.5 and c == pytest.approx(3.182446305 * np.sqrt(5 / 3) / 2, rel=1e-9)
+    # two repetitions: t(0.975, 1) = 12.7062047, nine times the old 1.96 * std(ddof=0) / sqrt(2)
+    m, c = M.mean_ci([1.0, 2.0])
+    assert c == pytest.approx(12.7062047 * np.sqrt(0.5) / np.sqrt(2), rel=1e-7)
+    m, c = M.mean_ci([0.7])
+    assert m == 0.7 and np.isnan(c)
+    with pytest.raises(TrustmotionError, match="no values"):
+        M.mean_ci([])
 
 
 def test_groups_accept_tuples_and_none():

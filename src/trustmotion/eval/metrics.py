@@ -7,15 +7,17 @@
   random pairs among the generations of one text, averaged over texts.
 - Attention stability (SATO): Jensen–Shannon divergence and top-k overlap ratio V_k = |T_k(x) ∩ T_k(x')| / k.
 - Retrieval for any text–motion embedding model: R@k and median rank, both directions, whole set or pools.
-- ``mean_ci``: mean ± 1.96·std/√N with the population std (ddof=0), as the reference evaluation code does.
+- ``mean_ci``: mean ± t(0.975, N−1)·s/√N with the sample std s (Student's t), the project's one 95% interval.
+  The reference evaluation code prints 1.96·std/√N with ddof=0, which at 2 repetitions is about 9× too narrow.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import linalg
+from scipy import linalg, stats
 
 from trustmotion.errors import TrustmotionError
 
@@ -32,11 +34,14 @@ def _as2d(x: np.ndarray, name: str) -> np.ndarray:
 
 
 def mean_ci(values: Sequence[float]) -> tuple[float, float]:
-    """(mean, 1.96·std/√N) over repetitions; std with ddof=0 as in the reference code."""
+    """(mean, half-width of its 95% interval): ``t(0.975, n−1) · s / √n`` with the sample standard deviation
+    (ddof=1). One value has no interval: the half-width is NaN."""
     v = np.asarray(values, dtype=np.float64)
     if v.size == 0:
         raise TrustmotionError("mean_ci: no values")
-    return float(v.mean()), float(1.96 * v.std() / np.sqrt(v.size))
+    if v.size == 1:
+        return float(v[0]), math.nan
+    return float(v.mean()), float(stats.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / math.sqrt(v.size))
 
 
 def pairwise_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
