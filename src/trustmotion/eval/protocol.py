@@ -12,7 +12,8 @@ One repetition (FACTS.md; MDM/text-to-motion evaluation code):
 The "Real" row is computed the same way with the "generator" returning a second, independent crop of the
 ground-truth clip at the same length (so its FID is near, not exactly, 0); its MultiModality is undefined
 (one motion per caption) and reported as null, as the papers print "-". Each metric is reported over the
-repetitions as mean ± the Student-t 95% half-width (``metrics.mean_ci``). ``fid_real_train_vs_test`` is FID between real train and test crops.
+repetitions as mean ± the Student-t 95% half-width (``metrics.mean_ci``). ``fid_real_train_vs_test`` is FID
+between real train and test crops.
 
 Deviations from the HumanML3D setting (also listed in each result's ``config.deviations``):
 - the Bandai corpus is resampled from 30 to 20 fps by its builder, which cuts clips longer than 196 frames
