@@ -106,15 +106,19 @@ def test_bf16_denoiser_is_accurate_to_bf16_rounding(name):
 
 @pytest.mark.parametrize("name", ["dip", "mdm"])
 def test_bf16_generation_stays_near_the_fp32_path(name):
-    """Same seed, bf16 (packed weights) vs fp32 over whole 6-s rollouts: mean joint-position difference at most
-    6 cm and 95% of joint positions within 12 cm (measured DiP 1-4 cm mean / at most 9 cm p95, MDM 1-4 / 7 cm,
-    on AVX2, AVX-512 and AMX CPUs alike). Not the single worst joint: the bundled DiP's bow has a one-frame head
-    snap of 76 cm in fp32 itself, and bf16 rounding moves it by two frames on one CPU and not on another, so the
-    worst joint measures where that snap falls (53 cm on an AVX2-only CPU, 15 cm elsewhere), not bf16."""
+    """Same seed, bf16 (packed weights) vs fp32 over whole 6-s rollouts, measured as the two things a motion is:
+    the pose (joints relative to the root) and the root's path. Absolute joint positions mix the two, and the
+    root's position is the running sum of 120 per-frame velocities, so a run's bf16 rounding adds up over its
+    path (the per-call test above is where bf16's accuracy itself is checked). Nor the single worst joint: the
+    bundled DiP's bow has a one-frame head snap in fp32 itself that bf16 rounding can move by a frame or two."""
     prompts = ["a person walks forward", "a person waves the right hand", "a person bows", "a person runs forward"]
     fp32 = load_generator(name).generate(prompts, [FRAMES] * len(prompts), seed=0).joints()
     bf16 = load_generator(name, precision="bf16").generate(prompts, [FRAMES] * len(prompts), seed=0).joints()
-    errors = [np.linalg.norm(a - b, axis=-1) for a, b in zip(fp32, bf16, strict=True)]
-    assert _mean(e.mean() for e in errors) < 0.06
-    assert max(float(np.percentile(e, 95)) for e in errors) < 0.12
-    assert min(float(e.max()) for e in errors) > 0  # bf16 did run: the paths differ
+    for prompt, a, b in zip(prompts, fp32, bf16, strict=True):
+        pose = np.linalg.norm((a - a[:, :1]) - (b - b[:, :1]), axis=-1)
+        assert pose.mean() < 0.03, (prompt, pose.mean())
+        assert np.percentile(pose, 95) < 0.08, (prompt, np.percentile(pose, 95))
+        path = np.linalg.norm(np.diff(a[:, 0, [0, 2]], axis=0), axis=-1).sum()  # ground distance covered
+        drift = np.linalg.norm(a[:, 0] - b[:, 0], axis=-1).max()
+        assert drift < 0.10 + 0.02 * path, (prompt, drift, path)
+    assert max(float(np.abs(a - b).max()) for a, b in zip(fp32, bf16, strict=True)) > 0  # bf16 did run
