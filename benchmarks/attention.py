@@ -12,9 +12,11 @@ generators use (classifier-free guidance doubles the batch; 4 heads): DiP attend
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -109,11 +111,38 @@ def end_to_end(repeats: int) -> tuple[list[list], float]:
     return rows, ceiling
 
 
+def format_section(store: dict[str, Any]) -> str:
+    """The section of one run from what ``--store`` keeps of it (the measured rows, ready as table cells)."""
+    mi, rows = store["machine"], store["rows"]
+    head = ["shape", "batch × heads", "Lq", "Lk", "head dim", "key mask", "SDPA ms", "SDPA GFLOP/s", "SDPA max err",
+            "explicit ms", "explicit GFLOP/s", "explicit max err", "SDPA time / explicit"]  # fmt: skip
+    text = "\n".join([
+        f"Reproduce: `{store['command']}`", "",
+        f"Machine: {mi['cpu']}, {mi['logical_cpus']} logical CPUs, torch {mi['torch']}, {mi['threads']} threads, "
+        f"load average {mi['load_average']}, {mi['date_utc']}.", "",
+        f"bf16 inputs; ms = mean ± 95% interval over {store['repeats']} calls after 3 warm-up calls; GFLOP/s on the "
+        "two products' FLOPs (4·B·H·Lq·Lk·d); max err = largest absolute difference from fp32 SDPA on the same "
+        "inputs (unit-variance Q, K, V). 'explicit' = `trustmotion.models.attention.batched_attention`: QKᵀ by "
+        "(b)addbmm with the mask as -inf, fp32 softmax, then ·V.", "",
+        markdown_table(head, rows), ""])  # fmt: skip
+    e2e = store.get("end_to_end")
+    if e2e is not None:
+        text += "\n".join([
+            "", f"End to end: batch-32 generation (CFG on, the config's steps), s / motion = mean ± 95% interval "
+            f"over {store['generation_repeats']} generations after a 1-step warm-up; % of the bf16 matmul ceiling "
+            f"measured in this run ({e2e['ceiling']:.0f} GFLOP/s); FLOPs counted as in 'Generation speed (compare)'.",
+            "", markdown_table(["configuration", "weights", "runs", "s / motion (95% CI)", "GFLOP/s", "% of ceiling",
+                                "× vs SDPA"], e2e["rows"]), ""])  # fmt: skip
+    return text
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--results", type=Path, default=RESULTS)
+    p.add_argument("--store", type=Path, metavar="JSON", help="also write what the section is made of "
+                   "(benchmarks/results/speed_attention.json: benchmarks/results_md.py renders it)")
     p.add_argument("--generation-repeats", type=int, default=4, help="timed batch-32 generations per row "
                    "of the end-to-end table (0: kernels only)")
     args = p.parse_args(argv)
@@ -121,26 +150,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     with torch.inference_mode():
         rows = [measure(s, args.repeats) for s in SHAPES]
     e2e = end_to_end(args.generation_repeats) if args.generation_repeats > 0 else None
-    mi = machine_info()
-    head = ["shape", "batch × heads", "Lq", "Lk", "head dim", "key mask", "SDPA ms", "SDPA GFLOP/s", "SDPA max err",
-            "explicit ms", "explicit GFLOP/s", "explicit max err", "SDPA time / explicit"]  # fmt: skip
-    text = "\n".join([
-        f"Reproduce: `{command_line('attention.py', argv)}`", "",
-        f"Machine: {mi['cpu']}, {mi['logical_cpus']} logical CPUs, torch {mi['torch']}, {mi['threads']} threads, "
-        f"load average {mi['load_average']}, {mi['date_utc']}.", "",
-        f"bf16 inputs; ms = mean ± 95% interval over {args.repeats} calls after 3 warm-up calls; GFLOP/s on the "
-        "two products' FLOPs (4·B·H·Lq·Lk·d); max err = largest absolute difference from fp32 SDPA on the same "
-        "inputs (unit-variance Q, K, V). 'explicit' = `trustmotion.models.attention.batched_attention`: QKᵀ by "
-        "(b)addbmm with the mask as -inf, fp32 softmax, then ·V.", "",
-        markdown_table(head, rows), ""])  # fmt: skip
-    if e2e is not None:
-        e2e_rows, ceiling = e2e
-        text += "\n".join([
-            "", f"End to end: batch-32 generation (CFG on, the config's steps), s / motion = mean ± 95% interval "
-            f"over {args.generation_repeats} generations after a 1-step warm-up; % of the bf16 matmul ceiling "
-            f"measured in this run ({ceiling:.0f} GFLOP/s); FLOPs counted as in 'Generation speed (compare)'.", "",
-            markdown_table(["configuration", "weights", "runs", "s / motion (95% CI)", "GFLOP/s", "% of ceiling",
-                            "× vs SDPA"], e2e_rows), ""])  # fmt: skip
+    store = {"command": command_line("attention.py", argv), "machine": machine_info(), "repeats": args.repeats,
+             "rows": rows, "generation_repeats": args.generation_repeats,
+             "end_to_end": None if e2e is None else {"rows": e2e[0], "ceiling": e2e[1]}}  # fmt: skip
+    if args.store is not None:
+        args.store.parent.mkdir(parents=True, exist_ok=True)
+        args.store.write_text(json.dumps(store, indent=1) + "\n", encoding="utf-8")
+        print(f"wrote the store {args.store}", file=sys.stderr)
+    text = format_section(store)
     print(text)
     replace_section(args.results, "Attention kernels at the generators' shapes (issue 7)", text)
     print(f"wrote {args.results}", file=sys.stderr)

@@ -44,7 +44,10 @@ def targets(result: dict[str, Any]) -> dict[str, float]:
     return {"r3": R3_FACTOR * real_r3, "fid": FID_FACTOR * result["fid_real_train_vs_test"]}
 
 
-def report(results: dict[str, dict[str, Any]], command: str) -> str:
+def report(results: dict[str, dict[str, Any]], command: str | None) -> str:
+    """The section from ``trustmotion evaluate --json`` results (name → result): the setting line, the table,
+    the targets and the deviations; the reproduce line first unless ``command`` is None (the committed
+    RESULTS.md keeps it in benchmarks/readings.md)."""
     first = next(iter(results.values()))
     goal = targets(first)
     head = ["generator", *(h for _, h in COLUMNS), "reps", "s / rep"]
@@ -69,7 +72,7 @@ def report(results: dict[str, dict[str, Any]], command: str) -> str:
 
     mm = "MultiModality " + "; ".join(f"{name}: {mm_of(res['config'])}" for name, res in results.items())
     lines = [
-        f"Reproduce: {command}", "",
+        *([f"Reproduce: {command}", ""] if command is not None else []),
         f"Split `{c.get('split')}` of `{c.get('data')}` ({c['n_samples']} samples), repetitions per row in the "
         f"table, mean ± 95% interval; evaluator `{Path(str(c.get('evaluator'))).name}`; {mm}. "
         "FID(real train, real test) "

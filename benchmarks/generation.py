@@ -116,15 +116,19 @@ class Case:
     def arch(self) -> str:
         return self.model.split("_")[0]
 
-    def switches(self) -> str:
+    def switches(self, products: str | None = None) -> str:
+        """The configuration in words; ``products`` is ``models.packed.default_products()`` of the machine the
+        case ran on (None: this machine's), so a stored run is described as it ran."""
         parts = [self.precision] if self.device == "cpu" else [self.device, self.precision]
         if self.precision == "bf16" and not self.compile and self.device == "cpu":
             if not self.packed:
                 parts.append("unpacked weights")
             else:  # where the CPU has no bf16 arithmetic, packing takes the products in fp32 (models.packed)
-                from trustmotion.models.packed import default_products
+                if products is None:
+                    from trustmotion.models.packed import default_products
 
-                parts.append("packed weights" if default_products() == "onednn" else "fp32 products of bf16 weights")
+                    products = default_products()
+                parts.append("packed weights" if products == "onednn" else "fp32 products of bf16 weights")
             if self.packed and self.fused:
                 parts.append("fused GELU/residual")
         if self.arch == "dip":
@@ -138,8 +142,8 @@ class Case:
             parts.append("freed memory kept")
         return ", ".join(parts)
 
-    def label(self) -> str:
-        return f"{self.model} {self.frames}f b{self.batch} {self.switches()}"
+    def label(self, products: str | None = None) -> str:
+        return f"{self.model} {self.frames}f b{self.batch} {self.switches(products)}"
 
 
 def plan(quick: bool = False, full: bool = False, compile_: bool = False, base: str = "bf16",
@@ -630,12 +634,13 @@ HEADERS = ["configuration", "weights", "runs", "s / motion (95% CI)", "frames/s"
            "% of ceiling", "× vs base"]
 
 
-def row_cells(r: dict[str, Any], by_label: dict[str, dict[str, Any]], base: Case | None) -> list[Any]:
+def row_cells(r: dict[str, Any], by_label: dict[str, dict[str, Any]], base: Case | None,
+              products: str | None = None) -> list[Any]:  # fmt: skip
     speedup = ""
-    if base is not None and base.label() in by_label:
-        speedup = f"{by_label[base.label()]['s_per_motion'] / r['s_per_motion']:.2f}"
+    if base is not None and base.label(products) in by_label:
+        speedup = f"{by_label[base.label(products)]['s_per_motion'] / r['s_per_motion']:.2f}"
     c = r["case"]
-    name = f"{c['model']}, {c['frames']} frames, batch {c['batch']}: {Case(**c).switches()}"
+    name = f"{c['model']}, {c['frames']} frames, batch {c['batch']}: {Case(**c).switches(products)}"
     if not r["finite"]:
         name += " (non-finite output!)"
     return [name, r["weights"], r["repeats"], fmt_ci(r["s_per_motion"], r["s_per_motion_ci95"]),
@@ -643,7 +648,7 @@ def row_cells(r: dict[str, Any], by_label: dict[str, dict[str, Any]], base: Case
             round(r["pct_of_ceiling"], 1), speedup]
 
 
-def ladder_summary(selected: list[tuple[Case, Case | None, dict[str, Any]]]) -> list[str]:
+def ladder_summary(selected: list[tuple[Case, Case | None, dict[str, Any]]], products: str | None = None) -> list[str]:
     """One line per compare target: first rung -> last rung, total speed-up."""
     lines, start = [], None
     for k, (c, b, r) in enumerate(selected):
@@ -653,7 +658,8 @@ def ladder_summary(selected: list[tuple[Case, Case | None, dict[str, Any]]]) -> 
         if last and start is not None:
             s0 = start[1]["s_per_motion"]
             lines.append(f"- {c.model}, {c.frames} frames, batch {c.batch}: {s0:.3g} s → {r['s_per_motion']:.3g} s "
-                         f"per motion ({s0 / r['s_per_motion']:.2f}×; {start[0].switches()} → {c.switches()})")
+                         f"per motion ({s0 / r['s_per_motion']:.2f}×; {start[0].switches(products)} → "
+                         f"{c.switches(products)})")
     return [*lines, ""] if lines else []
 
 
@@ -668,8 +674,13 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
                   rows: list[tuple[str, Case, Case | None, dict[str, Any]]], text: dict[str, Any] | None,
                   copies: dict[str, float], wall_s: float, planned: int | None = None,
                   cold: list[dict[str, Any]] | None = None, threads: list[dict[str, Any]] | None = None,
-                  breakdown: list[dict[str, Any]] | None = None) -> str:
-    """The Markdown section: how it was produced, the ceilings, the tables and what the columns mean."""
+                  breakdown: list[dict[str, Any]] | None = None, openmp: str | None = None,
+                  products: str | None = None) -> str:
+    """The Markdown section: how it was produced, the ceilings, the tables and what the columns mean.
+
+    ``openmp`` and ``products`` describe the machine of the run (``describe_openmp_wait()`` and
+    ``models.packed.default_products()``; None: this process's), so a stored run renders as it ran."""
+    openmp = describe_openmp_wait() if openmp is None else openmp
     by_label = {r["label"]: r for _, _, _, r in rows}
     out = [f"Produced by `{command}` ({wall_s / 60:.1f} min) on {info['date_utc']}.", ""]
     if planned is not None and planned > len(rows):
@@ -680,7 +691,7 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
            f"load average at the start: {info['load_average']}",
            *([f"- GPU: {info['gpu']} (the models run there; text encoding and the report on the CPU)"]
              if info.get("gpu") else []),
-           f"- torch {info['torch']}, {info['threads']} threads, OpenMP waiting: {describe_openmp_wait()}, "
+           f"- torch {info['torch']}, {info['threads']} threads, OpenMP waiting: {openmp}, "
            f"Python {info['python']}",
            "- Matmul ceilings measured in this run (square n × n matmuls, best run of the best size): "
            + "; ".join(f"{k} {v['gflops']:.0f} GFLOP/s (n = {v['n']}; by size: "
@@ -692,10 +703,10 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
         if table != "compare":  # the compare ladder keeps its order
             selected.sort(key=lambda cbr: row_order(cbr[0]))
         if selected:
-            out += [f"### {title}", "", markdown_table(HEADERS, [row_cells(r, by_label, b) for c, b, r in selected]),
-                    ""]
+            cells = [row_cells(r, by_label, b, products) for c, b, r in selected]
+            out += [f"### {title}", "", markdown_table(HEADERS, cells), ""]
         if table == "compare":
-            out += ladder_summary(selected)
+            out += ladder_summary(selected, products)
     compiled = [(c, r) for _, c, _, r in rows if c.compile]
     if compiled:
         out += ["torch.compile time (the 1-step warm-up call that compiles, outside the timed runs): "
@@ -710,13 +721,13 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
             here = by_label.get(t["label"])
             ratio = f"{t['s_per_motion'] / here['s_per_motion']:.2f}" if here else ""
             c = t["case"]
-            table.append([f"{c['model']}, {c['frames']} frames, batch {c['batch']}: {Case(**c).switches()}",
+            table.append([f"{c['model']}, {c['frames']} frames, batch {c['batch']}: {Case(**c).switches(products)}",
                           f"{t['waiting']}, {t['threads']} thread{'s' if t['threads'] > 1 else ''}", t["repeats"],
                           fmt_ci(t["s_per_motion"], t["s_per_motion_ci95"]), ratio])
         rung = "fp32 SDPA" if all(t["case"]["precision"] == "fp32" for t in threads) else "packed bf16"
         out += ["### Thread settings", "",
                 f"The {rung} row of each batch-1 ladder (the default path) again, in a fresh process with "
-                f"other OpenMP settings (this run: {describe_openmp_wait()}, {info['threads']} threads). Sleeping "
+                f"other OpenMP settings (this run: {openmp}, {info['threads']} threads). Sleeping "
                 "idle threads (PASSIVE) must be "
                 "woken for every operator, which on a quiet machine costs more than the second thread gains.", "",
                 markdown_table(["configuration", "OpenMP waiting, threads", "runs", "s / motion (95% CI)",
@@ -724,7 +735,7 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
     if breakdown:
         kinds = [k for k, _ in OP_KINDS] + ["other operators", "outside operators"]
         table = [[f"{b['case']['model']}, {b['case']['frames']} frames, batch {b['case']['batch']}: "
-                  f"{Case(**b['case']).switches()}", f"{100 * b['attention_flop_share']:.1f}",
+                  f"{Case(**b['case']).switches(products)}", f"{100 * b['attention_flop_share']:.1f}",
                   *(f"{100 * b['share'][k]:.0f}" for k in kinds), f"{b['products_gflops']:.0f}",
                   f"{b['attention_gflops']:.0f}"] for b in breakdown]  # fmt: skip
         fp32_only = all(b["case"]["precision"] == "fp32" for b in breakdown)  # --fp32-only's ladders
@@ -766,6 +777,37 @@ def format_report(info: dict[str, Any], command: str, ceilings: dict[str, dict[s
     return "\n".join(out) + "\n"
 
 
+# -------------------------------------------------------------------------------------------------- store
+def write_store(path: Path, section: str, info: dict[str, Any], command: str, ceilings: dict[str, dict[str, Any]],
+                rows: list[tuple[str, Case, Case | None, dict[str, Any]]], text: dict[str, Any] | None,
+                copies: dict[str, float], wall_s: float, cold: list[dict[str, Any]] | None,
+                threads: list[dict[str, Any]] | None, breakdown: list[dict[str, Any]] | None) -> None:
+    """``format_report``'s arguments as JSON, with the run's OpenMP waiting and bf16 products (what the
+    report reads from the machine), so ``format_store`` renders the same section anywhere."""
+    from trustmotion.models.packed import default_products
+
+    store = {"section": section, "machine": info, "command": command, "ceilings": ceilings,
+             "rows": [{"table": t, "case": asdict(c), "base": asdict(b) if b else None, "result": r}
+                      for t, c, b, r in rows],
+             "text_encoder": text, "bf16_copy_s": copies, "wall_s": wall_s, "cold_start": cold or [],
+             "thread_settings": threads or [], "time_breakdown": breakdown or [],
+             "openmp": describe_openmp_wait(), "products": default_products()}  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(store, indent=1, default=float) + "\n", encoding="utf-8")
+
+
+def format_store(store: dict[str, Any]) -> str:
+    """The section ``format_report`` wrote for the run a ``--store`` file holds."""
+    rows = [(r["table"], Case(**r["case"]), Case(**r["base"]) if r["base"] else None, r["result"])
+            for r in store["rows"]]
+    text = store.get("text_encoder")
+    if text is not None:  # JSON keys are strings; format_report looks the batch sizes up as ints
+        text = {**text, "encode_s": {int(k): v for k, v in text["encode_s"].items()}}
+    return format_report(store["machine"], store["command"], store["ceilings"], rows, text, store["bf16_copy_s"],
+                         store["wall_s"], cold=store["cold_start"], threads=store["thread_settings"],
+                         breakdown=store["time_breakdown"], openmp=store["openmp"], products=store["products"])
+
+
 # --------------------------------------------------------------------------------------------------- main
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
@@ -797,6 +839,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--no-write", action="store_true", help="print only")
     p.add_argument("--list", action="store_true", help="print the configurations that would be timed, and exit")
     p.add_argument("--json", type=Path, default=None, help="also write the raw results as JSON here")
+    p.add_argument("--store", type=Path, default=None, metavar="JSON", help="also write what the report is made "
+                   "of (benchmarks/results/speed_generation*.json: benchmarks/results_md.py renders it)")
     p.add_argument("--encodings", type=Path, default=None, help="read the 32 prompts' text encodings from this "
                    "file (written by --save-encodings) instead of running MiniLM, e.g. on a GPU machine without it")
     p.add_argument("--save-encodings", type=Path, default=None, metavar="FILE",
@@ -939,8 +983,13 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
                     and not c.fused]  # fmt: skip
         threads = bench_thread_settings(defaults, args, ceiling_values)
         breakdown = [time_breakdown(loaded[c.model], c, encodings[c.batch]) for c in ends]
-    report = format_report(info, command, ceilings, results, text, copies, time.perf_counter() - start, cold=cold,
-                           threads=threads, breakdown=breakdown)
+    wall_s = time.perf_counter() - start
+    report = format_report(info, command, ceilings, results, text, copies, wall_s, cold=cold, threads=threads,
+                           breakdown=breakdown)
+    if args.store is not None:
+        write_store(args.store, section, info, command, ceilings, results, text, copies, wall_s, cold, threads,
+                    breakdown)
+        print(f"wrote the store {args.store}", file=sys.stderr)
     print(f"## {section}\n\n{report}")
     if target is not None:
         replace_section(target, section, report)

@@ -342,6 +342,18 @@ def machine_labels(results: Sequence[dict[str, Any]]) -> tuple[list[str], list[s
 
 def report(mode: str, results: Sequence[dict[str, Any]], command: str, machine: dict[str, Any],
            info: dict[str, Any], missing: Sequence[str] = ()) -> str:  # fmt: skip
+    """The section of one run: how it was invoked, the machine it ran on, then ``report_body``."""
+    return "\n".join([f"Reproduce: `{command}`", "",
+                      f"Machine: {machine['cpu']}, {machine['logical_cpus']} logical CPUs, torch {machine['torch']}, "
+                      f"{machine['threads']} threads, load average {machine['load_average']}, {machine['date_utc']}.",
+                      "", report_body(mode, results, info, missing)])  # fmt: skip
+
+
+def report_body(mode: str, results: Sequence[dict[str, Any]], info: dict[str, Any],
+                missing: Sequence[str] = ()) -> str:  # fmt: skip
+    """What a store holds of a table (``info`` and the rows, in the table's order): the setting line, the
+    table, the machines of its times, the rows not run yet and, for ``select``, the chosen row.
+    ``benchmarks/results_md.py`` renders the committed tables with it."""
     threads = {r.get("threads") for r in results}
     per_row = len(threads) > 1  # rows from lanes with other thread counts: say which, beside their time
     machines, legend = machine_labels(results)  # rows from other machines: say which, likewise
@@ -352,10 +364,7 @@ def report(mode: str, results: Sequence[dict[str, Any]], command: str, machine: 
         tags = [str(r.get("threads"))] * per_row + ([machines[i]] if machines else [])
         rows.append([r["row"]["name"], *(cell(r["generated"][k]) for k, _ in COLUMNS),
                      f"{r['s_per_motion']:.3f}" + (f" ({', '.join(tags)})" if tags else "")])
-    lines = [f"Reproduce: `{command}`", "",
-             f"Machine: {machine['cpu']}, {machine['logical_cpus']} logical CPUs, torch {machine['torch']}, "
-             f"{machine['threads']} threads, load average {machine['load_average']}, {machine['date_utc']}.", "",
-             f"Generator {info['generator']}; split `{info['split']}` ({info['n']} samples), {info['reps']} "
+    lines = [f"Generator {info['generator']}; split `{info['split']}` ({info['n']} samples), {info['reps']} "
              f"repetitions (mean ± 95% interval), MultiModality off; evaluator `{info['evaluator']}`; "
              f"{info['seconds'] / 60:.0f} min in all{info.get('realign', '')}"
              f"{'; prompts batched in order of length' if info.get('length_sorted') else ''}.", "",

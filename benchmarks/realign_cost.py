@@ -16,6 +16,7 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as benchmarks/realign.py, whose costs this explains
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
@@ -78,6 +79,20 @@ def report(times: dict[tuple[float, bool, bool], list[tuple[float, float]]]) -> 
                            "rest s / motion"], rows)
 
 
+def format_section(store: dict[str, Any]) -> str:
+    """The report of one run from what ``--store`` keeps of it: how it was run, the machine, the setting and
+    ``report``'s table."""
+    info = store["machine"]
+    times = {(t["guidance"], t["realign"], t["flush"]): [tuple(x) for x in t["runs"]] for t in store["times"]}
+    return "\n".join([
+        f"Reproduce: `{store['command']}`",
+        f"Machine: {info['cpu']} ({info['logical_cpus']} logical CPUs; flags: {info['cpu_flags']}), "
+        f"torch {info['torch']}, {info['threads']} threads, load average {info['load_average']}, {info['date_utc']}",
+        f"{store['model']}_default ({store['precision']}), batch {store['batch']} × {store['frames']} frames, ReAlign "
+        f"at μ = {store['text_weight']:g}, η = 0, every step; mean ± 95% CI over {store['repeats']} runs", "",
+        report(times)])  # fmt: skip
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", default="mdm", choices=("mdm", "dip"))
@@ -88,6 +103,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--precision", default="bf16", choices=("fp32", "bf16"))
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--flush-denormal", choices=("no", "both"), default="no")
+    p.add_argument("--store", type=Path, metavar="JSON", help="also write what the report is made of "
+                   "(benchmarks/results/speed_realign_cost.json: benchmarks/results_md.py renders it)")
     args = p.parse_args(argv)
     if args.batch < 1 or args.frames < 1 or args.repeats < 1:
         p.error("--batch, --frames and --repeats must be positive")
@@ -105,13 +122,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     # warm-up outside the timings, through the guide too, so no row pays the reward's first backward
     time_rows(gen, realign, [(args.guidance[0], True, False)], 1, min(args.frames, 40), 1)
     times = time_rows(gen, realign, configs, args.batch, args.frames, args.repeats)
-    info = machine_info()
-    print(f"Reproduce: `{command_line('realign_cost.py', argv)}`")
-    print(f"Machine: {info['cpu']} ({info['logical_cpus']} logical CPUs; flags: {info['cpu_flags']}), "
-          f"torch {info['torch']}, {info['threads']} threads, load average {info['load_average']}, {info['date_utc']}")
-    print(f"{args.model}_default ({gen.precision}), batch {args.batch} × {args.frames} frames, ReAlign at "
-          f"μ = {realign.config_for(gen).text_weight:g}, η = 0, every step; mean ± 95% CI over {args.repeats} runs\n")
-    print(report(times))
+    store = {"command": command_line("realign_cost.py", argv), "machine": machine_info(), "model": args.model,
+             "precision": gen.precision, "batch": args.batch, "frames": args.frames,
+             "text_weight": realign.config_for(gen).text_weight, "repeats": args.repeats,
+             "times": [{"guidance": g, "realign": on, "flush": f, "runs": v} for (g, on, f), v in times.items()]}
+    if args.store is not None:
+        args.store.parent.mkdir(parents=True, exist_ok=True)
+        args.store.write_text(json.dumps(store, indent=1) + "\n", encoding="utf-8")
+        print(f"wrote the store {args.store}", file=sys.stderr)
+    print(format_section(store))
     return 0
 
 
