@@ -7,6 +7,9 @@ generators use (classifier-free guidance doubles the batch; 4 heads): DiP attend
 40 chunk) and a text memory of about 24 slots, MDM over 197 tokens, plus a sweep of lengths.
 
     python benchmarks/attention.py [--repeats 30] [--generation-repeats 4] [--results benchmarks/RESULTS.md]
+
+``--store benchmarks/results/speed_attention.json`` also keeps what the section is made of; the committed
+RESULTS.md is built from such stores by ``python benchmarks/results_md.py``.
 """
 
 from __future__ import annotations

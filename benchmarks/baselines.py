@@ -4,7 +4,8 @@
         --json runs/eval/dip.json            # and the same with --model mdm
     python benchmarks/baselines.py --result DiP=runs/eval/dip.json --result MDM=runs/eval/mdm.json
 
-Writes the "Generator baselines" section of benchmarks/RESULTS.md: the Real row, one row per generator (mean ±
+Prints and writes (``--results``) the "Generator baselines" section; the committed benchmarks/RESULTS.md is built
+from the JSON files by ``python benchmarks/results_md.py``. The section: the Real row, one row per generator (mean ±
 95% interval over the repetitions), the wall time per repetition, and the issue's targets (generated R@3 at
 least 0.85 × the real R@3, FID at most 3 × FID(real train, real test)) with the factor each row is off by.
 

@@ -1,6 +1,8 @@
 """Generation speed of DiP and MDM on this machine (issue 3 §6): seconds per motion, frames/s, FLOPs, GFLOP/s.
 
     python benchmarks/generation.py                 # the full table, written to benchmarks/RESULTS.md
+    python benchmarks/generation.py --store benchmarks/results/speed_generation.json   # also its store, which
+                                                    # benchmarks/results_md.py renders into the committed RESULTS.md
     python benchmarks/generation.py --quick         # 1 repeat on a few configurations (smoke test)
     python benchmarks/generation.py --compare       # issue 7: one means added per row, plus the cold start
     python benchmarks/generation.py --list          # what would be timed

@@ -29,7 +29,8 @@ machines names them beside s / motion.
 
 Selection rule (``select``): among the rows whose FID interval is not above the unguided row's (mean minus
 half-width at most the unguided mean plus half-width), the one with the highest R@3, ties broken by
-MM-Dist. Results go to ``benchmarks/RESULTS.md`` (one section per mode and model) with the command.
+MM-Dist. The report is printed and written as a section of ``--results`` (one per mode and model); the committed
+benchmarks/RESULTS.md is built from the ``--json`` stores by ``python benchmarks/results_md.py``.
 """
 
 from __future__ import annotations

@@ -7,6 +7,9 @@ Each configuration generates one batch of ``--batch`` prompts of ``--frames`` fr
 alternating order (forward, then backward) so a drifting machine speed falls on every row alike. With
 ``--flush-denormal both`` each row is also run with denormal floats flushed to zero, to tell whether tiny
 gradients slow the arithmetic. Nothing else should run on the CPU meanwhile.
+
+``--store benchmarks/results/speed_realign_cost.json`` also keeps what the report is made of; the committed
+RESULTS.md is built from such stores by ``python benchmarks/results_md.py``.
 """
 
 from __future__ import annotations
