@@ -4,7 +4,8 @@
         --json runs/eval/dip.json            # and the same with --model mdm
     python benchmarks/baselines.py --result DiP=runs/eval/dip.json --result MDM=runs/eval/mdm.json
 
-Writes the "Generator baselines" section of benchmarks/RESULTS.md: the Real row, one row per generator (mean ±
+Prints and writes (``--results``) the "Generator baselines" section; the committed benchmarks/RESULTS.md is built
+from the JSON files by ``python benchmarks/results_md.py``. The section: the Real row, one row per generator (mean ±
 95% interval over the repetitions), the wall time per repetition, and the issue's targets (generated R@3 at
 least 0.85 × the real R@3, FID at most 3 × FID(real train, real test)) with the factor each row is off by.
 
@@ -44,7 +45,10 @@ def targets(result: dict[str, Any]) -> dict[str, float]:
     return {"r3": R3_FACTOR * real_r3, "fid": FID_FACTOR * result["fid_real_train_vs_test"]}
 
 
-def report(results: dict[str, dict[str, Any]], command: str) -> str:
+def report(results: dict[str, dict[str, Any]], command: str | None) -> str:
+    """The section from ``trustmotion evaluate --json`` results (name → result): the setting line, the table,
+    the targets and the deviations; the reproduce line first unless ``command`` is None (the committed
+    RESULTS.md keeps it in benchmarks/readings.md)."""
     first = next(iter(results.values()))
     goal = targets(first)
     head = ["generator", *(h for _, h in COLUMNS), "reps", "s / rep"]
@@ -69,7 +73,7 @@ def report(results: dict[str, dict[str, Any]], command: str) -> str:
 
     mm = "MultiModality " + "; ".join(f"{name}: {mm_of(res['config'])}" for name, res in results.items())
     lines = [
-        f"Reproduce: {command}", "",
+        *([f"Reproduce: {command}", ""] if command is not None else []),
         f"Split `{c.get('split')}` of `{c.get('data')}` ({c['n_samples']} samples), repetitions per row in the "
         f"table, mean ± 95% interval; evaluator `{Path(str(c.get('evaluator'))).name}`; {mm}. "
         "FID(real train, real test) "
