@@ -37,8 +37,9 @@ def test_train_evaluator_writes_checkpoint_recipe_and_log(checkpoint, capsys):
     side = json.loads(checkpoint.with_suffix(".json").read_text())
     assert side["config"]["text_hidden"] == 32 and side["group_by"] == ["content", "style"]
     assert side["training"]["epochs"] == 2 and side["command"].startswith("trustmotion")
-    log = checkpoint.with_suffix(".log.jsonl").read_text().splitlines()
+    log = (checkpoint.with_suffix(".run") / "log.jsonl").read_text().splitlines()  # the engine's run folder
     assert len(log) == 2 and "val_top3" in json.loads(log[0]) and "val_group_top1" in json.loads(log[0])
+    assert (checkpoint.with_suffix(".run") / "best.json").is_file()
 
 
 def test_train_evaluator_refuses_to_overwrite_and_bad_config(checkpoint, corpus, tmp_path, capsys):

@@ -109,10 +109,10 @@ def test_tiny_evaluator_learns_separable_data(tmp_path):
     train, val = synthetic_samples(4, seed=0), synthetic_samples(1, seed=1)
     summary = train_evaluator(train, val, tmp_path / "tiny.safetensors", TINY,
                               TrainConfig(epochs=30, lr=3e-3, batch_size=16, seed=0, threads=1),
-                              log_path=tmp_path / "log.jsonl", progress=False)  # fmt: skip
+                              run_dir=tmp_path / "run", progress=False)  # fmt: skip
     assert summary["best"]["val_top3"] >= 0.9 and summary["best"]["val_top1"] >= 0.4  # chance 3/32, 1/32
-    rows = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
-    assert len(rows) == 30 and rows[-1]["loss"] < rows[0]["loss"]
+    rows = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == list(range(1, 31)) and rows[-1]["epoch_loss"] < rows[0]["epoch_loss"]
     model = load_evaluator(tmp_path / "tiny.safetensors")
     t = model.embed_texts([s.tokens[0] for s in val])
     m = model.embed_motions([s.features for s in val])

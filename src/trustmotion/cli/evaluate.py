@@ -44,7 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     tr.add_argument("--threads", type=int, help="override train.threads (torch CPU threads)")
     tr.add_argument("--group-by", help="labels.json keys whose equal values are not negatives, comma-separated "
                     "(e.g. content,style); overrides the config's group_by")  # fmt: skip
-    tr.add_argument("--log", type=Path, help="JSONL training log (default: <out>.log.jsonl)")
+    tr.add_argument("--run-dir", type=Path, help="checkpoints and log.jsonl (default: <out>.run); a killed run "
+                    "started again with the same arguments resumes from its last epoch")
     tr.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
     tr.add_argument("--json", action="store_true", help="print the training summary as JSON")
     tr.set_defaults(handler=_train_evaluator)
@@ -164,7 +165,7 @@ def _train_evaluator(args: argparse.Namespace) -> int:
     summary = train_evaluator(
         train, val, args.out, model_cfg, train_cfg,
         train_groups=_groups(train, labels, keys), val_groups=_groups(val, labels, keys),
-        log_path=args.log or args.out.with_suffix(".log.jsonl"), recipe=recipe,
+        run_dir=args.run_dir, recipe=recipe,
     )  # fmt: skip
     if args.json:
         print_json(summary)

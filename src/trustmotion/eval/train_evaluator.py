@@ -16,7 +16,6 @@ pre-trained: both encoders train end to end.
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -35,6 +34,7 @@ from trustmotion.eval.evaluator import (
 )
 from trustmotion.eval.metrics import mm_dist, r_precision
 from trustmotion.eval.sampling import SampleLike, crop_window, sample_tokens
+from trustmotion.train.engine import FitConfig, fit
 
 
 @dataclass
@@ -152,13 +152,14 @@ def train_evaluator(
     train_cfg: TrainConfig | None = None,
     train_groups: Sequence | None = None,
     val_groups: Sequence | None = None,
-    log_path: str | Path | None = None,
+    run_dir: str | Path | None = None,
     recipe: dict | None = None,
     progress: bool = True,
 ) -> dict:
-    """Train, keep the weights with the best validation R@3, save them to ``out``; returns a summary."""
-    from tqdm import tqdm
-
+    """Train through the engine (``train.engine.fit``: one epoch of steps per validation, the best val R@3
+    kept, early stop after ``patience`` epochs without a better one), save the best weights to ``out``; returns
+    a summary. ``run_dir`` (default ``<out without .safetensors>.run``) holds the checkpoints and ``log.jsonl``;
+    a killed run started again with the same arguments resumes from its last epoch."""
     model_cfg = model_cfg or EvaluatorConfig()
     train_cfg = train_cfg or TrainConfig()
     if train_cfg.loss not in ("infonce", "margin"):
@@ -167,61 +168,67 @@ def train_evaluator(
         raise TrustmotionError(f"train split has {len(train)} samples; the evaluator needs at least 2")
     if len(val) < 2:
         raise TrustmotionError(f"validation split has {len(val)} samples; need at least 2")
+    out = Path(out)
+    run_dir = Path(run_dir) if run_dir is not None else out.with_suffix(".run")
     torch.set_num_threads(train_cfg.threads)
     torch.manual_seed(train_cfg.seed)
     rng = np.random.default_rng(train_cfg.seed)
 
     mean, std = evaluator_statistics([s.features for s in train], model_cfg.feat_bias)
     model = Evaluator(model_cfg, mean, std)
-    opt = torch.optim.AdamW(model.parameters(), lr=train_cfg.lr, weight_decay=train_cfg.weight_decay)
     train_pairs, val_pairs = _Pairs(train, train_groups), _Pairs(val, val_groups)
-    log = open(log_path, "w") if log_path else None  # noqa: SIM115 - closed in finally
-    best, best_state, since_best, history = None, None, 0, []
-    t0 = time.time()
     bs = min(train_cfg.batch_size, len(train))
-    try:
-        bar = tqdm(range(1, train_cfg.epochs + 1), desc="evaluator", unit="epoch", disable=not progress)
-        for epoch in bar:
-            model.train()
-            order = rng.permutation(len(train))
-            sums = np.zeros(3)
-            n_batches = len(order) // bs  # drop the last partial batch: negatives need a full batch
-            for b in range(n_batches):
-                motions, tokens, ids, caps, groups = train_pairs.draw(order[b * bs : (b + 1) * bs], rng)
-                x, n = model.motion_batch(motions)
-                text = model.text_encoder(*model.text_batch(tokens))
-                motion = model.motion_encoder(x, n)
-                a, b = contrastive_loss(text, motion, negative_mask(ids, caps, groups), train_cfg)
-                loss = a + b
-                opt.zero_grad()
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(model.parameters(), train_cfg.grad_clip)
-                opt.step()
-                sums += [loss.item(), a.item(), b.item()]
-            row = {"epoch": epoch, "loss": sums[0] / n_batches, "term_a": sums[1] / n_batches,
-                   "term_b": sums[2] / n_batches, **validate(model, val_pairs, train_cfg.seed + 1),
-                   "seconds": round(time.time() - t0, 2)}  # fmt: skip
-            history.append(row)
-            if log:
-                log.write(json.dumps(row) + "\n")
-                log.flush()
-            score = (row["val_top3"], row["val_top1"])
-            if best is None or score > best:
-                best, since_best = score, 0
-                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-                best_row = row
-            else:
-                since_best += 1
-            bar.set_postfix(loss=f"{row['loss']:.2f}", r3=f"{row['val_top3']:.3f}")
-            if train_cfg.patience and since_best >= train_cfg.patience:
-                break
-    finally:
-        if log:
-            log.close()
-    model.load_state_dict(best_state)
-    summary = {"best_epoch": best_row["epoch"], "best": best_row, "epochs_run": len(history),
-               "train_samples": len(train), "val_samples": len(val),
-               "parameters": parameter_count(model), "seconds": round(time.time() - t0, 1)}  # fmt: skip
+    per_epoch = len(train) // bs  # drop the last partial batch: negatives need a full batch
+    # draws come from one running generator, in the order of the steps; its state (and the epoch's order and
+    # loss sums) travel in the checkpoints, so a resumed run draws what an uninterrupted one would
+    epoch = {"number": 0, "order": [], "sums": [0.0, 0.0, 0.0]}
+
+    def loss_fn(net: nn.Module, step: int) -> dict[str, torch.Tensor]:
+        b = step % per_epoch
+        if b == 0:
+            epoch.update(number=step // per_epoch + 1, order=rng.permutation(len(train)).tolist(), sums=[0.0] * 3)
+        motions, tokens, ids, caps, groups = train_pairs.draw(epoch["order"][b * bs : (b + 1) * bs], rng)
+        x, n = net.motion_batch(motions)
+        text = net.text_encoder(*net.text_batch(tokens))
+        motion = net.motion_encoder(x, n)
+        term_a, term_b = contrastive_loss(text, motion, negative_mask(ids, caps, groups), train_cfg)
+        loss = term_a + term_b
+        epoch["sums"] = [t + v.item() for t, v in zip(epoch["sums"], (loss, term_a, term_b), strict=True)]
+        return {"loss": loss, "term_a": term_a, "term_b": term_b}
+
+    def validate_epoch(module: nn.Module) -> dict[str, float]:
+        a, b, c = (v / per_epoch for v in epoch["sums"])
+        metrics = validate(module, val_pairs, train_cfg.seed + 1)  # val_top3 first: the progress bar shows it
+        return {"val_top3": metrics.pop("val_top3"), "epoch": epoch["number"], "epoch_loss": a,
+                "epoch_term_a": b, "epoch_term_b": c, **metrics}  # fmt: skip
+
+    def get_state() -> dict:
+        return {"rng": rng.bit_generator.state, **epoch}
+
+    def set_state(state: dict) -> None:
+        rng.bit_generator.state = state["rng"]
+        epoch.update(number=int(state["number"]), order=list(state["order"]), sums=list(state["sums"]))
+
+    config = {"model": asdict(model_cfg), "train": asdict(train_cfg), "train_samples": len(train),
+              "val_samples": len(val)}  # fmt: skip
+
+    def same_run(ckpt: dict) -> None:
+        if ckpt["state"].get("config") != json.loads(json.dumps(config)):
+            raise TrustmotionError(f"{run_dir} holds checkpoints of another evaluator run (other settings or "
+                                   "data); choose another run folder or delete it", param="run_dir")
+
+    fit_cfg = FitConfig(steps=train_cfg.epochs * per_epoch, lr=train_cfg.lr, weight_decay=train_cfg.weight_decay,
+                        grad_clip=train_cfg.grad_clip, ema_decay=0.0, log_every=per_epoch, val_every=per_epoch,
+                        ckpt_every=per_epoch, patience=train_cfg.patience, progress=progress)  # fmt: skip
+    result = fit(model, loss_fn, run_dir, fit_cfg, config=config, validate=validate_epoch, check_checkpoint=same_run,
+                 select=lambda v: (v["val_top3"], v["val_top1"]), get_state=get_state,
+                 set_state=set_state, desc="evaluator", show={"term_a": "a"})  # fmt: skip
+    model.load_state_dict(result.best_state)
+    best_row = result.best["val"]
+    summary = {"best_epoch": best_row["epoch"], "best": best_row, "epochs_run": result.step // per_epoch,
+               "stopped_early": result.stopped_early, "train_samples": len(train), "val_samples": len(val),
+               "parameters": parameter_count(model), "seconds": round(result.wall_s, 1),
+               "run_dir": str(run_dir)}  # fmt: skip
     side = {"training": asdict(train_cfg), "result": summary, **(recipe or {})}
     save_evaluator(model, out, recipe=side)
     return summary

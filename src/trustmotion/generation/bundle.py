@@ -46,7 +46,7 @@ def write_bundle(
     out: str | Path, *, step: int = 0, recipe: dict | None = None, dtype: torch.dtype = torch.float16,
 ) -> Path:
     """Write a generator bundle (weights stored in ``dtype``, statistics in float32), atomically."""
-    from trustmotion.train.checkpoint import _atomic_save_tensors
+    from trustmotion.train.checkpoint import atomic_save_tensors
 
     tensors = {k: (v.to(dtype) if v.is_floating_point() else v) for k, v in weights.items()}
     for name, arr in (("mean", mean), ("std", std), ("rest_pose", rest_pose)):
@@ -55,7 +55,7 @@ def write_bundle(
             "recipe": json.dumps(recipe or {})}
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_save_tensors(tensors, out, metadata=meta)
+    atomic_save_tensors(tensors, out, metadata=meta)
     out.chmod(0o644)  # a shipped file, readable by everyone (the temporary file was private)
     return out
 

@@ -28,7 +28,8 @@ from trustmotion.errors import TrustmotionError
 STATE_FILES = ("model.safetensors", "ema.safetensors", "optimizer.safetensors", "state.json")
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so a reader sees the old file or the new one, never a part (temp + rename)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
@@ -37,7 +38,8 @@ def _atomic_write_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _atomic_save_tensors(tensors: dict[str, torch.Tensor], path: Path, metadata: dict[str, str] | None = None):
+def atomic_save_tensors(tensors: dict[str, torch.Tensor], path: Path, metadata: dict[str, str] | None = None) -> None:
+    """Save ``tensors`` as a safetensors file at ``path`` atomically (temp + rename)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, tmp, metadata=metadata)
@@ -90,21 +92,21 @@ def save_checkpoint(
     final = root / f"step_{step:08d}"
     tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{final.name}.", suffix=".tmp"))
     try:
-        _atomic_save_tensors(_unwrap(model).state_dict(), tmp / "model.safetensors")
-        _atomic_save_tensors(ema.state_dict(), tmp / "ema.safetensors")
+        atomic_save_tensors(_unwrap(model).state_dict(), tmp / "model.safetensors")
+        atomic_save_tensors(ema.state_dict(), tmp / "ema.safetensors")
         opt_tensors, opt_meta = optimizer_tensors(optimizer)
         opt_tensors["rng.torch"] = torch.get_rng_state()
-        _atomic_save_tensors(opt_tensors, tmp / "optimizer.safetensors")
+        atomic_save_tensors(opt_tensors, tmp / "optimizer.safetensors")
         state = {"step": step, "config": config, "optimizer": opt_meta,
                  "ema_updates": ema.num_updates, "extra": extra or {}}
-        _atomic_write_text(tmp / "state.json", json.dumps(state, indent=1))
+        atomic_write_text(tmp / "state.json", json.dumps(state, indent=1))
         if final.exists():  # a re-run of the same step replaces it
             shutil.rmtree(final)
         os.replace(tmp, final)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
-    _atomic_write_text(root / "latest.json", json.dumps({"step": step, "path": final.name}))
+    atomic_write_text(root / "latest.json", json.dumps({"step": step, "path": final.name}))
     old = sorted(p for p in root.glob("step_*") if p.is_dir() and p != final)
     for p in old[: max(0, len(old) - (keep - 1))]:
         shutil.rmtree(p, ignore_errors=True)
@@ -158,7 +160,7 @@ def export_model(
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"config": json.dumps(ckpt["state"]["config"]), "step": str(ckpt["state"]["step"]),
             "weights": "ema" if use_ema else "raw"}
-    _atomic_save_tensors(tensors, out, metadata=meta)
+    atomic_save_tensors(tensors, out, metadata=meta)
     return out
 
 

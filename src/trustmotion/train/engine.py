@@ -9,8 +9,14 @@ exact resume from the run folder's latest checkpoint after a kill (only the step
 re-run). Under ``torchrun`` the caller wraps the model for DDP (``wrap``) and the engine keeps the file writing
 to rank 0 (``is_main``) with a barrier after each checkpoint.
 
+With ``select`` (a score of a validation's metrics, higher is better) the engine keeps the best validated
+weights in the run folder (``best.safetensors``, ``best.json``) and stops early after ``cfg.patience``
+validations without a better score; the best score and the early stop are part of each checkpoint, so a
+resumed run selects as an uninterrupted one does.
+
 The batches must be a function of the step (``train.dataset.plan_batch``), so a resumed run draws the same
-batches as an uninterrupted one.
+batches as an uninterrupted one; a trainer whose draws come from a running random generator instead hands
+its state to ``get_state``/``set_state``, stored in each checkpoint.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from __future__ import annotations
 import copy
 import json
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +32,14 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from trustmotion.train.checkpoint import latest_checkpoint, load_checkpoint, restore, save_checkpoint
+from trustmotion.train.checkpoint import (
+    atomic_save_tensors,
+    atomic_write_text,
+    latest_checkpoint,
+    load_checkpoint,
+    restore,
+    save_checkpoint,
+)
 from trustmotion.train.ema import EMA
 
 LossFn = Callable[[nn.Module, int], dict[str, Tensor | float]]
@@ -47,6 +60,7 @@ class FitConfig:
     ckpt_every: int = 250
     keep_checkpoints: int = 2
     time_budget_s: float | None = None  # stop (with a checkpoint) after this long: one "sitting"
+    patience: int = 0  # with fit(select=...): stop after this many validations without a better score (0: never)
     progress: bool = True
 
 
@@ -78,6 +92,46 @@ class FitResult:
     wall_s: float
     model: nn.Module
     ema: nn.Module
+    best: dict[str, Any] | None = None  # with select: {"step", "score", "val"} of the best validation
+    best_state: dict[str, Tensor] | None = None  # with select: the validated module's weights at that step
+    stopped_early: bool = False
+
+
+class _Best:
+    """The best validation so far (``select``'s score, higher is better) and the validations since it; its
+    weights live in ``best.safetensors``, its record in ``best.json`` and in every checkpoint."""
+
+    def __init__(self, run_dir: Path, select: Callable[[dict[str, float]], Sequence[float] | float]):
+        self.run_dir, self.select = run_dir, select
+        self.record: dict[str, Any] | None = None
+        self.since, self.stopped = 0, False
+
+    @staticmethod
+    def _score(value: Sequence[float] | float) -> tuple[float, ...]:
+        return tuple(float(v) for v in value) if isinstance(value, Sequence) else (float(value),)
+
+    def update(self, step: int, val: dict[str, float], module: nn.Module, write: bool) -> None:
+        score = self._score(self.select(val))
+        if self.record is None or score > tuple(self.record["score"]):
+            self.record, self.since = {"step": step, "score": list(score), "val": val}, 0
+            if write:
+                atomic_save_tensors(module.state_dict(), self.run_dir / "best.safetensors")
+                atomic_write_text(self.run_dir / "best.json", json.dumps(self.record, indent=1))
+        else:
+            self.since += 1
+
+    def state(self) -> dict[str, Any]:
+        return {"record": self.record, "since": self.since, "stopped": self.stopped}
+
+    def load(self, state: dict[str, Any] | None) -> None:
+        if state:
+            self.record, self.since, self.stopped = state["record"], int(state["since"]), bool(state["stopped"])
+
+    def weights(self) -> dict[str, Tensor] | None:
+        from safetensors.torch import load_file
+
+        path = self.run_dir / "best.safetensors"
+        return load_file(path) if self.record is not None and path.is_file() else None
 
 
 def fit(
@@ -99,6 +153,9 @@ def fit(
     is_main: bool = True,
     barrier: Callable[[], None] | None = None,
     on_step: Callable[[int, dict[str, float]], None] | None = None,
+    select: Callable[[dict[str, float]], Sequence[float] | float] | None = None,
+    get_state: Callable[[], dict[str, Any]] | None = None,
+    set_state: Callable[[dict[str, Any]], None] | None = None,
     desc: str = "train",
     show: dict[str, str] | None = None,
 ) -> FitResult:
@@ -111,7 +168,9 @@ def fit(
     ``on_resume(start)`` runs once the start step is known (reseeding per rank, say). ``wrap`` builds the
     network the loss runs through (DDP), ``reduce`` turns a loss term into the float all ranks log.
     ``on_step(step, terms)`` runs after every step (tests use it to simulate a crash); ``show`` maps terms to
-    progress-bar labels beside the loss.
+    progress-bar labels beside the loss. ``select(val)`` scores a validation (a number or a tuple compared in
+    order, higher is better) for the best weights and ``cfg.patience``; ``get_state()``/``set_state(state)``
+    carry a trainer's own JSON-able state (a running random generator) through the checkpoints.
     """
     run_dir = Path(run_dir)
     if is_main:
@@ -120,6 +179,7 @@ def fit(
                                   weight_decay=cfg.weight_decay)
     ema = EMA(model, cfg.ema_decay)
     log_path = run_dir / "log.jsonl"
+    best = _Best(run_dir, select) if select is not None else None
     start = 0
     ckpt_path = latest_checkpoint(run_dir) if resume else None
     if ckpt_path is not None:
@@ -127,6 +187,11 @@ def fit(
         if check_checkpoint is not None:
             check_checkpoint(ckpt)
         start = restore(ckpt, model, ema, optimizer)
+        saved = ckpt["state"].get("extra", {})
+        if best is not None:
+            best.load(saved.get("best"))
+        if set_state is not None and "trainer_state" in saved:
+            set_state(saved["trainer_state"])
         if is_main:
             trim_log(log_path, start)
     elif is_main:
@@ -147,7 +212,7 @@ def fit(
     terms: dict[str, float] = {}
     val: dict[str, float] = {}
     try:
-        for step in range(start, cfg.steps):
+        for step in range(start, cfg.steps if best is None or not best.stopped else start):
             for group in optimizer.param_groups:
                 group["lr"] = lr_at(cfg, step)
             out = loss_fn(net, step)
@@ -169,13 +234,22 @@ def fit(
                                          or (out_of_time and validate_on_timeout)):
                 val = validate(ema.module)
                 record = {**record, "step": done, **val}
+                if best is not None:
+                    best.update(done, val, ema.module, write=is_main)
+                    best.stopped = bool(cfg.patience) and best.since >= cfg.patience
+                    out_of_time = out_of_time or best.stopped  # checkpoint now, then stop
             if record and is_main:
                 with open(log_path, "a") as fh:
                     fh.write(json.dumps(record) + "\n")
             if done % cfg.ckpt_every == 0 or done == cfg.steps or out_of_time:
                 if is_main:
-                    save_checkpoint(run_dir, done, model, ema, optimizer, config,
-                                    extra={"loss": terms["loss"], **val}, keep=cfg.keep_checkpoints)
+                    extra = {"loss": terms["loss"], **val}
+                    if best is not None:
+                        extra["best"] = best.state()
+                    if get_state is not None:
+                        extra["trainer_state"] = get_state()
+                    save_checkpoint(run_dir, done, model, ema, optimizer, config, extra=extra,
+                                    keep=cfg.keep_checkpoints)
                 if barrier is not None:
                     barrier()
             if bar is not None:
@@ -192,7 +266,12 @@ def fit(
     finally:
         if bar is not None:
             bar.close()
-    return FitResult(step, terms, val, time.time() - t0, model, ema.module)
+    if best is None:
+        return FitResult(step, terms, val, time.time() - t0, model, ema.module)
+    if barrier is not None:
+        barrier()
+    return FitResult(step, terms, val, time.time() - t0, model, ema.module, best.record, best.weights(),
+                     best.stopped)
 
 
 __all__ = ["FitConfig", "FitResult", "fit", "frozen_copy", "lr_at", "trim_log"]
