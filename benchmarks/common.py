@@ -123,9 +123,9 @@ def matmul_ceilings(sizes: Sequence[int] = (1024, 2048, 4096), min_seconds: floa
 
 # -------------------------------------------------------------------------------------------- statistics
 def mean_ci(values: Sequence[float]) -> tuple[float, float]:
-    """``trustmotion.eval.metrics.mean_ci``, the project's one 95% interval (Student's t; NaN half-width for one
+    """``trustmotion.metrics.mean_ci``, the project's one 95% interval (Student's t; NaN half-width for one
     value), imported when called so that importing this module loads neither trustmotion nor torch."""
-    from trustmotion.eval.metrics import mean_ci as student_t
+    from trustmotion.metrics import mean_ci as student_t
 
     return student_t(values)
 

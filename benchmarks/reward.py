@@ -46,8 +46,8 @@ def parse_model(text: str) -> tuple[str, Path]:
 
 def model_info(path: Path) -> dict[str, Any]:
     """Training facts of a reward bundle/run for the report (steps, wall time, step awareness)."""
+    from trustmotion.models.weights import read_weights
     from trustmotion.reward.model import BUNDLE_NAME
-    from trustmotion.train.checkpoint import read_weights
 
     file = path / BUNDLE_NAME if path.is_dir() else path
     config, _, meta = read_weights(file, what="reward model")

@@ -17,9 +17,9 @@ from trustmotion.eval.evaluator import (
     parameter_count,
     save_evaluator,
 )
-from trustmotion.eval.metrics import r_precision
 from trustmotion.eval.synthetic import synthetic_samples
 from trustmotion.eval.train_evaluator import TrainConfig, infonce_loss, margin_loss, train_evaluator
+from trustmotion.metrics import r_precision
 
 TINY = EvaluatorConfig(text_hidden=32, motion_conv=32, motion_hidden=32, embed_dim=32, dropout=0.0)
 

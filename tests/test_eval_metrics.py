@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from trustmotion import metrics as M
 from trustmotion.errors import TrustmotionError
-from trustmotion.eval import metrics as M
 
 
 def test_fid_identical_sets_is_zero():

@@ -10,7 +10,7 @@ import torch
 
 from trustmotion.reward.model import load_reward_model
 from trustmotion.reward.retrieval import embed_pairs, eval_pairs, format_table, retrieval_table
-from trustmotion.reward.train import train_reward
+from trustmotion.train.reward import train_reward
 from trustmotion.train.synthetic import HashTextEncoder
 
 torch.set_num_threads(1)

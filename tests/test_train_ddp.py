@@ -55,7 +55,7 @@ def test_two_processes_match_one(tmp_path):
     assert state["step"] == 8
     # final weights agree too (1e-4: the key biases get zero gradient in theory, so Adam scales their
     # rounding noise up to ~2e-5; every other weight agrees to ~1e-6)
-    from trustmotion.train.checkpoint import latest_checkpoint, load_checkpoint
+    from trustmotion.models.weights import latest_checkpoint, load_checkpoint
 
     ddp_weights = load_checkpoint(latest_checkpoint(tmp_path / "ddp"))["model"]
     for k, v in single["model"].state_dict().items():

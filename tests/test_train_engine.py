@@ -15,7 +15,7 @@ from pathlib import Path
 import torch
 from safetensors.torch import load_file
 
-from trustmotion.train.checkpoint import latest_checkpoint
+from trustmotion.models.weights import latest_checkpoint
 from trustmotion.train.engine import FitConfig, frozen_copy, lr_at
 
 RUN = """
@@ -86,7 +86,7 @@ def test_a_refused_resume_leaves_the_run_as_it_was(tmp_path):
 
     from tests.test_reward_train import class_data, config
     from trustmotion.errors import TrustmotionError
-    from trustmotion.reward.train import train_reward
+    from trustmotion.train.reward import train_reward
     from trustmotion.train.synthetic import HashTextEncoder
 
     train, _ = class_data(2, seed=0)

@@ -20,7 +20,7 @@ from safetensors.torch import load_file
 from trustmotion.errors import TrustmotionError
 from trustmotion.eval.synthetic import synthetic_samples
 from trustmotion.eval.train_evaluator import TrainConfig, train_evaluator
-from trustmotion.train.checkpoint import latest_checkpoint
+from trustmotion.models.weights import latest_checkpoint
 
 RUN = """
 import sys, time, dataclasses, torch

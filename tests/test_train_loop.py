@@ -8,14 +8,8 @@ import torch
 
 from trustmotion.diffusion.schedule import cosine_schedule
 from trustmotion.models.build import build_model
-from trustmotion.train.checkpoint import (
-    export_model,
-    latest_checkpoint,
-    load_checkpoint,
-    load_model,
-    restore,
-    save_checkpoint,
-)
+from trustmotion.models.weights import export_model, latest_checkpoint, load_checkpoint, load_model
+from trustmotion.train.checkpoint import restore, save_checkpoint
 from trustmotion.train.dataset import TRAIN_STREAM, MotionWindows, TextBank, plan_batch
 from trustmotion.train.ema import EMA
 from trustmotion.train.loop import TrainConfig, diffusion_batch, train, validate

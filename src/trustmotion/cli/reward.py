@@ -60,8 +60,8 @@ def _train(args: argparse.Namespace) -> int:
     from trustmotion.data.humanml3d import load_split, load_statistics
     from trustmotion.reward.model import load_reward_config
     from trustmotion.reward.retrieval import label_groups
-    from trustmotion.reward.train import train_reward
     from trustmotion.text.encoder import load_text_encoder
+    from trustmotion.train.reward import train_reward
 
     if args.threads < 1:
         raise TrustmotionError(f"--threads must be at least 1, got {args.threads}")

@@ -37,8 +37,8 @@ import numpy as np
 
 from trustmotion.errors import OutputExistsError, TrustmotionError
 from trustmotion.eval.evaluator import Evaluator
-from trustmotion.eval.metrics import diversity, fid, mean_ci, mm_dist, multimodality, r_precision
 from trustmotion.eval.sampling import SampleLike, caption_text, crop_window, sample_tokens
+from trustmotion.metrics import diversity, fid, mean_ci, mm_dist, multimodality, r_precision
 
 Generator = Callable[[list[str], list[int], int], list[np.ndarray]]
 

@@ -32,8 +32,8 @@ from trustmotion.eval.evaluator import (
     parameter_count,
     save_evaluator,
 )
-from trustmotion.eval.metrics import mm_dist, r_precision
 from trustmotion.eval.sampling import SampleLike, crop_window, sample_tokens
+from trustmotion.metrics import mm_dist, r_precision
 from trustmotion.train.engine import FitConfig, fit
 
 

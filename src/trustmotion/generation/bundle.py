@@ -46,7 +46,7 @@ def write_bundle(
     out: str | Path, *, step: int = 0, recipe: dict | None = None, dtype: torch.dtype = torch.float16,
 ) -> Path:
     """Write a generator bundle (weights stored in ``dtype``, statistics in float32), atomically."""
-    from trustmotion.train.checkpoint import atomic_save_tensors
+    from trustmotion.models.weights import atomic_save_tensors
 
     tensors = {k: (v.to(dtype) if v.is_floating_point() else v) for k, v in weights.items()}
     for name, arr in (("mean", mean), ("std", std), ("rest_pose", rest_pose)):
@@ -66,7 +66,7 @@ def export_bundle(
 ) -> Path:
     """A shippable generator file from a training checkpoint (EMA weights) and its corpus statistics."""
     from trustmotion.data.humanml3d import load_split, load_statistics
-    from trustmotion.train.checkpoint import read_weights
+    from trustmotion.models.weights import read_weights
 
     config, weights, meta = read_weights(checkpoint)  # a run folder gives its latest checkpoint (EMA)
     mean, std = load_statistics(corpus)

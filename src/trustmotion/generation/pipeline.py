@@ -157,8 +157,8 @@ class Generator:
                  attention: str = "auto", device: str = "cpu") -> None:
         from trustmotion.models.attention import KERNELS, set_attention_kernel
         from trustmotion.models.build import build_model
+        from trustmotion.models.weights import read_weights
         from trustmotion.runtime import resolve_device
-        from trustmotion.train.checkpoint import read_weights
 
         self.device = resolve_device(str(device))  # before reading: a bad --device fails fast
 

@@ -312,7 +312,7 @@ def save_reward_model(model: RewardModel, path: str | Path, config: dict[str, An
 
 def load_reward_model(path: str | Path, use_ema: bool = True) -> tuple[RewardModel, dict[str, Any]]:
     """A float32 model in eval mode, from a bundle file, a checkpoint folder or a training run folder."""
-    from trustmotion.train.checkpoint import read_weights
+    from trustmotion.models.weights import read_weights
 
     path = Path(path)
     if path.is_dir() and (path / BUNDLE_NAME).is_file():

@@ -5,7 +5,7 @@ Each sample contributes one (caption, motion) pair; the caption and the crop (at
 are drawn from a generator seeded by (seed, sample index), and the noise at level t from (seed, t), so a
 table is reproducible and every model sees the same noisy motions. t indexes the generator's 1000-step
 training schedule; t = 0 is the clean motion. For the batches of 32 the pairs are shuffled once (seeded).
-Metrics come from ``trustmotion.eval.metrics.retrieval_metrics`` (cosine similarity).
+Metrics come from ``trustmotion.metrics.retrieval_metrics`` (cosine similarity).
 
 With ``groups`` (e.g. content + style labels of a corpus whose captions are paraphrases of a few labels),
 a retrieved item counts as correct when it shares the query's group; without, only its own pair counts.
@@ -23,7 +23,7 @@ import torch
 
 from trustmotion.diffusion.schedule import Schedule, cosine_schedule, q_sample
 from trustmotion.errors import TrustmotionError
-from trustmotion.eval.metrics import RETRIEVAL_KS, retrieval_metrics
+from trustmotion.metrics import RETRIEVAL_KS, retrieval_metrics
 
 DEFAULT_NOISE_LEVELS = (0, 50, 200, 500, 800)
 SMALL_BATCH = 32

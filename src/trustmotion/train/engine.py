@@ -32,14 +32,8 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from trustmotion.train.checkpoint import (
-    atomic_save_tensors,
-    atomic_write_text,
-    latest_checkpoint,
-    load_checkpoint,
-    restore,
-    save_checkpoint,
-)
+from trustmotion.models.weights import atomic_save_tensors, atomic_write_text, latest_checkpoint, load_checkpoint
+from trustmotion.train.checkpoint import restore, save_checkpoint
 from trustmotion.train.ema import EMA
 
 LossFn = Callable[[nn.Module, int], dict[str, Tensor | float]]

@@ -26,11 +26,11 @@ from torch import Tensor, nn
 
 from trustmotion.diffusion.schedule import Schedule, cosine_schedule, q_sample
 from trustmotion.errors import TrustmotionError
+from trustmotion.models.weights import export_model, latest_checkpoint
 from trustmotion.reward.losses import LossWeights, duplicate_negatives, reward_losses
 from trustmotion.reward.model import BUNDLE_NAME, RewardConfig, RewardModel, build_reward_model
 from trustmotion.reward.retrieval import eval_pairs, retrieval_table
 from trustmotion.runtime import autocast_bf16_note
-from trustmotion.train.checkpoint import export_model, latest_checkpoint
 from trustmotion.train.dataset import TRAIN_STREAM, TextBank, plan_batch
 from trustmotion.train.engine import FitConfig, fit
 
