@@ -6,7 +6,8 @@ the attention kernel at 61 GFLOP/s. This measures whether another kernel would d
 generators use (classifier-free guidance doubles the batch; 4 heads): DiP attends over 60 frames (20 prefix +
 40 chunk) and a text memory of about 24 slots, MDM over 197 tokens, plus a sweep of lengths.
 
-    python benchmarks/attention.py [--repeats 30] [--generation-repeats 4] [--results benchmarks/RESULTS.md]
+    python benchmarks/attention.py [--repeats 30] [--generation-repeats 4] \
+        [--store benchmarks/results/speed_attention.json]
 
 ``--store benchmarks/results/speed_attention.json`` also keeps what the section is made of; the committed
 RESULTS.md is built from such stores by ``python benchmarks/results_md.py``.
@@ -40,7 +41,6 @@ from benchmarks.common import (  # noqa: E402
 )
 from trustmotion.models.attention import batched_attention  # noqa: E402
 
-RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 # (name, batch × heads split as batch and heads, query length, key length, head dim, key padding mask)
 SHAPES = [("DiP paper self-attention, batch 1", 2, 4, 60, 60, 128, False),
           ("DiP paper text cross-attention, batch 1", 2, 4, 60, 24, 128, True),
@@ -143,7 +143,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--results", type=Path, default=RESULTS)
+    p.add_argument("--results", type=Path, default=None,
+                   help="also write the report as a section of this Markdown file (the committed RESULTS.md "
+                   "is built by results_md.py)")
     p.add_argument("--store", type=Path, metavar="JSON", help="also write what the section is made of "
                    "(benchmarks/results/speed_attention.json: benchmarks/results_md.py renders it)")
     p.add_argument("--generation-repeats", type=int, default=4, help="timed batch-32 generations per row "
@@ -162,8 +164,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"wrote the store {args.store}", file=sys.stderr)
     text = format_section(store)
     print(text)
-    replace_section(args.results, "Attention kernels at the generators' shapes (issue 7)", text)
-    print(f"wrote {args.results}", file=sys.stderr)
+    if args.results is not None:
+        replace_section(args.results, "Attention kernels at the generators' shapes (issue 7)", text)
+        print(f"wrote {args.results}", file=sys.stderr)
     return 0
 
 

@@ -32,7 +32,6 @@ if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
 from benchmarks.common import markdown_table, replace_section  # noqa: E402
 from benchmarks.common import metric_cell as cell  # noqa: E402
 
-RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SECTION = "Generator baselines"
 COLUMNS = (("r_precision_top1", "R@1 ↑"), ("r_precision_top2", "R@2 ↑"), ("r_precision_top3", "R@3 ↑"),
            ("fid", "FID ↓"), ("mm_dist", "MM-Dist ↓"), ("diversity", "Diversity →"),
@@ -115,7 +114,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="a `trustmotion evaluate --json` file, named for the table (repeatable)")
     p.add_argument("--command", default="see the commands in benchmarks/baselines.py's docstring",
                    help="how the JSON files were made (printed above the table)")
-    p.add_argument("--results", type=Path, default=RESULTS)
+    p.add_argument("--results", type=Path, default=None,
+                   help="also write the report as a section of this Markdown file (the committed RESULTS.md "
+                   "is built by results_md.py)")
     p.add_argument("--section", default=SECTION, help=f"heading to write (default {SECTION!r})")
     p.add_argument("--overlap", action="store_true", help="two results: say per metric whether the 95%% "
                    "intervals overlap (a speed switch's quality check)")
@@ -135,8 +136,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.overlap:
         text += "\n" + "\n".join(overlap_lines(results))
     print(text)
-    replace_section(args.results, args.section, text)
-    print(f"wrote {args.results}", file=sys.stderr)
+    if args.results is not None:
+        replace_section(args.results, args.section, text)
+        print(f"wrote {args.results}", file=sys.stderr)
     return 0
 
 

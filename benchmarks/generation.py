@@ -1,6 +1,6 @@
 """Generation speed of DiP and MDM on this machine (issue 3 §6): seconds per motion, frames/s, FLOPs, GFLOP/s.
 
-    python benchmarks/generation.py                 # the full table, written to benchmarks/RESULTS.md
+    python benchmarks/generation.py                 # the full table, printed (--results F: also into F)
     python benchmarks/generation.py --store benchmarks/results/speed_generation.json   # also its store, which
                                                     # benchmarks/results_md.py renders into the committed RESULTS.md
     python benchmarks/generation.py --quick         # 1 repeat on a few configurations (smoke test)
@@ -62,7 +62,6 @@ from benchmarks.common import (  # noqa: E402
 )
 from benchmarks.flops import attention_flops, forward_flops  # noqa: E402
 
-RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 SECTION = "Generation speed"
 MODELS = ("dip_default", "dip_paper", "mdm_default", "mdm_paper")
 CPU_BATCHES, GPU_BATCHES = (1, 32), (1, 256)  # --batches defaults (issue 7: the GPU at batch 1 and 256)
@@ -837,7 +836,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    "fp32 and bf16 at each batch (compiled too with --compile), written to a section of its own")
     p.add_argument("--switch-base", choices=["fp32", "bf16"], default="bf16",
                    help="precision the switches table changes one thing from (default bf16)")
-    p.add_argument("--results", type=Path, default=None, help=f"Markdown file to update (default {RESULTS})")
+    p.add_argument("--results", type=Path, default=None, help="also write the report as a section of this Markdown "
+                   "file after every row (the committed RESULTS.md is built from --store files by results_md.py)")
     p.add_argument("--no-write", action="store_true", help="print only")
     p.add_argument("--list", action="store_true", help="print the configurations that would be timed, and exit")
     p.add_argument("--json", type=Path, default=None, help="also write the raw results as JSON here")
@@ -946,8 +946,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     encodings: dict[int, Any] = {}
     results: list[tuple[str, Case, Case | None, dict[str, Any]]] = []
     ceiling_values = {k: v["gflops"] for k, v in ceilings.items()}
-    target = None if args.no_write else args.results if args.results is not None else (
-        None if args.quick else RESULTS)
+    target = None if args.no_write else args.results
     copies: dict[str, float] = {}
     for table, case, base in tqdm(rows_plan, desc="generation benchmark", file=sys.stderr):
         if case.model not in loaded:

@@ -56,7 +56,6 @@ from benchmarks.common import metric_cell as cell  # noqa: E402
 from trustmotion.errors import TrustmotionError  # noqa: E402
 
 DEFAULT_DATA = Path("/work/corpus/bandai")
-RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 COLUMNS = (("r_precision_top1", "R@1 ↑"), ("r_precision_top2", "R@2 ↑"), ("r_precision_top3", "R@3 ↑"),
            ("fid", "FID ↓"), ("mm_dist", "MM-Dist ↓"), ("diversity", "Diversity →"))  # fmt: skip
 
@@ -413,7 +412,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="attention kernel (default sdpa, as the stored tables were measured; models.attention)")
     p.add_argument("--sort-lengths", action="store_true",
                    help="batch prompts in order of length (faster, other noise draws: rows are kept apart)")
-    p.add_argument("--results", type=Path, default=RESULTS)
+    p.add_argument("--results", type=Path, default=None,
+                   help="also write the report as a section of this Markdown file (the committed RESULTS.md "
+                   "is built by results_md.py)")
     p.add_argument("--title", help="section heading in --results (default: from the mode and the model)")
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
@@ -500,8 +501,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(text)
     title = {"select": "ReAlign scale selection", "table5": "ReAlign Table 5", "table6": "ReAlign Table 6"}
     at = "" if scale is None else f" at CFG {scale:g}"
-    replace_section(args.results, args.title or f"{title[args.mode]}{at} ({gen.arch})", text)
-    print(f"wrote {args.results}", file=sys.stderr)
+    if args.results is not None:
+        replace_section(args.results, args.title or f"{title[args.mode]}{at} ({gen.arch})", text)
+        print(f"wrote {args.results}", file=sys.stderr)
     store(new, info=info, table=[r["row"]["name"] for r in results], missing=missing)
     return 0
 
