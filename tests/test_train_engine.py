@@ -1,6 +1,7 @@
 """The training engine: a run killed with SIGKILL between two checkpoints resumes from the last complete one and
 ends exactly where an uninterrupted run ends (the lost steps re-run, their log lines not doubled); a frozen copy
-never trains. (The reward trainer's crash-resume is tests/test_reward_train.py's.)"""
+never trains. Both the generator's and the reward model's trainers are killed and resumed (the evaluator's:
+tests/test_train_evaluator_resume.py)."""
 
 from __future__ import annotations
 
@@ -12,13 +13,15 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import torch
 from safetensors.torch import load_file
 
 from trustmotion.models.weights import latest_checkpoint
 from trustmotion.train.engine import FitConfig, frozen_copy, lr_at
 
-RUN = """
+RUNS = {
+    "generator": """
 import sys, time, torch
 sys.path.insert(0, sys.argv[2])
 from tests.test_train_loop import DIP_TINY, dataset
@@ -31,18 +34,35 @@ s = train({"model": dict(DIP_TINY), "diffusion": {"num_steps": 100}, "train": {}
           cfg=cfg, on_step=lambda step, loss: time.sleep(slow))
 from safetensors.torch import save_file
 save_file({k: v.contiguous() for k, v in s["ema"].state_dict().items()}, sys.argv[1] + "/final_ema.safetensors")
-"""
+""",
+    "reward": """
+import sys, time, numpy as np, torch
+sys.path.insert(0, sys.argv[2])
+from tests.test_reward_train import class_data, config
+from trustmotion.train.reward import train_reward
+from trustmotion.train.synthetic import HashTextEncoder
+torch.set_num_threads(1)
+items, labels = class_data(2, seed=3)
+slow = float(sys.argv[3])
+s = train_reward(config(30, log_every=1, ckpt_every=4, ema_decay=0.9), items, sys.argv[1], mean=np.zeros(263),
+                 std=np.ones(263), encode=HashTextEncoder().encode, groups=labels,
+                 on_step=lambda step, terms: time.sleep(slow))
+from safetensors.torch import save_file
+save_file({k: v.contiguous() for k, v in s["ema"].state_dict().items()}, sys.argv[1] + "/final_ema.safetensors")
+""",
+}
 
 
-def _start(run: Path, slow: float) -> subprocess.Popen:
+def _start(trainer: str, run: Path, slow: float) -> subprocess.Popen:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    return subprocess.Popen([sys.executable, "-c", RUN, str(run), str(Path(__file__).resolve().parents[1]),
+    return subprocess.Popen([sys.executable, "-c", RUNS[trainer], str(run), str(Path(__file__).resolve().parents[1]),
                              str(slow)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
 
 
-def test_sigkill_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
-    whole = _start(tmp_path / "whole", 0.0)
-    killed = _start(tmp_path / "killed", 0.15)
+@pytest.mark.parametrize("trainer", sorted(RUNS))
+def test_sigkill_mid_run_resumes_to_the_uninterrupted_result(tmp_path, trainer):
+    whole = _start(trainer, tmp_path / "whole", 0.0)
+    killed = _start(trainer, tmp_path / "killed", 0.15)
     log = tmp_path / "killed" / "log.jsonl"
     deadline = time.time() + 120
     while time.time() < deadline:  # kill without warning two steps past the checkpoint of step 8
@@ -57,7 +77,7 @@ def test_sigkill_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
     stopped_at = int(latest_checkpoint(tmp_path / "killed").name.split("_")[-1])
     assert stopped_at == 8 and logged[-1] > stopped_at  # steps past the checkpoint were done, then lost
     assert whole.wait(180) == 0, whole.stderr.read().decode()[-2000:]
-    resumed = _start(tmp_path / "killed", 0.0)
+    resumed = _start(trainer, tmp_path / "killed", 0.0)
     assert resumed.wait(180) == 0, resumed.stderr.read().decode()[-2000:]
     a = load_file(tmp_path / "whole" / "final_ema.safetensors")
     b = load_file(tmp_path / "killed" / "final_ema.safetensors")
@@ -82,7 +102,6 @@ def test_warm_up_and_a_frozen_copy():
 def test_a_refused_resume_leaves_the_run_as_it_was(tmp_path):
     """Resuming a reward run with another model config is refused before anything in the run folder changes."""
     import numpy as np
-    import pytest
 
     from tests.test_reward_train import class_data, config
     from trustmotion.errors import TrustmotionError
