@@ -1,6 +1,7 @@
 """`trustmotion train generator` then `trustmotion train export` give a bundle the pipeline generates with."""
 
 import json
+import shutil
 
 import numpy as np
 import torch
@@ -46,3 +47,15 @@ def test_train_export_generate_round_trip(tmp_path, capsys):
     assert main(["train", "generator", "--config", str(cfg_path), "--data", str(tmp_path / "nope"),
                  "--out", str(run)]) == 2
     assert "not found" in capsys.readouterr().err
+    # fine-tuning the bundle on its own corpus starts from its weights; on other statistics it is refused
+    tuned = tmp_path / "tuned"
+    assert main([*argv[:7], str(tuned), "--threads", "1", "--json", "--init", str(bundle), "--set", "steps=1",
+                 "lr=0.0"]) == 0  # fmt: skip
+    capsys.readouterr()
+    assert json.loads((tuned / "config.json").read_text())["init"]["path"] == str(bundle)
+    other = tmp_path / "other"
+    shutil.copytree(tmp_path / "corpus", other)
+    np.save(other / "Mean.npy", np.load(other / "Mean.npy") + 0.5)
+    assert main(["train", "generator", "--config", str(cfg_path), "--data", str(other), "--out", str(tmp_path / "x"),
+                 "--init", str(bundle)]) == 2  # fmt: skip
+    assert "other statistics" in capsys.readouterr().err

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from trustmotion.diffusion.schedule import cosine_schedule
+from trustmotion.errors import TrustmotionError
 from trustmotion.models.build import build_model
 from trustmotion.models.weights import export_model, latest_checkpoint, load_checkpoint, load_model
 from trustmotion.train.checkpoint import restore, save_checkpoint
@@ -156,3 +157,21 @@ def test_bf16_autocast_training_says_when_the_cpu_only_emulates_it(tmp_path, cap
         assert train(config, dataset("mdm"), tmp_path / f"run{autocast}", cfg=cfg)["step"] == 1
         err = capsys.readouterr().err
         assert ("--set autocast_bf16=false trains in fp32" in err) == autocast, err
+
+
+def test_fine_tuning_starts_from_the_weights_of_another_run(tmp_path):
+    ds = dataset("dip")
+    config = {"model": DIP_TINY, "diffusion": {"num_steps": 100}}
+    first = train(config, ds, tmp_path / "a", cfg=TrainConfig(steps=4, batch_size=4, lr=1e-3, progress=False))
+    # lr 0: the fine-tuning run's step changes nothing, so its weights are exactly the ones it started from
+    tuned = train(config, ds, tmp_path / "b", cfg=TrainConfig(steps=1, batch_size=4, lr=0.0, progress=False,
+                                                                  seed=7), init=tmp_path / "a")  # fmt: skip
+    assert _tensors_equal(tuned["model"].state_dict(), first["ema"].state_dict())
+    scratch = train(config, ds, tmp_path / "c", cfg=TrainConfig(steps=1, batch_size=4, lr=0.0, progress=False,
+                                                                    seed=7))  # fmt: skip
+    assert not _tensors_equal(scratch["model"].state_dict(), first["ema"].state_dict())
+    recorded = json.loads((tmp_path / "b" / "config.json").read_text())["init"]
+    assert recorded == {"path": str(tmp_path / "a"), "step": 4, "weights": "ema"}
+    other = {"model": {**DIP_TINY, "d_model": 48}, "diffusion": {"num_steps": 100}}
+    with pytest.raises(TrustmotionError, match="another config"):
+        train(other, ds, tmp_path / "d", cfg=TrainConfig(steps=1, batch_size=4, progress=False), init=tmp_path / "a")

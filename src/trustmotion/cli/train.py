@@ -39,6 +39,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override training options, e.g. steps=2000 batch_size=32 autocast_bf16=true")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
     parser.add_argument("--fresh", action="store_true", help="ignore existing checkpoints")
+    parser.add_argument("--init", help="fine-tune: start from this generator bundle or run (same model config)")
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -46,7 +47,7 @@ def _train(args: argparse.Namespace) -> int:
     from trustmotion.train.loop import train_from_corpus
 
     summary = train_from_corpus(args.config, args.data, args.out, overrides=args.set, threads=args.threads,
-                                fresh=args.fresh)
+                                fresh=args.fresh, init=args.init)
     if args.json:
         print_json(summary)
     else:
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     add_train_arguments(parser)
     args = parser.parse_args(argv)
     summary = train_from_corpus(args.config, args.data, args.out, overrides=args.set, threads=args.threads,
-                                fresh=args.fresh)
+                                fresh=args.fresh, init=args.init)
     if int(os.environ.get("RANK", "0")) == 0:
         print(json.dumps(summary))
     if dist.is_initialized():

@@ -73,6 +73,30 @@ def trim_log(log_path: Path, step: int) -> None:
     log_path.write_text("".join(ln + "\n" for ln in keep))
 
 
+def start_from(model: nn.Module, path: str | Path, *, config: dict[str, Any] | None = None,
+               use_ema: bool = True) -> dict[str, Any]:
+    """Load the weights of a model file (an exported file or bundle, a checkpoint folder or a run folder's latest
+    checkpoint; EMA weights by default) into ``model``, to fine-tune it. ``config``: the model config the file must
+    have been trained with. Tensors of the file that are not the model's (a bundle's statistics) are left out;
+    a missing or differently shaped weight is an error. Returns what the run should record about its start."""
+    from trustmotion.errors import TrustmotionError
+    from trustmotion.models.weights import read_weights
+
+    saved_config, weights, meta = read_weights(path, use_ema=use_ema, what="model to start from")
+    if config is not None and saved_config.get("model", saved_config) != config:
+        raise TrustmotionError(f"{path} holds a model with another config than the one to train; fine-tuning "
+                               "starts from the same model config", param="init")
+    own = model.state_dict()
+    missing = sorted(set(own) - set(weights))
+    shapes = sorted(k for k in own if k in weights and tuple(weights[k].shape) != tuple(own[k].shape))
+    if missing or shapes:
+        bad = (missing or shapes)[0]
+        raise TrustmotionError(f"{path} does not fit the model: {'no' if missing else 'another shape of'} weight "
+                               f"{bad!r} ({len(missing)} missing, {len(shapes)} of other shape)", param="init")
+    model.load_state_dict({k: weights[k].to(own[k].dtype) for k in own})
+    return {"path": str(path), "step": int(meta.get("step", 0) or 0), "weights": "ema" if use_ema else "raw"}
+
+
 def frozen_copy(model: nn.Module) -> nn.Module:
     """A copy of ``model`` that never trains: eval mode, no gradients (a reference or a teacher)."""
     return copy.deepcopy(model).eval().requires_grad_(False)
@@ -268,4 +292,4 @@ def fit(
                      best.stopped)
 
 
-__all__ = ["FitConfig", "FitResult", "fit", "frozen_copy", "lr_at", "trim_log"]
+__all__ = ["FitConfig", "FitResult", "fit", "frozen_copy", "lr_at", "start_from", "trim_log"]

@@ -26,7 +26,7 @@ from trustmotion.errors import TrustmotionError
 from trustmotion.models.build import build_model, normalise_config
 from trustmotion.runtime import autocast_bf16_note
 from trustmotion.train.dataset import TRAIN_STREAM, VAL_STREAM, MotionWindows, plan_batch
-from trustmotion.train.engine import FitConfig, fit
+from trustmotion.train.engine import FitConfig, fit, start_from
 
 
 @dataclass
@@ -140,11 +140,13 @@ def train(
     cfg: TrainConfig | None = None,
     resume: bool = True,
     on_step: Callable[[int, float], None] | None = None,
+    init: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train the model of ``config`` (see models.build) on ``train_set``; returns a summary dict.
 
     ``cfg`` defaults to the config's ``train`` section. ``on_step(step, loss)`` runs after every step
-    (tests use it to simulate a crash).
+    (tests use it to simulate a crash). ``init``: a model file or run to fine-tune (same model config); its
+    weights are the start of a fresh run (a resumed run continues from its own checkpoint).
     """
     config = normalise_config(config)
     cfg = cfg or TrainConfig.from_dict(config["train"])
@@ -160,6 +162,8 @@ def train(
 
     torch.manual_seed(cfg.seed)  # same initial weights on every rank (DDP broadcasts them too)
     model = build_model(config).to(device)
+    if init is not None:
+        full_config["init"] = start_from(model, init, config=config["model"])
     schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
     note = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") \
         if cfg.autocast_bf16 and is_main else None  # fmt: skip
@@ -236,19 +240,38 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def check_statistics(init: str | Path, data_root: str | Path) -> None:
+    """A generator bundle carries the statistics its features were normalised with; fine-tuning it on a corpus
+    with other statistics would feed it features on another scale."""
+    from trustmotion.data.humanml3d import load_statistics
+    from trustmotion.models.weights import read_weights
+
+    _, weights, _ = read_weights(init, what="model to start from")
+    if "stats.mean" not in weights:
+        return  # a training run or checkpoint: its statistics are the corpus' it was trained on
+    mean, std = load_statistics(data_root)
+    if not (np.allclose(weights["stats.mean"].numpy(), mean, atol=1e-4)
+            and np.allclose(weights["stats.std"].numpy(), std, atol=1e-4)):  # fmt: skip
+        raise TrustmotionError(f"{init} was trained on a corpus with other statistics (Mean/Std) than {data_root}",
+                               param="init")
+
+
 def train_from_corpus(
     config_name: str, data_root: str | Path, run_dir: str | Path, *, overrides: Sequence[str] = (),
-    threads: int | None = None, fresh: bool = False,
+    threads: int | None = None, fresh: bool = False, init: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Train a model config on a HumanML3D-layout corpus (resuming ``run_dir`` unless ``fresh``)."""
+    """Train a model config on a HumanML3D-layout corpus (resuming ``run_dir`` unless ``fresh``), from scratch
+    or from ``init`` (a generator bundle or run of the same model config, normalised by this corpus' statistics)."""
     from trustmotion.models.build import load_config
 
     if threads:
         torch.set_num_threads(threads)
     config = load_config(config_name)
     cfg = TrainConfig.from_dict({**config["train"], **parse_overrides(overrides)})
+    if init is not None:
+        check_statistics(init, data_root)
     train_set, val_set = build_corpus_datasets(config, data_root)
-    summary = train(config, train_set, run_dir, val_set=val_set, cfg=cfg, resume=not fresh)
+    summary = train(config, train_set, run_dir, val_set=val_set, cfg=cfg, resume=not fresh, init=init)
     return {k: v for k, v in summary.items() if k not in ("model", "ema")}
 
 
