@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -54,7 +55,8 @@ def test_train_evaluator_refuses_to_overwrite_and_bad_config(checkpoint, corpus,
 
 def test_bare_eval_group_prints_help(capsys):
     assert main(["evaluator"]) == 2
-    assert "train     train the T2M-style evaluator" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert re.search(r"train\s+train the T2M-style evaluator", out) and "train-content" in out
 
 
 def test_evaluate_with_a_missing_generator_says_so(checkpoint, corpus, tmp_path, capsys):
@@ -190,3 +192,19 @@ def test_evaluate_refuses_an_existing_json_before_generating(checkpoint, corpus,
                str(blocker / "r.json")])  # fmt: skip
     err = capsys.readouterr().err
     assert rc == 2 and "afile is a file, not a folder" in err and "--overwrite" not in err and calls == []
+
+
+def test_train_content_judge_from_the_corpus_labels(corpus, tmp_path, capsys):
+    from trustmotion.eval.content import load_content_judge
+
+    out = tmp_path / "content.safetensors"
+    argv = ["evaluator", "train-content", "--data", str(corpus), "--out", str(out), "--threads", "1", "--json",
+            "--set", "steps=12", "val_every=6", "ckpt_every=6", "hidden=16", "layers=2", "progress=false"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    judge = load_content_judge(out)
+    assert summary["contents"] == len(judge.labels) > 1 and summary["best_step"] in (6, 12)
+    assert json.loads(out.with_suffix(".json").read_text())["command"].startswith("trustmotion evaluator")
+    assert main(argv) == 2 and "--overwrite" in capsys.readouterr().err
+    assert main([*argv[:5], str(tmp_path / "y.safetensors"), "--set", "no_such=1"]) == 2
+    assert "unknown option 'no_such'" in capsys.readouterr().err

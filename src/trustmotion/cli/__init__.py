@@ -105,6 +105,7 @@ def _output_hint(exc: OutputExistsError, args: argparse.Namespace) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as run, for the recipes written
     handler = getattr(args, "handler", None)
     if handler is None:
         # a group without its sub-command: show that group's help

@@ -50,6 +50,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     tr.add_argument("--json", action="store_true", help="print the training summary as JSON")
     tr.set_defaults(handler=_train_evaluator)
 
+    tc = sub.add_parser(
+        "train-content", help="train the content judge (which corpus content a motion shows) on a corpus",
+        description="Train the motion-only content classifier on the train split's labels.json contents, keep "
+        "the weights with the best val top-1; writes a safetensors file and a .json recipe beside it.",
+    )  # fmt: skip
+    tc.add_argument("--data", type=Path, required=True, help="corpus folder with labels.json (HumanML3D layout)")
+    tc.add_argument("--out", type=Path, required=True, help="output file (.safetensors)")
+    tc.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="training or model options, e.g. steps=2000 hidden=96 (ContentTrainConfig, ContentConfig)")
+    tc.add_argument("--threads", type=int, help="torch CPU threads")
+    tc.add_argument("--run-dir", type=Path, help="checkpoints and log.jsonl (default: <out>.run); a killed run "
+                    "started again with the same arguments resumes")
+    tc.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    tc.add_argument("--json", action="store_true", help="print the training summary as JSON")
+    tc.set_defaults(handler=_train_content)
+
     ev = subparsers.add_parser(
         "evaluate", help="the HumanML3D-style protocol (R-precision, FID, MM-Dist, Diversity, MultiModality)",
         description="Evaluate a generator on a corpus split over N repetitions with the evaluator; prints the "
@@ -123,6 +139,50 @@ def _groups(samples, labels: dict, keys: list[str]) -> list | None:
     return out
 
 
+def _train_content(args: argparse.Namespace) -> int:
+    from dataclasses import fields
+
+    import torch
+
+    from trustmotion.cli import print_json
+    from trustmotion.data.humanml3d import load_split
+    from trustmotion.eval.content import ContentConfig, ContentTrainConfig, corpus_contents, train_content_judge
+    from trustmotion.train.loop import parse_overrides
+
+    if args.out.exists() and not args.overwrite:
+        raise OutputExistsError(args.out)
+    if args.out.suffix != ".safetensors":
+        raise TrustmotionError(f"--out {args.out}: the file name must end in .safetensors")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    options = parse_overrides(args.set)
+    model_keys = {f.name for f in fields(ContentConfig)} - {"labels"}
+    train_keys = {f.name for f in fields(ContentTrainConfig)}
+    unknown = sorted(set(options) - model_keys - train_keys)
+    if unknown:
+        raise TrustmotionError(f"--set: unknown option {unknown[0]!r}")
+    cfg = ContentConfig(**{k: v for k, v in options.items() if k in model_keys})
+    train_cfg = ContentTrainConfig(**{k: v for k, v in options.items() if k in train_keys})
+    splits = {}
+    for split in ("train", "val"):
+        samples = load_split(args.data, split, progress=True)
+        labels = corpus_contents(args.data, samples)
+        kept = [(s, c) for s, c in zip(samples, labels, strict=True) if c is not None]
+        if not kept:
+            raise TrustmotionError(f"{args.data}: no {split} sample has a content label in labels.json")
+        splits[split] = ([s for s, _ in kept], [c for _, c in kept])
+    recipe = {"command": "trustmotion " + " ".join(shlex.quote(a) for a in args.argv), "data": str(args.data)}
+    summary = train_content_judge(*splits["train"], *splits["val"], args.out, cfg, train_cfg, run_dir=args.run_dir,
+                                  recipe=recipe)  # fmt: skip
+    if args.json:
+        print_json(summary)
+    else:
+        b = summary["best"]
+        print(f"wrote {args.out} (step {summary['best_step']}: val top-1 {b['val_top1']:.3f}, top-3 "
+              f"{b['val_top3']:.3f}, {summary['contents']} contents; {summary['seconds']:.0f} s)")
+    return 0
+
+
 def _train_evaluator(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -158,7 +218,7 @@ def _train_evaluator(args: argparse.Namespace) -> int:
         held_out = len(val)
     labels = load_labels(args.data)
     recipe = {
-        "command": "trustmotion " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        "command": "trustmotion " + " ".join(shlex.quote(a) for a in args.argv),
         "data": str(args.data), "config_file": str(args.config) if args.config else None,
         "group_by": keys, "val_held_out_from_train": held_out,
     }  # fmt: skip

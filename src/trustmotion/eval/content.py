@@ -171,6 +171,14 @@ def confusion_matrix(judge: ContentJudge, motions: Sequence[np.ndarray], labels:
     return out
 
 
+def corpus_contents(root: str | Path, samples: Sequence[Any]) -> list[str | None]:
+    """Each sample's content label from the corpus' ``labels.json`` (None where it has none)."""
+    from trustmotion.data.humanml3d import load_labels
+
+    labels = load_labels(root)
+    return [(labels.get(getattr(s, "clip_id", s.id)) or {}).get("content") for s in samples]
+
+
 # ------------------------------------------------------------------------------------------------ training
 def _crop(features: np.ndarray, rng: np.random.Generator, min_crop: float, max_frames: int) -> np.ndarray:
     n = len(features)
@@ -278,4 +286,4 @@ def load_content_judge(path: str | Path) -> ContentJudge:
 
 
 __all__ = ["ContentConfig", "ContentJudge", "ContentTrainConfig", "confusion_matrix", "content_accuracy",
-           "load_content_judge", "save_content_judge", "train_content_judge"]
+           "corpus_contents", "load_content_judge", "save_content_judge", "train_content_judge"]
