@@ -129,7 +129,10 @@ def render_guidance_scan(stores: list[dict[str, Any]], options: dict[str, Any]) 
     rows = []
     for i, (label, store) in enumerate(zip(options["labels"], stores, strict=True)):
         name = options.get("row", {}).get(i)
-        metrics = store["rows"]["generated"] if name is None else _by_name(store, name)["generated"]
+        found = None if name is None else _by_name(store, name)
+        if name is not None and found is None:
+            raise StoreMissing(f"guidance scan: no row {name!r} in store {i + 1} of the section")
+        metrics = store["rows"]["generated"] if found is None else found["generated"]
         rows.append([label, *(metric_cell(metrics[k]) for k, _ in columns)])
     return markdown_table(["guidance", *(h for _, h in columns)], rows)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -46,6 +47,19 @@ def test_train_evaluator_writes_checkpoint_recipe_and_log(checkpoint, capsys):
 def test_train_evaluator_refuses_to_overwrite_and_bad_config(checkpoint, corpus, tmp_path, capsys):
     assert main(["evaluator", "train", "--data", str(corpus), "--out", str(checkpoint)]) == 2
     assert "--overwrite" in capsys.readouterr().err
+    # --overwrite trains again (other settings are fine: the old run folder is started over), into a copy here
+    copy = tmp_path / "again.safetensors"
+    shutil.copy(checkpoint, copy)
+    shutil.copytree(checkpoint.with_suffix(".run"), copy.with_suffix(".run"))
+    tiny = tmp_path / "tiny.yaml"
+    tiny.write_text(TINY_YAML)
+    assert main(["evaluator", "train", "--data", str(corpus), "--out", str(copy), "--config", str(tiny),
+                 "--epochs", "1", "--overwrite"]) == 0  # fmt: skip
+    log = (copy.with_suffix(".run") / "log.jsonl").read_text().splitlines()
+    assert len(log) == 1 and json.loads(copy.with_suffix(".json").read_text())["training"]["epochs"] == 1
+    assert main(["evaluator", "train", "--data", str(corpus), "--out", str(tmp_path / "z.safetensors"),
+                 "--epochs", "0"]) == 2
+    assert "epochs must be at least 1" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
     bad.write_text("model: {no_such_key: 1}\n")
     rc = main(["evaluator", "train", "--data", str(corpus), "--out", str(tmp_path / "x.safetensors"),

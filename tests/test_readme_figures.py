@@ -12,6 +12,11 @@ from trustmotion.paths import REPO_ROOT
 NUMBER = re.compile(r"(?<![\w.@])\d+(?:\.\d+)?(?:e-?\d+)?")  # not the 3 of R@3
 
 
+def _has_number(text: str, number: str) -> bool:
+    """``number`` as a whole number of ``text`` (0.55 is not in "0.555", 8.9 not in "8.924")."""
+    return re.search(rf"(?<![\d.]){re.escape(number)}(?![\d])(?!\.\d)", text) is not None
+
+
 def _status_rows() -> list[list[str]]:
     text = (REPO_ROOT / "README.md").read_text(encoding="utf-8")
     block = text.split("## Status", 1)[1].split("\n## ", 1)[0]
@@ -30,9 +35,10 @@ def _place_text(where: str) -> str | None:
         _, sections = split_sections(build())
         title = quoted.group(1)
         body = sections.get(title)
-        if body is None:  # an archived section is a level-3 heading inside the archive's section
-            body = next((b for t, b in sections.items() if t.startswith("Archive")), "")
-            assert f"### {title}" in body or title.startswith("Archive"), f"no RESULTS.md section {title!r}"
+        if body is None:  # an archived section is a level-3 heading inside the archive's section: only its part
+            archive = next((b for t, b in sections.items() if t.startswith("Archive")), "")
+            assert f"### {title}\n" in archive, f"no RESULTS.md section {title!r}"
+            body = archive.split(f"### {title}\n", 1)[1].split("\n### ", 1)[0]
         return body
     path = re.search(r"`([\w/.-]+\.(?:py|md))`|\(([\w/.-]+\.md)\)", where)
     if path:
@@ -49,13 +55,25 @@ def test_status_figures_are_in_the_places_their_rows_name():
         if not numbers:
             continue
         assert text is not None, f"{feature}: figures {numbers} but no place"
-        missing = [n for n in numbers if n not in text]
+        missing = [n for n in numbers if not _has_number(text, n)]
         assert not missing, f"{feature}: {missing} not in {where}"
 
 
 def test_readme_claims_no_unimplemented_method():
+    """Every sentence or table row of the README that names a method the code lacks says it is not implemented."""
     text = (REPO_ROOT / "README.md").read_text(encoding="utf-8")
-    first = text.split("\n## ", 1)[0]
+    rows = [ln for ln in text.splitlines() if ln.startswith("|")]
+    prose = "\n".join(ln for ln in text.splitlines() if not ln.startswith("|"))
+    paragraphs = [" ".join(p.split()) for p in re.split(r"\n\s*\n", prose)]
+    sentences = [s for p in paragraphs for s in re.split(r"(?<=[.;])\s+", p)]
     for method in ("SoPo", "SATO", "SafeMo"):
-        if not (REPO_ROOT / "src" / "trustmotion" / "methods" / f"{method.lower()}.py").is_file():
-            assert f"{method}" not in first or "not implemented" in first, method
+        if (REPO_ROOT / "src" / "trustmotion" / "methods" / f"{method.lower()}.py").is_file():
+            continue
+        for unit in [*sentences, *rows]:  # a table row is one unit: its status cell may say it
+            if method in unit:
+                assert "not implemented" in unit, f"the README names {method} without 'not implemented': {unit!r}"
+
+
+def test_the_number_match_is_whole():
+    assert _has_number("R@3 0.555 ± 0.009", "0.555") and not _has_number("R@3 0.555", "0.55")
+    assert not _has_number("FID 8.924", "8.9") and _has_number("1e-5 m", "1e-5")

@@ -118,3 +118,46 @@ def test_a_refused_resume_leaves_the_run_as_it_was(tmp_path):
         train_reward(other, train, tmp_path / "run", **kw)
     after = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
     assert after == before
+
+
+def test_best_selection_counts_only_scheduled_validations_across_sittings(tmp_path):
+    """A run in one-step sittings (each ends with an extra validation) selects and stops as one sitting does."""
+    from trustmotion.train.engine import FitConfig, fit
+
+    def run(folder: Path, budget: float | None):
+        def once():
+            torch.manual_seed(0)
+            model = torch.nn.Linear(2, 1)
+            x = torch.arange(8.0).reshape(4, 2)
+            seen = {"step": 0}
+
+            def loss_fn(net, step):
+                seen["step"] = step + 1
+                return {"loss": (net(x) - step % 3).pow(2).mean()}
+
+            cfg = FitConfig(steps=40, lr=1e-2, val_every=4, ckpt_every=4, log_every=1, progress=False, patience=2,
+                            time_budget_s=budget)  # fmt: skip
+            return fit(model, loss_fn, folder, cfg, config={"toy": 1}, select=lambda v: v["score"],
+                       validate=lambda m: {"score": -abs(seen["step"] - 4)})  # fmt: skip
+
+        result = once()
+        for _ in range(60):  # sittings until the run is done
+            if result.stopped_early or result.step >= 40:
+                break
+            result = once()
+        return result
+
+    whole, sittings = run(tmp_path / "whole", None), run(tmp_path / "sittings", 0.0)
+    assert whole.best["step"] == 4 and whole.stopped_early and whole.step == 12
+    assert (sittings.best["step"], sittings.step, sittings.stopped_early) == (4, 12, True)
+    assert all(torch.equal(whole.best_state[k], sittings.best_state[k]) for k in whole.best_state)
+    assert [p.name for p in (tmp_path / "sittings").glob("best_step_*")] == ["best_step_00000004.safetensors"]
+
+
+def test_patience_without_a_selection_is_refused(tmp_path):
+    from trustmotion.errors import TrustmotionError
+    from trustmotion.train.engine import FitConfig, fit
+
+    with pytest.raises(TrustmotionError, match="patience needs a best-checkpoint selection"):
+        fit(torch.nn.Linear(2, 1), lambda net, step: {"loss": net.weight.sum()}, tmp_path, FitConfig(patience=2),
+            config={})  # fmt: skip

@@ -172,6 +172,12 @@ def test_fine_tuning_starts_from_the_weights_of_another_run(tmp_path):
     assert not _tensors_equal(scratch["model"].state_dict(), first["ema"].state_dict())
     recorded = json.loads((tmp_path / "b" / "config.json").read_text())["init"]
     assert recorded == {"path": str(tmp_path / "a"), "step": 4, "weights": "ema"}
+    # resumed without --init, the run keeps the start it recorded; a scratch run cannot be resumed "from" a model
+    more = TrainConfig(steps=2, batch_size=4, lr=0.0, progress=False, seed=7)
+    train(config, ds, tmp_path / "b", cfg=more)
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["init"] == recorded
+    with pytest.raises(TrustmotionError, match="started from scratch"):
+        train(config, ds, tmp_path / "c", cfg=more, init=tmp_path / "a")
     other = {"model": {**DIP_TINY, "d_model": 48}, "diffusion": {"num_steps": 100}}
     with pytest.raises(TrustmotionError, match="another config"):
         train(other, ds, tmp_path / "d", cfg=TrainConfig(steps=1, batch_size=4, progress=False), init=tmp_path / "a")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from trustmotion.cli import add_group
 from trustmotion.errors import OutputExistsError, TrustmotionError
-from trustmotion.eval import DEFAULT_EVALUATOR
+from trustmotion.eval import DEFAULT_CONTENT_JUDGE, DEFAULT_EVALUATOR
 
 # the default protocol finishes in minutes on 2 CPU cores; --paper is the papers' (MDM's evaluation script)
 # (the bundled DiP, fp32, on a 2-core AVX2-only CPU: 888 motions, about 6 minutes; MDM's 50 steps take longer)
@@ -46,7 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "(e.g. content,style); overrides the config's group_by")  # fmt: skip
     tr.add_argument("--run-dir", type=Path, help="checkpoints and log.jsonl (default: <out>.run); a killed run "
                     "started again with the same arguments resumes from its last epoch")
-    tr.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint")
+    tr.add_argument("--overwrite", action="store_true", help="train again and replace an existing checkpoint "
+                    "(its run folder's checkpoints are removed)")
     tr.add_argument("--json", action="store_true", help="print the training summary as JSON")
     tr.set_defaults(handler=_train_evaluator)
 
@@ -62,7 +63,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     tc.add_argument("--threads", type=int, help="torch CPU threads")
     tc.add_argument("--run-dir", type=Path, help="checkpoints and log.jsonl (default: <out>.run); a killed run "
                     "started again with the same arguments resumes")
-    tc.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    tc.add_argument("--overwrite", action="store_true", help="train again and replace an existing file")
     tc.add_argument("--json", action="store_true", help="print the training summary as JSON")
     tc.set_defaults(handler=_train_content)
 
@@ -98,6 +99,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          "other noise draws than the shuffled order; default on in the quick protocol, off with "
                          "--paper so stored results reproduce)")
     ev.add_argument("--no-train-fid", action="store_true", help="skip FID(real train, real test)")
+    ev.add_argument("--content-judge", type=Path, default=None,
+                    help="content judge for content accuracy (default: the bundled one, where the corpus has "
+                    "labels.json contents)")
+    ev.add_argument("--no-content", action="store_true", help="skip content accuracy")
     ev.add_argument("--json", type=Path, metavar="OUT", nargs="?", const=AUTO_JSON,
                     help="write the JSON result to OUT (without OUT: result.json in a new numbered folder under "
                          "./generated)")
@@ -173,7 +178,7 @@ def _train_content(args: argparse.Namespace) -> int:
         splits[split] = ([s for s, _ in kept], [c for _, c in kept])
     recipe = {"command": "trustmotion " + " ".join(shlex.quote(a) for a in args.argv), "data": str(args.data)}
     summary = train_content_judge(*splits["train"], *splits["val"], args.out, cfg, train_cfg, run_dir=args.run_dir,
-                                  recipe=recipe)  # fmt: skip
+                                  recipe=recipe, resume=not args.out.exists())  # fmt: skip
     if args.json:
         print_json(summary)
     else:
@@ -225,7 +230,7 @@ def _train_evaluator(args: argparse.Namespace) -> int:
     summary = train_evaluator(
         train, val, args.out, model_cfg, train_cfg,
         train_groups=_groups(train, labels, keys), val_groups=_groups(val, labels, keys),
-        run_dir=args.run_dir, recipe=recipe,
+        run_dir=args.run_dir, recipe=recipe, resume=not args.out.exists(),  # --overwrite: train again
     )  # fmt: skip
     if args.json:
         print_json(summary)
@@ -279,8 +284,11 @@ def _evaluate(args: argparse.Namespace) -> int:
             "evaluator": str(evaluator_path), "model": str(args.model),
             "generator": getattr(generate, "description", None)}  # fmt: skip
     info["protocol"] = "paper" if args.paper else "quick"
+    judge, contents = _content_judge(args, samples)
+    info["content_judge"] = None if judge is None else str(args.content_judge or DEFAULT_CONTENT_JUDGE)
     print(f"protocol: {_describe(cfg, args.paper)}", file=sys.stderr)
-    result = run_protocol(evaluator, samples, generate, cfg, train_samples=train, info=info)
+    result = run_protocol(evaluator, samples, generate, cfg, train_samples=train, info=info, judge=judge,
+                          contents=contents)
     print(format_table(result))
     if not args.paper:
         print(f"quick protocol ({_describe(cfg, False)}); --paper runs the papers' full protocol "
@@ -289,6 +297,23 @@ def _evaluate(args: argparse.Namespace) -> int:
         write_result(result, json_out, overwrite=args.overwrite)
         print(f"wrote {json_out}", file=sys.stderr)
     return 0
+
+
+def _content_judge(args: argparse.Namespace, samples: list) -> tuple[object | None, list | None]:
+    """The content judge and each sample's content, or (None, None) with a note where there is none to use."""
+    from trustmotion.eval.content import corpus_contents, load_content_judge
+
+    if args.no_content:
+        return None, None
+    contents = corpus_contents(args.data, samples)
+    if args.content_judge is None and (not DEFAULT_CONTENT_JUDGE.is_file() or not any(contents)):
+        why = "the corpus has no content labels" if DEFAULT_CONTENT_JUDGE.is_file() else "no content judge bundled"
+        print(f"note: no content accuracy ({why}; --content-judge to give one)", file=sys.stderr)
+        return None, None
+    if not any(contents):
+        raise TrustmotionError(f"{args.data}: no content labels in labels.json for content accuracy "
+                               "(--no-content skips it)")
+    return load_content_judge(args.content_judge or DEFAULT_CONTENT_JUDGE), contents
 
 
 def _json_destination(json: Path | None, overwrite: bool, model: str, split: str) -> Path | None:

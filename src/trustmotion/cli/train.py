@@ -38,7 +38,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="override training options, e.g. steps=2000 batch_size=32 autocast_bf16=true")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
-    parser.add_argument("--fresh", action="store_true", help="ignore existing checkpoints")
+    parser.add_argument("--fresh", action="store_true", help="start over: the run folder's checkpoints are removed")
     parser.add_argument("--init", help="fine-tune: start from this generator bundle or run (same model config)")
 
 

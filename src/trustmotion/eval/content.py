@@ -29,6 +29,7 @@ from torch import nn
 
 from trustmotion.errors import TrustmotionError
 from trustmotion.eval.evaluator import N_FEATURES, evaluator_statistics, parameter_count
+from trustmotion.eval.train_evaluator import data_fingerprint
 from trustmotion.train.dataset import plan_batch
 from trustmotion.train.engine import FitConfig, fit
 
@@ -191,11 +192,12 @@ def _crop(features: np.ndarray, rng: np.random.Generator, min_crop: float, max_f
 def train_content_judge(
     train: Sequence[Any], train_labels: Sequence[str], val: Sequence[Any], val_labels: Sequence[str],
     out: str | Path, cfg: ContentConfig | None = None, train_cfg: ContentTrainConfig | None = None,
-    run_dir: str | Path | None = None, recipe: dict[str, Any] | None = None,
+    run_dir: str | Path | None = None, recipe: dict[str, Any] | None = None, resume: bool = True,
 ) -> dict[str, Any]:  # fmt: skip
     """Train on ``train`` (samples with raw ``.features``) and their content labels, keep the weights with the
     best val top-1, save them to ``out``; returns a summary. ``run_dir`` (default ``<out>.run``) holds the
-    checkpoints and log; a killed run started again resumes. Contents seen only in val are an error."""
+    checkpoints and log; a killed run started again on the same data resumes (``resume=False`` starts over).
+    Contents seen only in val are an error."""
     train_cfg = train_cfg or ContentTrainConfig()
     if len(train) != len(train_labels) or len(val) != len(val_labels):
         raise TrustmotionError("content judge training: each sample needs one content label")
@@ -230,7 +232,8 @@ def train_content_judge(
         acc = content_accuracy(judge, [s.features for s in val], val_labels)
         return {"val_top1": acc["top1"], "val_top3": acc["top3"]}
 
-    config = {"model": asdict(cfg), "train": asdict(train_cfg), "train_samples": len(train), "val_samples": len(val)}
+    config = {"model": asdict(cfg), "train": asdict(train_cfg), "train_samples": len(train), "val_samples": len(val),
+              "data": data_fingerprint(train, train_labels, val, val_labels)}
 
     def same_run(ckpt: dict[str, Any]) -> None:
         if ckpt["state"].get("config") != json.loads(json.dumps(config)):
@@ -238,7 +241,10 @@ def train_content_judge(
                                    "folder or delete it", param="run_dir")
 
     result = fit(model, loss_fn, run_dir, train_cfg, config=config, validate=validate, check_checkpoint=same_run,
-                 select=lambda v: (v["val_top1"], v["val_top3"]), desc="content judge", show={"train_top1": "acc"})
+                 resume=resume, select=lambda v: (v["val_top1"], v["val_top3"]), desc="content judge",
+                 show={"train_top1": "acc"})
+    if result.best_state is None:
+        raise TrustmotionError(f"{run_dir}: the run has no validated weights to keep")
     model.load_state_dict(result.best_state)
     summary = {"best_step": result.best["step"], "best": result.best["val"], "steps_run": result.step,
                "contents": len(labels), "train_samples": len(train), "val_samples": len(val),

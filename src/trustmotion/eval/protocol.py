@@ -32,10 +32,12 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from trustmotion.errors import OutputExistsError, TrustmotionError
+from trustmotion.eval.content import content_accuracy
 from trustmotion.eval.evaluator import Evaluator
 from trustmotion.eval.sampling import SampleLike, caption_text, crop_window, sample_tokens
 from trustmotion.metrics import diversity, fid, mean_ci, mm_dist, multimodality, r_precision
@@ -43,7 +45,7 @@ from trustmotion.metrics import diversity, fid, mean_ci, mm_dist, multimodality,
 Generator = Callable[[list[str], list[int], int], list[np.ndarray]]
 
 METRICS = ("r_precision_top1", "r_precision_top2", "r_precision_top3", "fid", "mm_dist", "diversity",
-           "multimodality")  # fmt: skip
+           "multimodality", "content_top1", "content_top3")  # fmt: skip
 BASE_DEVIATIONS = (
     "corpus built by this project at 20 fps (Bandai: resampled from 30 fps, clips over 196 frames cut into "
     "windows rather than dropped); the loader applies 40 <= T < 200",
@@ -212,12 +214,16 @@ def run_protocol(
     train_samples: Sequence[SampleLike] | None = None,
     info: dict | None = None,
     progress: bool = True,
+    judge: Any = None,
+    contents: Sequence[str | None] | None = None,
 ) -> dict:
     """The protocol's JSON result: ``{"rows": {"real", "generated"}, "fid_real_train_vs_test", "config",
     "per_rep"}`` (``per_rep``: the repetition indices run and each metric's value per repetition).
 
     With ``generate=None`` only the Real row is computed. ``info`` is merged into ``config`` (split, subset,
-    checkpoint names...).
+    checkpoint names...). With a content ``judge`` (``eval.content``) and each sample's content label
+    (``contents``, None where unknown), every row also gets content accuracy: the share of its motions whose
+    asked content is the judge's top-1 (top-3), over the samples whose content the judge knows.
     """
     from tqdm import tqdm
 
@@ -244,6 +250,26 @@ def run_protocol(
         deviations.append(f"MultiModality over the first {mm_reps} of {cfg.reps} repetitions (its 3,000 "
                           "generations per repetition cost more than the rest of the protocol)")
 
+    judged = None  # the samples content accuracy is measured on, and their contents
+    if judge is not None:
+        if contents is None or len(contents) != n:
+            raise TrustmotionError(f"content accuracy needs one content label per sample ({n}), got "
+                                   f"{'none' if contents is None else len(contents)}", param="contents")
+        known = set(judge.labels)
+        keep = [i for i, c in enumerate(contents) if c in known]
+        if not keep:
+            raise TrustmotionError("content accuracy: no sample's content is one the judge knows", param="contents")
+        if len(keep) < n:
+            deviations.append(f"content accuracy over the {len(keep)} of {n} samples whose content the judge knows")
+        judged = {i: contents[i] for i in keep}
+
+    def content_metrics(order: np.ndarray, motions: Sequence[np.ndarray]) -> dict[str, float]:
+        if judged is None:
+            return {}
+        picked = [(m, judged[int(i)]) for i, m in zip(order, motions, strict=True) if int(i) in judged]
+        acc = content_accuracy(judge, [m for m, _ in picked], [c for _, c in picked])
+        return {"content_top1": acc["top1"], "content_top3": acc["top3"]}
+
     first, stop = cfg.rep_range or (0, cfg.reps)
     if not 0 <= first < stop <= cfg.reps:
         raise TrustmotionError(f"rep_range must satisfy 0 <= a < b <= reps ({cfg.reps}), got {first}:{stop}")
@@ -266,6 +292,7 @@ def run_protocol(
         if first_real is None:
             first_real = ref
         rows = {"real": _row_metrics(text, ref, evaluator.embed_motions(draw.real_again), pool, div_times, rng)}
+        rows["real"].update(content_metrics(draw.order, draw.real_again))
         if generate is not None:
             g0 = time.time()
             seed = cfg.seed * 1_000_003 + rep * 10_007
@@ -273,6 +300,7 @@ def run_protocol(
                                           cfg.length_sorted, advance=advance)
             mismatches += bad
             rows["generated"] = _row_metrics(text, ref, evaluator.embed_motions(motions), pool, div_times, rng)
+            rows["generated"].update(content_metrics(draw.order, motions))
             if do_mm and rep < mm_reps:
                 rows["generated"]["multimodality"] = _multimodality(
                     evaluator, generate, draw, cfg, mm_texts, rng, seed + 1, advance
@@ -293,6 +321,7 @@ def run_protocol(
     config = {**asdict(cfg), "n_samples": n, "pool_used": pool, "diversity_times_used": div_times,
               "mm_texts_used": mm_texts if do_mm else 0, "multimodality_computed": do_mm,
               "mm_reps_used": mm_reps if do_mm else 0,
+              "content_samples": len(judged) if judged is not None else 0,
               "generated_length_mismatches": mismatches, "seconds_per_rep": float(np.mean(seconds)),
               "generation_seconds_per_rep": float(np.mean(gen_seconds)) if gen_seconds else None,
               "deviations": deviations, **(info or {})}  # fmt: skip
@@ -317,7 +346,8 @@ def summarise(values: dict[str, list[float]]) -> dict[str, dict[str, float | Non
 # ------------------------------------------------------------------ printing
 _HEAD = (("r_precision_top1", "R@1 ↑"), ("r_precision_top2", "R@2 ↑"), ("r_precision_top3", "R@3 ↑"),
          ("fid", "FID ↓"), ("mm_dist", "MM-Dist ↓"), ("diversity", "Diversity →"),
-         ("multimodality", "MModality ↑"))  # fmt: skip
+         ("multimodality", "MModality ↑"), ("content_top1", "Content@1 ↑"),
+         ("content_top3", "Content@3 ↑"))  # fmt: skip
 
 
 def _cell(v: dict) -> str:
@@ -331,8 +361,10 @@ def _cell(v: dict) -> str:
 def format_table(result: dict) -> str:
     """A paper-style table of the rows (mean±ci95), with the train-vs-test FID and the set size."""
     names = {"real": "Real", "generated": "Generated"}
-    header = ["Method"] + [h for _, h in _HEAD]
-    lines = [[names.get(r, r)] + [_cell(m[k]) for k, _ in _HEAD] for r, m in result["rows"].items()]
+    measured = {k for m in result["rows"].values() for k, v in m.items() if v.get("mean") is not None}
+    head = [(k, h) for k, h in _HEAD if not k.startswith("content") or k in measured]  # content: where measured
+    header = ["Method"] + [h for _, h in head]
+    lines = [[names.get(r, r)] + [_cell(m.get(k, {})) for k, _ in head] for r, m in result["rows"].items()]
     widths = [max(len(x[i]) for x in [header, *lines]) for i in range(len(header))]
     fmt = lambda row: "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True))  # noqa: E731
     cfg = result.get("config", {})

@@ -51,6 +51,13 @@ class TrainConfig:
     threads: int = 1
     patience: int = 8  # stop after this many epochs without a better val R@3 (0: never stop early)
 
+    def __post_init__(self) -> None:
+        for name, low in (("epochs", 1), ("batch_size", 2), ("threads", 1), ("patience", 0)):
+            if int(getattr(self, name)) < low:
+                raise TrustmotionError(f"{name} must be at least {low}, got {getattr(self, name)}", param=name)
+        if not self.lr > 0:
+            raise TrustmotionError(f"lr must be positive, got {self.lr}", param="lr")
+
     @classmethod
     def from_dict(cls, d: dict) -> TrainConfig:
         unknown = set(d) - {f.name for f in fields(cls)}
@@ -144,6 +151,23 @@ def validate(model: Evaluator, pairs: _Pairs, seed: int) -> dict[str, float]:
     return out
 
 
+def data_fingerprint(*parts: Sequence | None) -> str:
+    """A short hash of samples (ids, lengths, a few feature values) and groups, so that a run folder is resumed
+    only by a run on the same data."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for part in parts:
+        for item in part or ():
+            if hasattr(item, "features"):
+                f = np.asarray(item.features)
+                h.update(f"{item.id}:{f.shape}:{float(f[0, 0]):.6g}:{float(f[-1, -1]):.6g};".encode())
+            else:
+                h.update(f"{item!r};".encode())
+        h.update(b"|")
+    return h.hexdigest()[:16]
+
+
 def train_evaluator(
     train: Sequence[SampleLike],
     val: Sequence[SampleLike],
@@ -155,11 +179,13 @@ def train_evaluator(
     run_dir: str | Path | None = None,
     recipe: dict | None = None,
     progress: bool = True,
+    resume: bool = True,
 ) -> dict:
     """Train through the engine (``train.engine.fit``: one epoch of steps per validation, the best val R@3
     kept, early stop after ``patience`` epochs without a better one), save the best weights to ``out``; returns
     a summary. ``run_dir`` (default ``<out without .safetensors>.run``) holds the checkpoints and ``log.jsonl``;
-    a killed run started again with the same arguments resumes from its last epoch."""
+    a killed run started again with the same arguments and data resumes from its last epoch (``resume=False``
+    starts over)."""
     model_cfg = model_cfg or EvaluatorConfig()
     train_cfg = train_cfg or TrainConfig()
     if train_cfg.loss not in ("infonce", "margin"):
@@ -210,7 +236,7 @@ def train_evaluator(
         epoch.update(number=int(state["number"]), order=list(state["order"]), sums=list(state["sums"]))
 
     config = {"model": asdict(model_cfg), "train": asdict(train_cfg), "train_samples": len(train),
-              "val_samples": len(val)}  # fmt: skip
+              "val_samples": len(val), "data": data_fingerprint(train, train_groups, val, val_groups)}  # fmt: skip
 
     def same_run(ckpt: dict) -> None:
         if ckpt["state"].get("config") != json.loads(json.dumps(config)):
@@ -221,8 +247,10 @@ def train_evaluator(
                         grad_clip=train_cfg.grad_clip, ema_decay=0.0, log_every=per_epoch, val_every=per_epoch,
                         ckpt_every=per_epoch, patience=train_cfg.patience, progress=progress)  # fmt: skip
     result = fit(model, loss_fn, run_dir, fit_cfg, config=config, validate=validate_epoch, check_checkpoint=same_run,
-                 select=lambda v: (v["val_top3"], v["val_top1"]), get_state=get_state,
+                 resume=resume, select=lambda v: (v["val_top3"], v["val_top1"]), get_state=get_state,
                  set_state=set_state, desc="evaluator", show={"term_a": "a"})  # fmt: skip
+    if result.best_state is None:
+        raise TrustmotionError(f"{run_dir}: the run has no validated weights to keep")
     model.load_state_dict(result.best_state)
     best_row = result.best["val"]
     summary = {"best_epoch": best_row["epoch"], "best": best_row, "epochs_run": result.step // per_epoch,

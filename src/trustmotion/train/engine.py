@@ -10,8 +10,9 @@ re-run). Under ``torchrun`` the caller wraps the model for DDP (``wrap``) and th
 to rank 0 (``is_main``) with a barrier after each checkpoint.
 
 With ``select`` (a score of a validation's metrics, higher is better) the engine keeps the best validated
-weights in the run folder (``best.safetensors``, ``best.json``) and stops early after ``cfg.patience``
-validations without a better score; the best score and the early stop are part of each checkpoint, so a
+weights in the run folder (``best_step_XXXXXXXX.safetensors``, ``best.json``) and stops early after
+``cfg.patience`` scheduled validations (every ``val_every`` steps and the last; not a sitting's extra one)
+without a better score; the best score and the early stop are part of each checkpoint, so a
 resumed run selects as an uninterrupted one does.
 
 The batches must be a function of the step (``train.dataset.plan_batch``), so a resumed run draws the same
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import json
+import shutil
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -32,6 +34,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from trustmotion.errors import TrustmotionError
 from trustmotion.models.weights import atomic_save_tensors, atomic_write_text, latest_checkpoint, load_checkpoint
 from trustmotion.train.checkpoint import restore, save_checkpoint
 from trustmotion.train.ema import EMA
@@ -94,7 +97,8 @@ def start_from(model: nn.Module, path: str | Path, *, config: dict[str, Any] | N
         raise TrustmotionError(f"{path} does not fit the model: {'no' if missing else 'another shape of'} weight "
                                f"{bad!r} ({len(missing)} missing, {len(shapes)} of other shape)", param="init")
     model.load_state_dict({k: weights[k].to(own[k].dtype) for k in own})
-    return {"path": str(path), "step": int(meta.get("step", 0) or 0), "weights": "ema" if use_ema else "raw"}
+    kind = meta.get("weights") or ("ema" if use_ema else "raw")  # an exported file says which it holds
+    return {"path": str(path), "step": int(meta.get("step", 0) or 0), "weights": kind}
 
 
 def frozen_copy(model: nn.Module) -> nn.Module:
@@ -116,27 +120,42 @@ class FitResult:
 
 
 class _Best:
-    """The best validation so far (``select``'s score, higher is better) and the validations since it; its
-    weights live in ``best.safetensors``, its record in ``best.json`` and in every checkpoint."""
+    """The best scheduled validation so far (``select``'s score, higher is better) and the validations since
+    it. A new best's weights are held until the next checkpoint, then written as ``best_step_XXXXXXXX.safetensors``
+    just before it; the checkpoint's record names that file, so a kill between the two leaves only an orphan
+    that the resumed run ignores (and a checkpoint never names weights of steps it does not hold)."""
 
     def __init__(self, run_dir: Path, select: Callable[[dict[str, float]], Sequence[float] | float]):
         self.run_dir, self.select = run_dir, select
         self.record: dict[str, Any] | None = None
         self.since, self.stopped = 0, False
+        self.pending: dict[str, Tensor] | None = None
 
     @staticmethod
     def _score(value: Sequence[float] | float) -> tuple[float, ...]:
         return tuple(float(v) for v in value) if isinstance(value, Sequence) else (float(value),)
 
-    def update(self, step: int, val: dict[str, float], module: nn.Module, write: bool) -> None:
+    def path(self, step: int) -> Path:
+        return self.run_dir / f"best_step_{step:08d}.safetensors"
+
+    def update(self, step: int, val: dict[str, float], module: nn.Module) -> None:
         score = self._score(self.select(val))
         if self.record is None or score > tuple(self.record["score"]):
             self.record, self.since = {"step": step, "score": list(score), "val": val}, 0
-            if write:
-                atomic_save_tensors(module.state_dict(), self.run_dir / "best.safetensors")
-                atomic_write_text(self.run_dir / "best.json", json.dumps(self.record, indent=1))
+            self.pending = {k: v.detach().clone() for k, v in module.state_dict().items()}
         else:
             self.since += 1
+
+    def flush(self) -> None:
+        """Write a held best (before the checkpoint that records it), and drop best files no record names."""
+        if self.pending is not None and self.record is not None:
+            atomic_save_tensors(self.pending, self.path(self.record["step"]))
+            atomic_write_text(self.run_dir / "best.json", json.dumps(self.record, indent=1))
+            self.pending = None
+        keep = None if self.record is None else self.path(self.record["step"]).name
+        for old in self.run_dir.glob("best_step_*.safetensors"):
+            if old.name != keep:
+                old.unlink(missing_ok=True)
 
     def state(self) -> dict[str, Any]:
         return {"record": self.record, "since": self.since, "stopped": self.stopped}
@@ -148,8 +167,14 @@ class _Best:
     def weights(self) -> dict[str, Tensor] | None:
         from safetensors.torch import load_file
 
-        path = self.run_dir / "best.safetensors"
-        return load_file(path) if self.record is not None and path.is_file() else None
+        if self.pending is not None:
+            return self.pending
+        if self.record is None:
+            return None
+        path = self.path(self.record["step"])
+        if not path.is_file():
+            raise TrustmotionError(f"{path}: the best weights the run's checkpoint names are missing")
+        return load_file(path)
 
 
 def fit(
@@ -191,6 +216,12 @@ def fit(
     carry a trainer's own JSON-able state (a running random generator) through the checkpoints.
     """
     run_dir = Path(run_dir)
+    for name in ("steps", "log_every", "val_every", "ckpt_every", "keep_checkpoints"):
+        if int(getattr(cfg, name)) < 1:
+            raise TrustmotionError(f"{name} must be at least 1, got {getattr(cfg, name)}", param=name)
+    if cfg.patience and select is None:
+        raise TrustmotionError("patience needs a best-checkpoint selection, which this trainer does not do",
+                               param="patience")
     if is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
     optimizer = torch.optim.AdamW(model.parameters() if params is None else params, lr=cfg.lr,
@@ -214,6 +245,10 @@ def fit(
             trim_log(log_path, start)
     elif is_main:
         log_path.write_text("")
+        if not resume:  # starting over: no older checkpoint or best weights may be taken for this run's
+            shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
+            for old in run_dir.glob("best_step_*.safetensors"):
+                old.unlink()
     if is_main:
         (run_dir / "config.json").write_text(json.dumps(config if run_config is None else run_config, indent=1))
     if on_resume is not None:
@@ -252,8 +287,9 @@ def fit(
                                          or (out_of_time and validate_on_timeout)):
                 val = validate(ema.module)
                 record = {**record, "step": done, **val}
-                if best is not None:
-                    best.update(done, val, ema.module, write=is_main)
+                scheduled = done % cfg.val_every == 0 or done == cfg.steps  # not a sitting's last validation
+                if best is not None and scheduled:
+                    best.update(done, val, ema.module)
                     best.stopped = bool(cfg.patience) and best.since >= cfg.patience
                     out_of_time = out_of_time or best.stopped  # checkpoint now, then stop
             if record and is_main:
@@ -263,6 +299,7 @@ def fit(
                 if is_main:
                     extra = {"loss": terms["loss"], **val}
                     if best is not None:
+                        best.flush()
                         extra["best"] = best.state()
                     if get_state is not None:
                         extra["trainer_state"] = get_state()

@@ -9,6 +9,7 @@ gradients, so N processes follow the single-process loss curve. Only rank 0 writ
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -24,6 +25,7 @@ from torch import Tensor, nn
 from trustmotion.diffusion.schedule import Schedule, cosine_schedule, masked_l2, q_sample
 from trustmotion.errors import TrustmotionError
 from trustmotion.models.build import build_model, normalise_config
+from trustmotion.models.weights import latest_checkpoint
 from trustmotion.runtime import autocast_bf16_note
 from trustmotion.train.dataset import TRAIN_STREAM, VAL_STREAM, MotionWindows, plan_batch
 from trustmotion.train.engine import FitConfig, fit, start_from
@@ -162,7 +164,15 @@ def train(
 
     torch.manual_seed(cfg.seed)  # same initial weights on every rank (DDP broadcasts them too)
     model = build_model(config).to(device)
-    if init is not None:
+    resumed = latest_checkpoint(run_dir) if resume else None
+    if resumed is not None:  # the run's own checkpoint wins: its start is the one it recorded
+        recorded = json.loads((resumed / "state.json").read_text())["config"].get("init")
+        if init is not None and (recorded is None or recorded["path"] != str(init)):
+            raise TrustmotionError(f"{run_dir} is a run started from {recorded['path'] if recorded else 'scratch'}; "
+                                   "resume it without a different start, or use a new run folder", param="init")
+        if recorded is not None:
+            full_config["init"] = recorded
+    elif init is not None:
         full_config["init"] = start_from(model, init, config=config["model"])
     schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
     note = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") \
@@ -248,7 +258,7 @@ def check_statistics(init: str | Path, data_root: str | Path) -> None:
 
     _, weights, _ = read_weights(init, what="model to start from")
     if "stats.mean" not in weights:
-        return  # a training run or checkpoint: its statistics are the corpus' it was trained on
+        return  # a run or checkpoint keeps no statistics: that it came from this corpus is the caller's word
     mean, std = load_statistics(data_root)
     if not (np.allclose(weights["stats.mean"].numpy(), mean, atol=1e-4)
             and np.allclose(weights["stats.std"].numpy(), std, atol=1e-4)):  # fmt: skip
@@ -268,7 +278,7 @@ def train_from_corpus(
         torch.set_num_threads(threads)
     config = load_config(config_name)
     cfg = TrainConfig.from_dict({**config["train"], **parse_overrides(overrides)})
-    if init is not None:
+    if init is not None and (fresh or latest_checkpoint(run_dir) is None):  # a resumed run keeps its own start
         check_statistics(init, data_root)
     train_set, val_set = build_corpus_datasets(config, data_root)
     summary = train(config, train_set, run_dir, val_set=val_set, cfg=cfg, resume=not fresh, init=init)
