@@ -235,3 +235,34 @@ def test_a_run_in_pieces_joins_to_the_whole_run(trained, test_set):
     for bad in ((1, 1), (2, 4), (-1, 2)):
         with pytest.raises(TrustmotionError, match="rep_range"):
             run_protocol(trained, test_set, noise, ProtocolConfig(**cfg, rep_range=bad), progress=False)
+
+
+def test_content_accuracy_judges_the_motion_not_the_text(trained, test_set, tmp_path):
+    """With a content judge, each row gets content top-1/top-3: high for the oracle, low for noise; samples of
+    unknown content are left out, and say so."""
+    from trustmotion.eval.content import ContentConfig, ContentTrainConfig, load_content_judge, train_content_judge
+
+    train = synthetic_samples(4, 0)
+    verb = lambda s: s.group.split("-")[0]  # noqa: E731
+    train_content_judge(train, [verb(s) for s in train], test_set[:8], [verb(s) for s in test_set[:8]],
+                        tmp_path / "judge.safetensors", ContentConfig(hidden=32, layers=2, kernel=3, dropout=0.0),
+                        ContentTrainConfig(steps=60, batch_size=16, lr=3e-3, warmup_steps=5, val_every=30,
+                                           ckpt_every=30, progress=False))  # fmt: skip
+    judge = load_content_judge(tmp_path / "judge.safetensors")
+    contents = [verb(s) for s in test_set]
+    contents[0] = None  # a sample without a label
+    cfg = ProtocolConfig(**{**SMALL, "reps": 2, "multimodality": False})
+    good = run_protocol(trained, test_set, oracle(test_set), cfg, progress=False, judge=judge, contents=contents)
+    bad = run_protocol(trained, test_set, noise, cfg, progress=False, judge=judge, contents=contents)
+    real, gen = good["rows"]["real"], good["rows"]["generated"]
+    assert real["content_top1"]["mean"] > 0.8 and gen["content_top1"]["mean"] > 0.8
+    assert bad["rows"]["generated"]["content_top1"]["mean"] < 0.6 < gen["content_top1"]["mean"]
+    assert gen["content_top3"]["mean"] >= gen["content_top1"]["mean"]
+    assert good["config"]["content_samples"] == len(test_set) - 1
+    assert any("content accuracy over the 63 of 64" in d for d in good["config"]["deviations"])
+    assert "Content@1" in format_table(good)
+    plain = run_protocol(trained, test_set, oracle(test_set), cfg, progress=False)
+    assert plain["rows"]["generated"]["content_top1"] == {"mean": None, "ci95": None}
+    assert "Content@1" not in format_table(plain)
+    with pytest.raises(TrustmotionError, match="one content label per sample"):
+        run_protocol(trained, test_set, noise, cfg, progress=False, judge=judge, contents=contents[:3])
