@@ -37,7 +37,10 @@ def measure(judge_path: Path, data: Path, splits: Sequence[str]) -> dict[str, An
     from trustmotion.eval.content import corpus_contents, load_content_judge
 
     judge = load_content_judge(judge_path)
-    out: dict[str, Any] = {"judge": str(judge_path), "labels": list(judge.labels), "splits": {}}
+    side = judge_path.with_suffix(".json")
+    recipe = json.loads(side.read_text(encoding="utf-8")) if side.is_file() else {}
+    out: dict[str, Any] = {"judge": str(judge_path), "labels": list(judge.labels), "splits": {},
+                           "trained": {k: recipe.get(k) for k in ("command", "result", "parameters")}}
     for split in splits:
         samples = load_split(data, split)
         contents = corpus_contents(data, samples)
@@ -53,6 +56,16 @@ def report(store: dict[str, Any]) -> str:
     """The Markdown report of a ``measure`` store."""
     lines = [f"Judge `{Path(store['judge']).name}` ({len(store['labels'])} contents); whole clips (first 196 "
              "frames) of each split, their content from the corpus' labels.json.", ""]
+    trained = store.get("trained") or {}
+    if trained.get("command"):
+        result = trained.get("result") or {}
+        lines += [f"Trained by `{trained['command']}`: {trained.get('parameters')} parameters, best val top-1 at "
+                  f"step {result.get('best_step')} of {result.get('steps_run')}, {result.get('seconds')} s of "
+                  "training (recipe in the judge's .json sidecar).", ""]
+    machine = store.get("machine")
+    if machine:
+        lines += [f"Measured on {machine['cpu']} ({machine['logical_cpus']} logical CPUs; {machine['cpu_flags']}), "
+                  f"torch {machine['torch']}, {machine['date_utc']}.", ""]
     overall = []
     for split, clips in store["splits"].items():
         n = len(clips)

@@ -262,9 +262,11 @@ def save_content_judge(model: ContentJudge, path: str | Path, recipe: dict[str, 
     path.parent.mkdir(parents=True, exist_ok=True)
     cfg = asdict(model.cfg)
     atomic_save_tensors(model.state_dict(), path, metadata={"format": FORMAT, "config": json.dumps(cfg)})
+    path.chmod(0o644)  # a file to ship, readable by everyone (the temporary file was private)
     side = {"format": FORMAT, "weights": path.name, "config": cfg, "parameters": parameter_count(model),
             **(recipe or {})}
     atomic_write_text(path.with_suffix(".json"), json.dumps(side, indent=2, default=str) + "\n")
+    path.with_suffix(".json").chmod(0o644)
     return path
 
 
