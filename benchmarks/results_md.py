@@ -108,6 +108,8 @@ SECTIONS: tuple[Section, ...] = (
             ("realign_table6_mdm_cfg1_mu300.json", "realign_table6_mdm.json"), {"mode": "table6"}),
     Section("ReAlign scale selection at CFG 7.5 (mdm)", "realign", ("realign_select_val_mdm_cfg75.json",),
             {"mode": "select"}),
+    Section("ReAlign scale selection at 5 repetitions (dip)", "realign", ("realign_select_val_dip_5reps.json",),
+            {"mode": "select"}),
 )
 
 
