@@ -272,17 +272,10 @@ def save_content_judge(model: ContentJudge, path: str | Path, recipe: dict[str, 
 
 def load_content_judge(path: str | Path) -> ContentJudge:
     """A judge in eval mode from a ``save_content_judge`` file; anything else is a one-line error."""
-    from safetensors import safe_open
+    from trustmotion.models.weights import read_safetensors
 
     path = Path(path)
-    if not path.is_file():
-        raise TrustmotionError(f"content judge not found: {path}")
-    try:
-        with safe_open(str(path), framework="pt") as fh:
-            meta = fh.metadata() or {}
-            tensors = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118 - safe_open has no iterator
-    except Exception as exc:  # safetensors raises its own error types for a damaged file
-        raise TrustmotionError(f"{path}: not a readable safetensors file ({exc})") from exc
+    tensors, meta = read_safetensors(path, "content judge")
     if meta.get("format") != FORMAT or "config" not in meta:
         raise TrustmotionError(f"{path}: not a trustmotion content judge (no {FORMAT} metadata)")
     model = ContentJudge(ContentConfig.from_dict(json.loads(meta["config"])))

@@ -237,18 +237,10 @@ def save_evaluator(model: Evaluator, path: str | Path, recipe: dict | None = Non
 
 
 def load_evaluator(path: str | Path) -> Evaluator:
-    from safetensors import safe_open
-    from safetensors.torch import load_file
+    from trustmotion.models.weights import read_safetensors
 
     path = Path(path)
-    if not path.is_file():
-        raise TrustmotionError(f"evaluator checkpoint not found: {path}")
-    try:
-        with safe_open(str(path), framework="pt") as fh:
-            meta = fh.metadata() or {}
-        tensors = load_file(str(path))
-    except Exception as exc:  # safetensors raises its own error types for a damaged file
-        raise TrustmotionError(f"{path}: not a readable safetensors file ({exc})") from exc
+    tensors, meta = read_safetensors(path, "evaluator checkpoint")
     if meta.get("format") != "trustmotion-evaluator-1" or "config" not in meta:
         raise TrustmotionError(f"{path}: not a trustmotion evaluator checkpoint (no evaluator metadata)")
     model = Evaluator(EvaluatorConfig.from_dict(json.loads(meta["config"])))

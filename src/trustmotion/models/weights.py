@@ -85,6 +85,20 @@ def export_model(
     return out
 
 
+def read_safetensors(path: str | Path, what: str = "file") -> tuple[dict[str, torch.Tensor], dict[str, str]]:
+    """(tensors, metadata) of a safetensors file; a missing or unreadable file is a one-line error naming ``what``."""
+    path = Path(path)
+    if not path.is_file():
+        raise TrustmotionError(f"{what} not found: {path}")
+    try:
+        with safe_open(str(path), framework="pt") as fh:
+            meta = fh.metadata() or {}
+            tensors = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118 - safe_open has no iterator
+    except Exception as exc:  # safetensors raises its own error types for foreign or broken files
+        raise TrustmotionError(f"{path}: not a readable safetensors file ({exc})") from exc
+    return tensors, meta
+
+
 def read_weights(
     path: str | Path, *, use_ema: bool = True, what: str = "trustmotion model"
 ) -> tuple[dict[str, Any], dict[str, torch.Tensor], dict[str, str]]:
@@ -100,14 +114,7 @@ def read_weights(
     if path.is_dir():
         ckpt = load_checkpoint(path)
         return ckpt["state"]["config"], ckpt["ema" if use_ema else "model"], {"step": str(ckpt["state"]["step"])}
-    if not path.is_file():
-        raise TrustmotionError(f"{what} not found: {path}")
-    try:
-        with safe_open(str(path), framework="pt") as fh:
-            meta = fh.metadata() or {}
-            weights = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118 - safe_open has no iterator
-    except Exception as exc:  # safetensors raises its own error types for foreign or broken files
-        raise TrustmotionError(f"{path}: not a readable safetensors file ({exc})") from exc
+    weights, meta = read_safetensors(path, what)
     if "config" not in meta:
         raise TrustmotionError(f"{path}: safetensors file has no 'config' metadata (not a {what})")
     return json.loads(meta["config"]), weights, meta
