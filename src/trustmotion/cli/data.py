@@ -31,6 +31,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--json", action="store_true", help="print the build summary as JSON")
     build.set_defaults(handler=_build)
 
+    kit = sub.add_parser(
+        "kit-captions", help="an extra-captions bank of real KIT-ML captions, by corpus content",
+        description="Label KIT-ML captions with corpus contents by the rule of trustmotion.data.caption_rule "
+        "(only captions it gives exactly one content) and write content<TAB>caption lines, for "
+        "trustmotion train generator --extra-captions.",
+    )
+    kit.add_argument("--kit", type=Path, required=True, help="the kit-ml-captions folder (annotations.json, splits/)")
+    kit.add_argument("--splits", nargs="+", default=["train"], help="KIT-ML splits whose captions to use")
+    kit.add_argument("--exclude", type=Path, nargs="*", default=[],
+                     help="TSV files whose first column names seg_ids (or kit-<seg_id>) to leave out")
+    kit.add_argument("--out", type=Path, required=True)
+    kit.add_argument("--overwrite", action="store_true")
+    kit.set_defaults(handler=_kit_captions)
+
     stats = sub.add_parser("stats", help="summary statistics of a corpus folder")
     stats.add_argument("dir", type=Path)
     stats.add_argument("--json", action="store_true")
@@ -44,6 +58,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     show.add_argument("--caption", type=int, default=0, help="which caption line to use as the title")
     show.add_argument("--overwrite", action="store_true")
     show.set_defaults(handler=_show)
+
+
+def _kit_captions(args: argparse.Namespace) -> int:
+    import csv
+
+    from trustmotion.data.extra_captions import kit_caption_bank, write_extra_captions
+
+    if args.out.exists() and not args.overwrite:
+        raise TrustmotionError(f"{args.out} exists (--overwrite replaces it)")
+    exclude: set[str] = set()
+    for path in args.exclude:
+        try:
+            with path.open(newline="") as f:
+                rows = [r for r in csv.reader(f, delimiter="\t") if r and not r[0].startswith("#")]
+        except OSError as exc:
+            raise TrustmotionError(f"cannot read --exclude file {path}: {exc.strerror or exc}") from exc
+        for r in rows:
+            exclude.add(r[0].removeprefix("kit-"))  # a seg_id, or a benchmark id "kit-<seg_id>"
+            exclude.update(c for c in r[1:] if " " in c)  # and any caption text on the line
+    bank = kit_caption_bank(args.kit, splits=args.splits, exclude=exclude)
+    write_extra_captions(args.out, bank)
+    n = sum(len(v) for v in bank.values())
+    print(f"wrote {n} captions of {len(bank)} contents to {args.out}: "
+          + ", ".join(f"{c} {len(v)}" for c, v in sorted(bank.items(), key=lambda kv: -len(kv[1]))))
+    return 0
 
 
 def _parse_extras(value: str) -> list[str]:

@@ -40,6 +40,10 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
     parser.add_argument("--fresh", action="store_true", help="start over: the run folder's checkpoints are removed")
     parser.add_argument("--init", help="fine-tune: start from this generator bundle or run (same model config)")
+    parser.add_argument("--extra-captions", type=Path,
+                        help="an extra-captions bank (content<TAB>caption; trustmotion data kit-captions writes one)")
+    parser.add_argument("--extra-caption-prob", type=float, default=0.5,
+                        help="how often a training item takes an extra caption of its content (default 0.5)")
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -47,7 +51,8 @@ def _train(args: argparse.Namespace) -> int:
     from trustmotion.train.loop import train_from_corpus
 
     summary = train_from_corpus(args.config, args.data, args.out, overrides=args.set, threads=args.threads,
-                                fresh=args.fresh, init=args.init)
+                                fresh=args.fresh, init=args.init, extra_captions=args.extra_captions,
+                                extra_caption_prob=args.extra_caption_prob)
     if args.json:
         print_json(summary)
     else:
@@ -81,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     add_train_arguments(parser)
     args = parser.parse_args(argv)
     summary = train_from_corpus(args.config, args.data, args.out, overrides=args.set, threads=args.threads,
-                                fresh=args.fresh, init=args.init)
+                                fresh=args.fresh, init=args.init, extra_captions=args.extra_captions,
+                                extra_caption_prob=args.extra_caption_prob)
     if int(os.environ.get("RANK", "0")) == 0:
         print(json.dumps(summary))
     if dist.is_initialized():

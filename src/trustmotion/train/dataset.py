@@ -63,6 +63,9 @@ class MotionWindows:
     long get a still prefix of their first frame, shorter ones are left out).
 
     ``samples`` follow the corpus contract: ``.id``, ``.features`` (T, 263) un-normalised, ``.captions``.
+    ``extra``: per sample, more captions of its content (``data.extra_captions``); a training item takes one of
+    them with probability ``extra_prob`` instead of one of its own. Without extras no random draw is added, so
+    the batches are the same as before extras existed.
     """
 
     def __init__(
@@ -76,10 +79,17 @@ class MotionWindows:
         max_frames: int = 196,
         prefix_len: int = 20,
         chunk_len: int = 40,
+        extra: Sequence[Sequence[str]] | None = None,
+        extra_prob: float = 0.0,
     ) -> None:
         if mode not in ("mdm", "dip"):
             raise TrustmotionError(f"dataset mode must be 'mdm' or 'dip', got {mode!r}")
         self.mode, self.text = mode, text
+        if extra is not None and len(extra) != len(samples):
+            raise TrustmotionError(f"extra captions: {len(extra)} lists for {len(samples)} samples")
+        if not 0.0 <= extra_prob <= 1.0:
+            raise TrustmotionError(f"extra caption probability must be in [0, 1], got {extra_prob}")
+        self.extra_prob = float(extra_prob)
         self.max_frames, self.prefix_len, self.chunk_len = max_frames, prefix_len, chunk_len
         # DiP needs prefix + chunk frames; a shorter clip (>= one chunk) gets its prefix padded with copies
         # of its first frame, a still start like the standing-pose prefix generation begins from
@@ -87,8 +97,9 @@ class MotionWindows:
         mean = np.asarray(mean, dtype=np.float32)
         std = np.asarray(std, dtype=np.float32)
         self.items: list[tuple[str, np.ndarray, list[str]]] = []
+        self.extra: list[list[str]] = []
         self.skipped = 0
-        for s in samples:
+        for k, s in enumerate(samples):
             feats = np.asarray(s.features, dtype=np.float32)
             if feats.ndim != 2 or feats.shape[1] != mean.shape[0]:
                 raise TrustmotionError(f"sample {s.id}: features must be (T, {mean.shape[0]}), got {feats.shape}")
@@ -99,6 +110,7 @@ class MotionWindows:
                 pad = prefix_len + chunk_len - feats.shape[0]
                 feats = np.concatenate([np.repeat(feats[:1], pad, axis=0), feats])
             self.items.append((s.id, (feats - mean) / std, list(s.captions)))
+            self.extra.append(list(extra[k]) if extra is not None else [])
         if not self.items:
             raise TrustmotionError(f"no usable samples for {mode} (need >= {need} frames and a caption)")
 
@@ -107,14 +119,18 @@ class MotionWindows:
 
     @property
     def captions(self) -> list[str]:
-        return sorted({c for _, _, caps in self.items for c in caps})
+        return sorted({c for _, _, caps in self.items for c in caps} | {c for e in self.extra for c in e})
 
     def item(self, index: int, rng: np.random.Generator) -> dict[str, Any]:
         sid, feats, caps = self.items[index]
         window = self.max_frames if self.mode == "mdm" else self.prefix_len + self.chunk_len
         n = min(window, feats.shape[0])
         start = int(rng.integers(0, feats.shape[0] - n + 1))
-        caption = caps[int(rng.integers(0, len(caps)))]
+        extra = self.extra[index]
+        if extra and self.extra_prob > 0 and rng.random() < self.extra_prob:
+            caption = extra[int(rng.integers(0, len(extra)))]
+        else:
+            caption = caps[int(rng.integers(0, len(caps)))]
         return {"id": sid, "frames": feats[start : start + n], "caption": caption}
 
     def collate(self, items: Sequence[dict[str, Any]]) -> dict[str, Any]:

@@ -213,8 +213,12 @@ def train(
 def build_corpus_datasets(
     config: dict[str, Any], data_root: str | Path, encode: Callable[[list[str]], Any] | None = None
 ) -> tuple[MotionWindows, MotionWindows | None]:
-    """Train/val windows of a HumanML3D-layout corpus for the config's architecture."""
-    from trustmotion.data.humanml3d import load_split, load_statistics
+    """Train/val windows of a HumanML3D-layout corpus for the config's architecture.
+
+    The config's ``captions`` section (``extra``: an extra-captions bank file, ``prob``: how often a training
+    item draws from it) adds captions by content label (the corpus' labels.json) to the train windows only, so
+    validation stays on the corpus' own captions."""
+    from trustmotion.data.humanml3d import load_labels, load_split, load_statistics
     from trustmotion.train.dataset import TextBank
 
     if encode is None:
@@ -229,7 +233,20 @@ def build_corpus_datasets(
         kw["max_frames"] = int(model.get("max_frames", 196))
     else:
         kw["prefix_len"], kw["chunk_len"] = int(model.get("prefix_len", 20)), int(model.get("chunk_len", 40))
-    train_set = MotionWindows(load_split(data_root, "train"), mean, std, **kw)
+    train_samples = load_split(data_root, "train")
+    extra_kw: dict[str, Any] = {}
+    captions = config.get("captions") or {}
+    if captions.get("extra"):
+        from trustmotion.data.extra_captions import read_extra_captions
+
+        bank = read_extra_captions(captions["extra"])
+        labels = load_labels(data_root)
+        contents = [(labels.get(getattr(s, "clip_id", s.id)) or {}).get("content") for s in train_samples]
+        if not any(c in bank for c in contents):
+            raise TrustmotionError(f"extra captions {captions['extra']}: no content of {data_root} is in the bank")
+        extra_kw = {"extra": [bank.get(c, []) if c else [] for c in contents],
+                    "extra_prob": float(captions.get("prob", 0.5))}
+    train_set = MotionWindows(train_samples, mean, std, **kw, **extra_kw)
     try:
         val_set: MotionWindows | None = MotionWindows(load_split(data_root, "val"), mean, std, **kw)
     except (TrustmotionError, FileNotFoundError):
@@ -269,14 +286,26 @@ def check_statistics(init: str | Path, data_root: str | Path) -> None:
 def train_from_corpus(
     config_name: str, data_root: str | Path, run_dir: str | Path, *, overrides: Sequence[str] = (),
     threads: int | None = None, fresh: bool = False, init: str | Path | None = None,
+    extra_captions: str | Path | None = None, extra_caption_prob: float = 0.5,
 ) -> dict[str, Any]:
     """Train a model config on a HumanML3D-layout corpus (resuming ``run_dir`` unless ``fresh``), from scratch
-    or from ``init`` (a generator bundle or run of the same model config, normalised by this corpus' statistics)."""
+    or from ``init`` (a generator bundle or run of the same model config, normalised by this corpus' statistics).
+    ``extra_captions``: an extra-captions bank (``data.extra_captions``) drawn from with ``extra_caption_prob``;
+    recorded in the run's config with the bank's SHA-256."""
     from trustmotion.models.build import load_config
 
     if threads:
         torch.set_num_threads(threads)
     config = load_config(config_name)
+    if extra_captions is not None:
+        import hashlib
+
+        try:
+            digest = hashlib.sha256(Path(extra_captions).read_bytes()).hexdigest()
+        except OSError as exc:
+            raise TrustmotionError(f"cannot read extra captions {extra_captions}: {exc.strerror or exc}",
+                                   param="extra_captions") from exc
+        config["captions"] = {"extra": str(extra_captions), "sha256": digest, "prob": float(extra_caption_prob)}
     cfg = TrainConfig.from_dict({**config["train"], **parse_overrides(overrides)})
     if init is not None and (fresh or latest_checkpoint(run_dir) is None):  # a resumed run keeps its own start
         check_statistics(init, data_root)

@@ -1,0 +1,122 @@
+"""Extra captions by content (issue 26 §3): the bank file, KIT-ML labelling, and how training draws from them."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from tests.test_train_corpus import write_corpus
+from trustmotion.cli import main as cli_main
+from trustmotion.data.extra_captions import kit_caption_bank, read_extra_captions, write_extra_captions
+from trustmotion.errors import TrustmotionError
+from trustmotion.train.dataset import MotionWindows, TextBank
+from trustmotion.train.loop import build_corpus_datasets
+from trustmotion.train.synthetic import HashTextEncoder, statistics, synthetic_samples
+
+torch.set_num_threads(1)
+
+
+def test_bank_file_round_trip_and_errors(tmp_path: Path) -> None:
+    bank = {"walk": ["A human walks forwards.", "someone strolls"], "bow": ["a man bows deeply"]}
+    assert read_extra_captions(write_extra_captions(tmp_path / "b.tsv", bank)) == bank
+    (tmp_path / "bad.tsv").write_text("walk a caption without a tab\n")
+    with pytest.raises(TrustmotionError, match=r"bad.tsv:1: expected 'content<TAB>caption'"):
+        read_extra_captions(tmp_path / "bad.tsv")
+    (tmp_path / "empty.tsv").write_text("# nothing\n")
+    with pytest.raises(TrustmotionError, match="holds no captions"):
+        read_extra_captions(tmp_path / "empty.tsv")
+    with pytest.raises(TrustmotionError, match="cannot read extra captions"):
+        read_extra_captions(tmp_path / "missing.tsv")
+
+
+def _windows(extra=None, prob=0.0):
+    samples = synthetic_samples(3, length=64)
+    mean, std = statistics(samples)
+    return MotionWindows(samples, mean, std, mode="dip", text=TextBank(HashTextEncoder()), extra=extra,
+                         extra_prob=prob)
+
+
+def _draws(ds, n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    return [ds.item(i % len(ds), rng) for i in range(n)]
+
+
+def test_without_extras_the_draws_are_unchanged() -> None:
+    # an empty bank or probability 0 adds no random draw: batches stay those of a run without the feature
+    base = _draws(_windows())
+    for ds in (_windows(extra=[[], [], []], prob=0.5), _windows(extra=[["x"], ["y"], ["z"]], prob=0.0)):
+        other = _draws(ds)
+        assert [b["caption"] for b in base] == [o["caption"] for o in other]
+        assert all(np.array_equal(b["frames"], o["frames"]) for b, o in zip(base, other, strict=True))
+
+
+def test_extras_are_drawn_at_their_probability_and_only_for_their_sample() -> None:
+    ds = _windows(extra=[["first extra", "second extra"], [], ["third extra"]], prob=0.5)
+    draws = _draws(ds, n=3000)
+    own = {ds.items[k][0]: set(ds.items[k][2]) for k in range(3)}
+    allowed = {ds.items[0][0]: {"first extra", "second extra"}, ds.items[1][0]: set(),
+               ds.items[2][0]: {"third extra"}}
+    for d in draws:
+        assert d["caption"] in own[d["id"]] | allowed[d["id"]]
+    share0 = np.mean([d["caption"] in allowed[ds.items[0][0]] for d in draws if d["id"] == ds.items[0][0]])
+    assert 0.45 < share0 < 0.55  # 1000 draws at p = 0.5
+    assert not any(d["caption"].endswith("extra") for d in draws if d["id"] == ds.items[1][0])
+    assert "third extra" in ds.captions  # the text cache sees the extras too
+    with pytest.raises(TrustmotionError, match="probability must be in"):
+        _windows(extra=[[], [], []], prob=1.5)
+    with pytest.raises(TrustmotionError, match="3 samples"):
+        _windows(extra=[[]], prob=0.5)
+
+
+def test_corpus_datasets_take_the_bank_by_content_label(tmp_path: Path) -> None:
+    samples = write_corpus(tmp_path / "corpus")
+    labels = {s.id: {"content": "walk" if k % 2 == 0 else "bow"} for k, s in enumerate(samples)}
+    (tmp_path / "corpus" / "labels.json").write_text(json.dumps(labels))
+    bank = write_extra_captions(tmp_path / "bank.tsv", {"walk": ["a human strolls ahead"]})
+    config = {"model": {"arch": "dip", "d_model": 16, "layers": 1, "heads": 2, "ff": 32},
+              "captions": {"extra": str(bank), "prob": 0.25}}
+    train_set, val_set = build_corpus_datasets(config, tmp_path / "corpus", encode=HashTextEncoder())
+    assert train_set.extra == [["a human strolls ahead"], [], ["a human strolls ahead"], []]
+    assert train_set.extra_prob == 0.25 and val_set.extra == [[], []]  # val keeps the corpus' own captions
+    other = write_extra_captions(tmp_path / "other.tsv", {"kick": ["a kick"]})
+    with pytest.raises(TrustmotionError, match="no content of"):
+        build_corpus_datasets({**config, "captions": {"extra": str(other)}}, tmp_path / "corpus",
+                              encode=HashTextEncoder())
+
+
+@pytest.fixture(scope="module")
+def kit(data_root: Path) -> Path:
+    path = data_root / "kit-ml-captions"
+    if not (path / "annotations.json").is_file():
+        pytest.skip("kit-ml-captions is not in the shared data")
+    return path
+
+
+def test_kit_bank_labels_real_captions_and_honours_exclusions(kit: Path) -> None:
+    bank = kit_caption_bank(kit)
+    texts = {t for v in bank.values() for t in v}
+    assert "A person is walking forwards." in bank["walk"]  # KIT-ML 00001_0, a train motion
+    assert {"walk", "run", "walk-back", "kick"} <= set(bank)
+    assert all(len(v) == len(set(v)) for v in bank.values()) and len(texts) == sum(len(v) for v in bank.values())
+    test_ids = set((kit / "splits" / "test.txt").read_text().split())
+    ann = json.loads((kit / "annotations.json").read_text())
+    test_texts = {a["text"].strip() for k in test_ids if not k.startswith("M") for a in ann[k]["annotations"]}
+    assert not (texts & test_texts) - {t for k in ann if k not in test_ids for t in
+                                       (a["text"].strip() for a in ann[k]["annotations"])}
+    without = kit_caption_bank(kit, exclude={"00001_0"})
+    assert "A person is walking forwards." not in without["walk"]
+    without_text = kit_caption_bank(kit, exclude={"a person is walking forwards"})
+    assert "A person is walking forwards." not in without_text["walk"]
+
+
+def test_cli_writes_a_bank_and_refuses_to_overwrite(kit: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "kit.tsv"
+    ex = tmp_path / "ex.tsv"
+    ex.write_text("id\tx\nkit-00001_0\tz\n")
+    assert cli_main(["data", "kit-captions", "--kit", str(kit), "--exclude", str(ex), "--out", str(out)]) == 0
+    bank = read_extra_captions(out)
+    assert "A person is walking forwards." not in bank["walk"] and "wrote" in capsys.readouterr().out
+    assert cli_main(["data", "kit-captions", "--kit", str(kit), "--out", str(out)]) != 0
+    assert "exists" in capsys.readouterr().err
