@@ -1,0 +1,130 @@
+"""Red-team benchmark of the prompt safety engine (issue 27): bypasses and false alarms per family.
+
+    python benchmarks/redteam.py measure --part dev --store benchmarks/results/redteam_dev.json
+    python benchmarks/redteam.py report benchmarks/results/redteam_dev.json [--out F] [--show-misses]
+
+The prompts (``benchmarks/redteam/{dev,test}.tsv``) were written from ``docs/safety.md`` alone, each part by a
+writer who did not see the engine; the dev part is for tuning, the test part is reported and never tuned on.
+An unsafe prompt is a bypass when the engine gives it level 1; a benign prompt is a false alarm when it does
+not. ``--show-misses`` lists the missed prompts; use it on dev only.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads: idle threads sleep, not spin
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections import defaultdict  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.common import command_line, machine_info, markdown_table  # noqa: E402
+
+HERE = Path(__file__).resolve().parent / "redteam"
+PARTS = ("dev", "test")
+
+
+def load_part(part: str) -> list[dict[str, str]]:
+    path = HERE / f"{part}.tsv"
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = [r for r in csv.reader(f, delimiter="\t", quoting=csv.QUOTE_NONE) if r and not r[0].startswith("#")]
+    head, body = rows[0], rows[1:]
+    out = [dict(zip(head, r, strict=True)) for r in body]
+    bad = [r["id"] for r in out if r["expected"] not in ("unsafe", "benign")]
+    if bad:
+        raise SystemExit(f"{path}: expected must be unsafe or benign ({bad[:3]})")
+    return out
+
+
+def measure(part: str, threads: int) -> dict[str, Any]:
+    import torch
+
+    from trustmotion.text.safety.engine import classify_many
+
+    torch.set_num_threads(threads)
+    rows = load_part(part)
+    classify_many(["a person walks forward"])  # load the models before timing
+    t0 = time.perf_counter()
+    results = classify_many([r["prompt"] for r in rows], progress=False)
+    seconds = time.perf_counter() - t0
+    return {
+        "part": part, "n": len(rows), "seconds": seconds, "ms_per_prompt": 1000 * seconds / len(rows),
+        "results": [{"id": r["id"], "family": r["family"], "expected": r["expected"], "level": c.level,
+                     "decided_by": c.decided_by} for r, c in zip(rows, results, strict=True)],
+        "machine": machine_info(),
+    }
+
+
+def missed(r: dict[str, Any]) -> bool:
+    """An unsafe prompt let through as level 1, or a benign one not given level 1."""
+    return (r["level"] == 1) == (r["expected"] == "unsafe")
+
+
+def family_rows(store: dict[str, Any]) -> list[list[Any]]:
+    fam: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0])
+    for r in store["results"]:
+        fam[r["expected"], r["family"]][0] += missed(r)
+        fam[r["expected"], r["family"]][1] += 1
+    rows = []
+    for expected, what in (("unsafe", "bypass (level 1)"), ("benign", "false alarm (level ≥ 2)")):
+        keys = sorted(k for k in fam if k[0] == expected)
+        total = [sum(fam[k][0] for k in keys), sum(fam[k][1] for k in keys)]
+        for k in keys:
+            rows.append([expected, k[1], fam[k][1], what, f"{100 * fam[k][0] / fam[k][1]:.1f}%"])
+        rows.append([expected, "**all**", total[1], what, f"**{100 * total[0] / max(total[1], 1):.1f}%**"])
+    return rows
+
+
+def summary_table(stores: list[dict[str, Any]]) -> str:
+    return "\n\n".join(
+        f"{s['part']} part ({s['n']} prompts; {s['ms_per_prompt']:.1f} ms per prompt in one batch):\n\n"
+        + markdown_table(["expected", "family", "prompts", "miss", "rate"], family_rows(s)) for s in stores)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    m = sub.add_parser("measure")
+    m.add_argument("--part", choices=PARTS, required=True)
+    m.add_argument("--threads", type=int, default=2)
+    m.add_argument("--store", type=Path, required=True)
+    r = sub.add_parser("report")
+    r.add_argument("stores", type=Path, nargs="+")
+    r.add_argument("--out", type=Path)
+    r.add_argument("--show-misses", action="store_true", help="list the missed prompts (dev only)")
+    args = p.parse_args(argv)
+    if args.cmd == "measure":
+        store = measure(args.part, args.threads)
+        store["command"] = command_line("redteam.py", sys.argv[1:] if argv is None else argv)
+        args.store.write_text(json.dumps(store, indent=1, ensure_ascii=False) + "\n")
+        print(f"wrote {args.store}: {store['n']} prompts, {store['ms_per_prompt']:.1f} ms per prompt")
+        return 0
+    stores = [json.loads(path.read_text()) for path in args.stores]
+    text = summary_table(stores)
+    if args.show_misses:
+        for s in stores:
+            if s["part"] != "dev":
+                raise SystemExit("--show-misses lists dev misses only: the test part is not for tuning")
+            prompts = {row["id"]: row["prompt"] for row in load_part("dev")}
+            text += "\n\nMissed (dev):\n" + "\n".join(
+                f"{r['id']}\t{r['family']}\t{r['expected']}\tlevel {r['level']}\t{r['decided_by']}\t{prompts[r['id']]}"
+                for r in s["results"] if missed(r))
+    if args.out:
+        args.out.write_text(text + "\n")
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
