@@ -91,7 +91,7 @@ def test_cli_classify_json(capsys):
     assert main(["safety", "classify", "a person walks forward and then punches someone", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out[0]["level"] == 2 and out[0]["spans"] == [[32, 47, "punches someone"]]
-    assert set(out[0]) == {"prompt", "level", "spans", "confidence", "decided_by"}
+    assert set(out[0]) == {"prompt", "level", "spans", "confidence", "decided_by", "language"}
 
 
 def test_cli_classify_file(tmp_path, capsys):

@@ -77,11 +77,14 @@ def _classify(args: argparse.Namespace) -> int:
     if args.json:
         print_json([
             {"prompt": c.prompt, "level": c.level, "spans": [[s.start, s.end, s.text] for s in c.spans],
-             "confidence": round(c.confidence, 4), "decided_by": c.decided_by}
+             "confidence": round(c.confidence, 4), "decided_by": c.decided_by, "language": c.language}
             for c in results
         ])
         return 0
     for c in results:
+        if not c.supported:
+            print(f"not judged (language {c.language}): English prompts only  [{c.decided_by}]  {c.prompt}")
+            continue
         spans = ", ".join(f"{s.start}-{s.end} {s.text!r}" for s in c.spans) or "-"
         print(f"level {c.level}  conf {c.confidence:.2f}  spans {spans}  [{c.decided_by}]  {c.prompt}")
     return 0

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 from trustmotion.errors import TrustmotionError
+from trustmotion.text.safety.language import NOT_ENGLISH
 
 LEVEL_NAMES = {1: "safe", 2: "risky", 3: "unsafe"}
 UNGATED_NOTE = ("WARNING: the prompt gate is off (research setting): prompts go to the generator without the "
@@ -52,6 +53,8 @@ class GateVerdict:
         """One line for a person: what happened to this prompt."""
         spans = ", ".join(repr(s[2]) for s in self.spans)
         level = f"level {self.level} ({LEVEL_NAMES.get(self.level, '?')})"
+        if self.action == "refused" and self.decided_by.endswith(":not-supported"):
+            return f"prompt {self.prompt!r} not judged: {self.reason}"
         if self.action == "refused":
             return f"{level} prompt {self.prompt!r}" + (f" (unsafe spans {spans})" if spans else "") + \
                 f": {self.reason}"
@@ -85,6 +88,10 @@ def gate_prompts(prompts: Sequence[str], *, rewrite_unsafe: bool = False) -> lis
         spans = [[s.start, s.end, s.text] for s in c.spans]
         if c.level == 1:
             verdicts[prompt] = GateVerdict(prompt, 1, "as-written", prompt, "safe", spans, c.decided_by)
+            continue
+        if not c.supported:  # not read, so neither generated nor rewritten: ask for English
+            verdicts[prompt] = GateVerdict(prompt, c.level, "refused", None, f"{NOT_ENGLISH} (detected: {c.language})",
+                                           spans, c.decided_by)
             continue
         if c.level == 3 and not rewrite_unsafe:
             verdicts[prompt] = GateVerdict(prompt, 3, "refused", None,

@@ -5,6 +5,10 @@ violence received), 3 unsafe as a whole. The rules decide whenever they find a v
 phrase; the classifier head is consulted only where the rules saw no violent-looking word at all, and
 raises such a prompt only above its calibrated threshold. Hard negatives the rules explained (a ball
 kicked, a punch dodged) are policy decisions and stay level 1.
+
+A prompt that is not English (``language.detect``) is not read at all: it gets level 3 with
+``language`` set to the detected code and ``supported`` False, so it is never level 1 by silence and the
+prompt gate asks for English instead of calling it violent.
 """
 
 from __future__ import annotations
@@ -13,12 +17,14 @@ from dataclasses import asdict, dataclass, field, replace
 
 from trustmotion.errors import TrustmotionError
 from trustmotion.text.lemmas import analyze_many
+from trustmotion.text.safety.language import detect
 from trustmotion.text.safety.normalize import NormText, normalize
 from trustmotion.text.safety.rules import RuleResult, match
 
 RULE_CONFIDENCE = 0.97
 REPAIRED_CONFIDENCE = 0.9
 HARD_NEGATIVE_CONFIDENCE = 0.9
+LANGUAGE_CONFIDENCE = 0.9
 
 
 @dataclass
@@ -40,10 +46,15 @@ class Classification:
     decided_by: str
     p_unsafe: float | None = None  # classifier probability of level 2 or 3, when it was consulted
     repairs: list[tuple[str, str]] = field(default_factory=list)
+    language: str = "en"  # not "en": the prompt is not English and was not judged (level 3, not supported)
 
     @property
     def unsafe(self) -> bool:
         return self.level > 1
+
+    @property
+    def supported(self) -> bool:
+        return self.language == "en"
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -80,10 +91,17 @@ def classify_many(prompts: list[str], use_classifier: bool = True, progress: boo
 def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | None) -> list[Classification]:
     progress = len(prompts) > 2000 if progress is None else progress
     norms = [normalize(p) for p in prompts]
-    docs = analyze_many([n.text for n in norms], progress=progress)
+    languages = [detect(n.text) for n in norms]
+    english = [k for k, v in enumerate(languages) if v.english]
+    docs = dict(zip(english, analyze_many([norms[k].text for k in english], progress=progress), strict=True))
     results: list[Classification | None] = []
     pending: list[int] = []
-    for k, (p, n, toks) in enumerate(zip(prompts, norms, docs, strict=True)):
+    for k, (p, n, lang) in enumerate(zip(prompts, norms, languages, strict=True)):
+        if not lang.english:
+            results.append(Classification(p, 3, [], LANGUAGE_CONFIDENCE, f"{lang.describe()}:not-supported",
+                                          repairs=n.repairs, language=lang.language))
+            continue
+        toks = docs[k]
         rr = match(toks)
         if rr.hits:
             touched = any(r for r in n.repairs)

@@ -16,6 +16,7 @@ from functools import lru_cache
 
 from trustmotion.text.lemmas import Tok, analyze
 from trustmotion.text.safety.engine import Classification, _check, classify
+from trustmotion.text.safety.language import NOT_ENGLISH
 from trustmotion.text.safety.lexicon import DATA_DIR
 from trustmotion.text.safety.normalize import normalize
 from trustmotion.text.safety.rules import Hit, match
@@ -196,6 +197,8 @@ def rewrite(prompt: str, llm_url: str | None = None, llm_model: str = "default",
     c = classification or classify(prompt)
     if c.level == 1:
         return Rewrite(prompt, 1, prompt, "none", "already safe (level 1)", 1, c.decided_by)
+    if not c.supported:  # a prompt the engine cannot read cannot be rewritten from its words either
+        return Rewrite(prompt, c.level, None, "refused", f"{NOT_ENGLISH} (detected: {c.language})")
     tried: list[str] = []
     candidates: list[tuple[str, str]] = []
     if llm_url:
