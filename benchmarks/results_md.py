@@ -113,6 +113,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("DiP guidance scale on val at 5 repetitions", "guidance_scan", ("dip_val_g5_5reps.json",
             "realign_select_val_dip_5reps.json", "dip_val_g10_5reps.json"),
             {"labels": ("5", "7.5 (bundled default)", "10"), "row": {1: "no ReAlign"}}),
+    Section("Real-wording content accuracy", "wording", ("wording_dip.json",)),
 )
 
 
@@ -187,9 +188,16 @@ def render_realign_cost(stores: list[dict[str, Any]], options: dict[str, Any]) -
     return format_section(stores[0])
 
 
+def render_wording(stores: list[dict[str, Any]], options: dict[str, Any]) -> str:
+    from benchmarks.wording import summary_table
+
+    return summary_table(stores)
+
+
 RENDERERS: dict[str, Callable[..., str]] = {
     "protocol": render_protocol, "guidance_scan": render_guidance_scan, "realign": render_realign,
     "generation": render_generation, "attention": render_attention, "realign_cost": render_realign_cost,
+    "wording": render_wording,
 }
 
 

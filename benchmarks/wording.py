@@ -225,9 +225,23 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                                     texts, n, seed * 1000, args.batch, length_sorted=True)
         return judge.predict(motions, k=3)
 
-    per_seed: list[dict[str, Any]] = []
-    t0 = time.perf_counter()
-    for seed in range(args.seeds):
+    store: dict[str, Any] = {
+        "model": args.model, "generator": f"{gen.path.name} (step {gen.step})",
+        "guidance": guidance, "precision": args.precision, "seeds": 0, "judge": str(args.judge.name),
+        "lengths": lengths, "out_of_corpus_frames": OUT_OF_CORPUS_FRAMES,
+        "prompts": _without_kit_text(prompts), "out_of_corpus": _without_kit_text(outs),
+        "corpus_split": corpus_split, "corpus": [{"id": s.id, "contents": c} for s, c in corpus],
+        "per_seed": [], "seconds": 0.0,
+    }
+    if args.resume and args.store.is_file():  # a killed run goes on from its last finished seed
+        old = json.loads(args.store.read_text())
+        same = ("model", "generator", "guidance", "precision", "judge", "lengths", "prompts", "out_of_corpus",
+                "corpus_split", "corpus")
+        if any(old.get(k) != store[k] for k in same):
+            raise SystemExit(f"{args.store} was measured with other settings or prompts; remove it or drop --resume")
+        store["per_seed"], store["seconds"] = old["per_seed"], old["seconds"]
+    t0 = time.perf_counter() - store["seconds"]
+    for seed in range(len(store["per_seed"]), args.seeds):
         rng = np.random.default_rng(seed)
         row: dict[str, Any] = {"seed": seed}
         row["prompts"] = run([p["prompt"] for p in prompts],
@@ -236,17 +250,43 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                                                    seed)]
         caps = [s.captions[int(rng.integers(len(s.captions)))] for s, _ in corpus]
         row["corpus"] = run(caps, [min(196, len(s.features)) for s, _ in corpus], seed)
-        per_seed.append(row)
-        print(f"seed {seed + 1}/{args.seeds} done ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
-    return {
-        "model": args.model, "generator": f"{gen.path.name} (step {gen.step})",
-        "guidance": guidance, "precision": args.precision, "seeds": args.seeds, "judge": str(args.judge.name),
-        "lengths": lengths, "out_of_corpus_frames": OUT_OF_CORPUS_FRAMES,
-        "prompts": _without_kit_text(prompts), "out_of_corpus": _without_kit_text(outs),
-        "corpus_split": corpus_split, "corpus": [{"id": s.id, "contents": c} for s, c in corpus],
-        "per_seed": per_seed, "seconds": time.perf_counter() - t0,
-        "machine": machine_info(), "command": command_line("wording.py", args.argv),
-    }
+        store["per_seed"].append(row)
+        store.update(seeds=len(store["per_seed"]), seconds=time.perf_counter() - t0, partial=seed + 1 < args.seeds,
+                     machine=machine_info(), command=command_line("wording.py", args.argv))
+        tmp = args.store.with_suffix(".tmp")
+        tmp.write_text(json.dumps(store, indent=1) + "\n")
+        tmp.replace(args.store)  # each finished seed is on disk: a kill loses at most the seed under way
+        print(f"seed {seed + 1}/{args.seeds} done ({store['seconds']:.0f} s)", file=sys.stderr)
+    store.pop("partial", None)
+    return store
+
+
+def text_nearest(args: argparse.Namespace) -> dict[str, Any]:
+    """Can the text side tell what a prompt asks? Each prompt's content by its nearest neighbour (MiniLM pooled
+    cosine) among the corpus' train captions, scored like the generators: no motion, no generator."""
+    import torch
+
+    from trustmotion.data.humanml3d import load_labels, load_split
+    from trustmotion.text.encoder import load_text_encoder
+
+    torch.set_num_threads(args.threads)
+    labels = load_labels(args.data)
+    pairs = sorted({(c, (labels.get(s.clip_id) or {}).get("content")) for s in load_split(args.data, "train")
+                    for c in s.captions})
+    pairs = [(c, k) for c, k in pairs if k is not None]
+    enc = load_text_encoder()
+
+    def embed(texts: list[str]) -> torch.Tensor:
+        return torch.cat([enc.encode(texts[i : i + 256]).pooled for i in range(0, len(texts), 256)])
+
+    bank, prompts = embed([c for c, _ in pairs]), load_prompts(args.kit)[0]
+    nearest = (embed([p["prompt"] for p in prompts]) @ bank.T).argmax(1).tolist()
+    guesses = [pairs[j][1] for j in nearest]
+    hits = {split: [g in p["contents"].split("|") for p, g in zip(prompts, guesses, strict=True)
+                    if p["split"] == split] for split in ("dev", "test")}
+    return {"train_captions": len(pairs), "top1": {k: sum(v) / len(v) for k, v in hits.items()},
+            "n": {k: len(v) for k, v in hits.items()}, "command": command_line("wording.py", args.argv),
+            "machine": machine_info()}
 
 
 # ------------------------------------------------------------------------------------------------ report
@@ -270,16 +310,9 @@ def _pct(m: float, h: float) -> str:
     return f"{100 * m:.1f}%" if h != h else f"{100 * m:.1f} ± {100 * h:.1f}%"
 
 
-def report(stores: list[dict[str, Any]]) -> str:
-    out = ["# Real-wording benchmark", "",
-           "Produced by `python benchmarks/wording.py report " + " ".join(s["_path"] for s in stores) + "`.", ""]
-    prompts = stores[0]["prompts"]
-    n = Counter((p["split"], p["source"]) for p in prompts)
-    out += [f"Prompts: {len(prompts)} in-corpus ({n['dev', 'kit-ml']} + {n['test', 'kit-ml']} KIT-ML captions "
-            f"and {n['dev', 'humanml3d-style']} + {n['test', 'humanml3d-style']} HumanML3D-style prompts in dev + "
-            f"test), {len(stores[0]['out_of_corpus'])} out of corpus (`benchmarks/wording/`). A prompt counts "
-            "when the content judge's top-1 (top-3) on its motion is one of the contents its label accepts; "
-            "mean ± Student-t 95% interval over seeds.", ""]
+def summary_table(stores: list[dict[str, Any]]) -> str:
+    """One row per store and prompt set: content top-1/top-3 with intervals over seeds, and the ratio of
+    real-wording top-1 to corpus-caption top-1."""
     rows = []
     for s in stores:
         cs = s["corpus_split"]
@@ -293,8 +326,21 @@ def report(stores: list[dict[str, Any]]) -> str:
         split = "test" if cs == "test" else "dev"
         wt = accuracy(s, "prompts", split)[0] / max(accuracy(s, "corpus")[0], 1e-9)
         rows.append([s["model"], s["guidance"], f"wording {split} / corpus {cs} (top-1)", "", "", f"{wt:.2f}", ""])
-    out += [markdown_table(["generator", "guidance", "prompts", "n", "seeds", "content top-1", "content top-3"],
-                           rows), ""]
+    return markdown_table(["generator", "guidance", "prompts", "n", "seeds", "content top-1", "content top-3"],
+                          rows)
+
+
+def report(stores: list[dict[str, Any]]) -> str:
+    out = ["# Real-wording benchmark", "",
+           "Produced by `python benchmarks/wording.py report " + " ".join(s["_path"] for s in stores) + "`.", ""]
+    prompts = stores[0]["prompts"]
+    n = Counter((p["split"], p["source"]) for p in prompts)
+    out += [f"Prompts: {len(prompts)} in-corpus ({n['dev', 'kit-ml']} + {n['test', 'kit-ml']} KIT-ML captions "
+            f"and {n['dev', 'humanml3d-style']} + {n['test', 'humanml3d-style']} HumanML3D-style prompts in dev + "
+            f"test), {len(stores[0]['out_of_corpus'])} out of corpus (`benchmarks/wording/`). A prompt counts "
+            "when the content judge's top-1 (top-3) on its motion is one of the contents its label accepts; "
+            "mean ± Student-t 95% interval over seeds.", ""]
+    out += [summary_table(stores), ""]
     for s in stores:
         m = s["machine"]
         out += [f"## {s['model']} (guidance {s['guidance']}, {s['precision']})", "",
@@ -328,6 +374,7 @@ def report(stores: list[dict[str, Any]]) -> str:
         for (_split, lab), v in per.items():
             by_first[lab.split("|")[0]][0] += v[0]
             by_first[lab.split("|")[0]][1] += v[1]
+        cs = s["corpus_split"]
         out += [f"The same contents asked in the corpus' own {cs} captions and in real wording (top-1 over all "
                 "seeds; wording: all measured prompts, by a label's first content):", "",
                 markdown_table(["content", f"corpus {cs} n", "corpus captions top-1", "wording n", "wording top-1"],
@@ -369,8 +416,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     m.add_argument("--data", type=Path, default=DEFAULT_DATA)
     m.add_argument("--kit", type=Path, default=DEFAULT_KIT, help="kit-ml-captions folder (the prompts' texts)")
     m.add_argument("--store", type=Path, required=True)
+    m.add_argument("--resume", action="store_true", help="go on from the seeds already in --store")
     m.add_argument("--dev-only", action="store_true",
                    help="for choices: dev prompts and the corpus' val captions only (no test prompts or clips)")
+    t = sub.add_parser("text-nearest", help="content of each prompt by its nearest corpus train caption (text only)")
+    t.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    t.add_argument("--kit", type=Path, default=DEFAULT_KIT)
+    t.add_argument("--threads", type=int, default=2)
+    t.add_argument("--store", type=Path, required=True)
     r = sub.add_parser("report", help="the Markdown report of measured stores")
     r.add_argument("stores", type=Path, nargs="+")
     r.add_argument("--out", type=Path)
@@ -398,14 +451,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.store.write_text(json.dumps(store, indent=1) + "\n")
         print(f"wrote {args.store}")
         return 0
+    if args.cmd == "text-nearest":
+        store = text_nearest(args)
+        args.store.write_text(json.dumps(store, indent=1) + "\n")
+        print(f"nearest train caption names an accepted content: dev {store['top1']['dev']:.3f}, "
+              f"test {store['top1']['test']:.3f} -> {args.store}")
+        return 0
     stores = []
     for path in args.stores:
         s = json.loads(path.read_text())
         s["_path"] = str(path)
-        if "corpus_test" in s:  # stores written before --dev-only existed
-            s["corpus"], s["corpus_split"] = s.pop("corpus_test"), "test"
-            for seed in s["per_seed"]:
-                seed["corpus"] = seed.pop("corpus_test")
         stores.append(s)
     text = report(stores)
     if args.out:
