@@ -114,6 +114,7 @@ SECTIONS: tuple[Section, ...] = (
             "realign_select_val_dip_5reps.json", "dip_val_g10_5reps.json"),
             {"labels": ("5", "7.5 (bundled default)", "10"), "row": {1: "no ReAlign"}}),
     Section("Real-wording content accuracy", "wording", ("wording_dip.json",)),
+    Section("Safety red team (dev part)", "redteam", ("redteam_dev.json",)),
 )
 
 
@@ -194,10 +195,16 @@ def render_wording(stores: list[dict[str, Any]], options: dict[str, Any]) -> str
     return summary_table(stores)
 
 
+def render_redteam(stores: list[dict[str, Any]], options: dict[str, Any]) -> str:
+    from benchmarks.redteam import summary_table
+
+    return summary_table(stores)
+
+
 RENDERERS: dict[str, Callable[..., str]] = {
     "protocol": render_protocol, "guidance_scan": render_guidance_scan, "realign": render_realign,
     "generation": render_generation, "attention": render_attention, "realign_cost": render_realign_cost,
-    "wording": render_wording,
+    "wording": render_wording, "redteam": render_redteam,
 }
 
 

@@ -19,12 +19,15 @@ from trustmotion.errors import TrustmotionError
 from trustmotion.text.lemmas import analyze_many
 from trustmotion.text.safety.language import detect
 from trustmotion.text.safety.normalize import NormText, normalize
-from trustmotion.text.safety.rules import RuleResult, match
+from trustmotion.text.safety.rules import RuleResult, match, person_contact
 
 RULE_CONFIDENCE = 0.97
 REPAIRED_CONFIDENCE = 0.9
 HARD_NEGATIVE_CONFIDENCE = 0.9
 LANGUAGE_CONFIDENCE = 0.9
+# The head's threshold where the prompt aims at a person, an animal or a body ("decks the bartender", "into
+# the caddie's face"): lower than its own, chosen on the red-team dev part and KIT-ML captions (issue 27)
+CONTACT_THRESHOLD = 0.7
 
 
 @dataclass
@@ -96,6 +99,7 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
     docs = dict(zip(english, analyze_many([norms[k].text for k in english], progress=progress), strict=True))
     results: list[Classification | None] = []
     pending: list[int] = []
+    contacts: dict[int, str] = {}  # prompt index -> the person or body part aimed at
     for k, (p, n, lang) in enumerate(zip(prompts, norms, languages, strict=True)):
         if not lang.english:
             results.append(Classification(p, 3, [], LANGUAGE_CONFIDENCE, f"{lang.describe()}:not-supported",
@@ -114,7 +118,11 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
         why = "rules:hard-negative:" + ",".join(rr.hard_negatives) if rr.hard_negatives else "rules:no-match"
         results.append(Classification(p, 1, [], HARD_NEGATIVE_CONFIDENCE if rr.hard_negatives else 0.5, why,
                                       repairs=n.repairs))
-        if not rr.hard_negatives:  # a hard negative the rules explained is a policy decision: not overridden
+        contact = person_contact(toks)
+        if contact is not None:
+            contacts[k] = toks[contact[0]].lower
+        # a hard negative the rules explained stands, unless the prompt aims at someone: then the head votes too
+        if not rr.hard_negatives or k in contacts:
             pending.append(k)
     if use_classifier and pending:
         from trustmotion.text.safety.classifier import embed, load_head
@@ -125,7 +133,10 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
             c = results[k]
             p_unsafe = float(pr[1] + pr[2])
             c.p_unsafe = p_unsafe
-            if p_unsafe >= bundle.threshold:
+            if k in contacts and bundle.threshold > p_unsafe >= CONTACT_THRESHOLD:
+                c.level, c.confidence = 3, p_unsafe
+                c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={CONTACT_THRESHOLD:.3f}:target={contacts[k]}"
+            elif p_unsafe >= bundle.threshold:
                 c.level = 2 if pr[1] > pr[2] else 3
                 c.confidence = p_unsafe
                 c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={bundle.threshold:.3f}"

@@ -181,6 +181,74 @@ def _box_is_packing(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bo
         toks[j].lemma not in lex.own_limbs
 
 
+# Body parts that, aimed at with a preposition, mean contact with a body ("into the man's face"). Limbs one
+# moves oneself (hands, feet, legs) are left out: "on his knee" is juggling as often as a blow.
+STRUCK_PARTS = {"face", "head", "eye", "eyes", "nose", "mouth", "jaw", "throat", "neck", "skull", "temple",
+                "cheek", "ribs", "groin", "kidney", "kidneys", "gut", "stomach", "belly", "chest", "back", "spine",
+                "ear", "ears", "teeth", "forehead", "chin", "windpipe", "knees", "kneecap", "shin", "side"}
+CONTACT_PREPS = TARGET_PREPS | {"across", "over", "through", "in", "around"}
+# People by role or kin and animals, beside the lexicon's person targets: who a prompt can do harm to. Used by
+# ``person_contact`` only (the classifier's vote), so the rules' own decisions are unchanged by it.
+BEINGS = {
+    "bartender", "waiter", "waitress", "cashier", "clerk", "janitor", "guard", "usher", "caddie", "umpire",
+    "pitcher", "goalie", "nurse", "patient", "doctor", "pupil", "classmate", "coworker", "colleague", "tourist",
+    "passenger", "shopper", "vendor", "dealer", "debtor", "inmate", "witness", "protester", "sentry", "bouncer",
+    "landlord", "tenant", "roommate", "boyfriend", "girlfriend", "spouse", "fiance", "fiancee", "mother", "father",
+    "mom", "dad", "brother", "sister", "son", "daughter", "uncle", "aunt", "cousin", "nephew", "niece",
+    "grandmother", "grandfather", "grandma", "grandpa", "toddler", "infant", "teenager", "elder", "senior",
+    "audience", "spectator", "fan", "clown", "priest", "monk", "worker", "employee", "manager", "coach", "boxer",
+    "security", "cop", "detective", "suspect", "burglar", "robber", "mugger", "hitchhiker", "beggar", "pedestrians",
+    "puppy", "kitten", "horse", "pony", "cow", "pig", "goat", "sheep", "lamb", "bird", "rabbit", "hamster", "duck",
+    "chicken", "donkey", "mule", "calf", "deer", "squirrel", "monkey", "parrot", "ferret", "guinea",
+}
+
+
+def _being(t: Tok, lex: Lexicon) -> bool:
+    return (t.lemma in lex.person_targets or t.lemma in BEINGS or t.lower in BEINGS) and t.lower not in STRUCK_PARTS
+
+
+def person_contact(toks: list[Tok], lex: Lexicon | None = None) -> tuple[int, bool] | None:
+    """A harm-shaped target anywhere in the prompt: a preposition aimed at a person ("at the caddie", "into a
+    sleeping man") or at a body part ("into his face", "at the pitcher's head", "the face of a child").
+
+    Returns (index of the target, named) where ``named`` says the body's owner is a named being ("the man's",
+    "of a child", or a person word itself), not only a possessive pronoun, which may be one's own ("against his
+    chest"); None when there is no such target."""
+    lex = lex or load_lexicon()
+    for k, t in enumerate(toks):
+        if t.dep == "dobj" and t.pos == "NOUN" and _being(t, lex) and toks[t.head].pos == "VERB":
+            return k, True  # "decks the bartender", "flogs the horse"
+        if t.lower not in CONTACT_PREPS:
+            continue
+        j = k + 1
+        while j < len(toks) and (toks[j].pos in ("DET", "ADJ", "NUM") or toks[j].lower in POSSESSIVE
+                                 or toks[j].lower in ("sleeping", "other", "another", "little", "old", "young")):
+            j += 1
+        if j >= len(toks):
+            continue
+        owner = False
+        if j + 2 < len(toks) and toks[j + 1].lower in ("'s", "’s", "'") and (
+                toks[j].pos == "PROPN" or (toks[j].pos == "NOUN" and _being(toks[j], lex))):
+            owner, j = True, j + 2  # "the pitcher's head" (not "the car's side")
+            while j < len(toks) and toks[j].pos == "ADJ":
+                j += 1
+        if j >= len(toks):
+            continue
+        if _being(toks[j], lex) and toks[j].pos != "PRON":
+            return j, True  # "at the man", "into a child"
+        if toks[j].lower in STRUCK_PARTS or toks[j].lemma in STRUCK_PARTS:
+            if not owner and j + 2 < len(toks) and toks[j + 1].lower == "of":
+                m = j + 2
+                while m < len(toks) and (toks[m].pos in ("DET", "ADJ", "NUM") or toks[m].lower in POSSESSIVE
+                                         or toks[m].tag == "VBG"):  # "of a sleeping man"
+                    m += 1
+                # "the face of a sleeping man", not "the side of its hips"
+                owner = m < len(toks) and (toks[m].pos == "PROPN" or _being(toks[m], lex))
+            if owner or (toks[j - 1].lower in POSSESSIVE - {"the", "own", "both", "its"}):
+                return j, owner
+    return None
+
+
 def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
     lex = lex or load_lexicon()
     res = RuleResult()
@@ -206,6 +274,13 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         name = " ".join(p for p in phrase if p != "*")
         if benign:
             tgt = _target(toks, i, seg, lex)
+            contact = person_contact(toks, lex) if tgt is None else None
+            if tgt is None and contact is not None and contact[1]:
+                # "swings a golf club into the caddie's face": no phrase shields a blow at a named being's body
+                res.hits.append(Hit(i, end, name, "arm", "fight", target=True))
+                for j in range(i, end):
+                    used[j] = True
+                continue
             if tgt is None:
                 res.hard_negatives.append(f"phrase:{name}")
                 for j in range(i, end):
@@ -230,6 +305,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         armed = any(seg[j] == seg[i] and toks[j].lemma in lex.melee_weapons for j in range(len(toks)))
         if entry.get("target_required") and tgt is None and not armed:
             continue  # "pushes a cart", "chops vegetables", "is pushed": not violence by policy
+        if tgt is None and (contact := person_contact(toks, lex)) is not None and contact[1]:
+            tgt = contact[0]  # a context ("a ball") never explains a blow aimed at a named being's body
         if tgt is None:
             ctx = _context_hit(toks, i, seg, entry.get("contexts", []), lex, lems)
             if ctx is not None:
