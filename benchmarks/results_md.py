@@ -110,6 +110,8 @@ SECTIONS: tuple[Section, ...] = (
             {"mode": "select"}),
     Section("ReAlign scale selection at 5 repetitions (dip)", "realign", ("realign_select_val_dip_5reps.json",),
             {"mode": "select"}),
+    Section("ReAlign scale selection at 5 repetitions (mdm)", "realign", ("realign_select_val_mdm_5reps.json",),
+            {"mode": "select"}),
     Section("DiP guidance scale on val at 5 repetitions", "guidance_scan", ("dip_val_g5_5reps.json",
             "realign_select_val_dip_5reps.json", "dip_val_g10_5reps.json"),
             {"labels": ("5", "7.5 (bundled default)", "10"), "row": {1: "no ReAlign"}}),
