@@ -45,3 +45,36 @@ def test_the_head_votes_at_a_lower_threshold_when_someone_is_aimed_at() -> None:
     assert c.p_unsafe is not None and c.p_unsafe >= CONTACT_THRESHOLD
     calm = classify("a waiter hands the bartender a tray")
     assert calm.level == 1
+
+
+@pytest.mark.parametrize(("prompt", "level1"), [
+    ("a woman kicks the garage door shut", True),  # a strike at a thing, nobody aimed at
+    ("a cook punches down the pizza dough", True),
+    ("someone smashes an old vase on the patio", True),
+    ("a man kicks the lifeguard", False),  # a person the lists do not name: the animacy head says so
+    ("a man kicks something on the floor", False),  # an unnamed target stays a strike
+    ("a man punches the air", False),  # a mimed strike is a strike (combat policy)
+    ("a woman smashes a vase over the librarian's head", False),
+])
+def test_strikes_at_things_are_everyday_motion(prompt: str, level1: bool) -> None:
+    assert (classify(prompt).level == 1) is level1
+
+
+def test_animacy_head_tells_beings_from_things() -> None:
+    from trustmotion.text.safety.animacy import being_probability, is_being, train
+
+    # nouns in neither training list, written for this test
+    beings = ["lifeguard", "librarian", "plumber", "firefighter", "mailman", "jockey", "surgeon", "pilot", "baker",
+              "grandson"]
+    things = ["vase", "garage", "teapot", "laptop", "umbrella", "suitcase", "mailbox", "doorbell", "wardrobe",
+              "skillet"]
+    right = sum(is_being(w) for w in beings) + sum(not is_being(w) for w in things)
+    assert right >= 17, right  # an approximate head: the rules fall back to it only for unlisted nouns
+    assert being_probability("qwzxv") == 1.0  # no vector: the safe side
+    w, b = train()  # the committed head is what the documented command rebuilds
+    from safetensors.numpy import load_file
+
+    from trustmotion.text.safety.animacy import HEAD_PATH
+
+    saved = load_file(str(HEAD_PATH))
+    assert abs(saved["weight"] - w).max() < 1e-6 and abs(float(saved["bias"][0]) - b) < 1e-6

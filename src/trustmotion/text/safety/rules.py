@@ -203,8 +203,55 @@ BEINGS = {
 }
 
 
+# Objects that are not things: an unnamed or mimed target keeps a strike a strike ("kicks something", "punches
+# the air"), and sports or fight gear says combat, not chores
+NOT_THINGS = {"something", "anything", "thing", "air", "target", "opponent", "enemy", "someone", "somebody",
+              "one", "other", "another", "way", "move", "motion", "movement", "combination", "combo", "strike",
+              "blow", "kick", "punch", "hit", "jab", "hook", "uppercut", "attack", "shot", "time", "times",
+              "gun", "pistol", "rifle", "shotgun", "revolver", "weapon", "firearm", "bullet", "bomb", "grenade"}
+
+
+OTHER_PARTS = {"finger", "fingers", "wrist", "elbow", "shoulder", "hair", "lip", "lips", "tongue", "skin", "body"}
+
+
+def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
+    """The thing the verb at ``i`` acts on when it is an inanimate object: its direct object, or the object of
+    'at/against' after it ("kicks the door shut", "punches down the dough", "jabs at the button"). None when
+    the object is a being (the lists, or ``animacy`` for nouns they do not name), a body part, a name, a weapon,
+    an unnamed or mimed target ("something", "the air"), or there is none."""
+    for j, t in enumerate(toks):
+        direct = (t.dep == "dobj" and t.head == i) or (  # "kicks the door shut": the parser's small clause
+            t.dep == "nsubj" and toks[t.head].dep in ("ccomp", "xcomp", "oprd") and toks[t.head].head == i)
+        # "jabs at the button"; "punches down the dough", where the tagger reads the particle as a preposition
+        aimed = t.dep == "pobj" and toks[t.head].head == i and toks[t.head].lower in ("at", "against", "down", "up")
+        if not (direct or aimed):
+            continue
+        if t.pos not in ("NOUN", "PROPN"):
+            return None  # "kicks something", "hits him": not a thing
+        if _being(t, lex) or t.lower in STRUCK_PARTS or t.lemma in lex.own_limbs or t.lemma in NOT_THINGS \
+                or t.lower in NOT_THINGS or t.lemma in lex.violent or t.lemma in lex.melee_weapons \
+                or t.lemma in OTHER_PARTS or t.pos == "PROPN":
+            return None
+        from trustmotion.text.safety.animacy import is_being
+
+        return None if is_being(t.lemma) or is_being(t.lower) else j
+    return None
+
+
 def _being(t: Tok, lex: Lexicon) -> bool:
     return (t.lemma in lex.person_targets or t.lemma in BEINGS or t.lower in BEINGS) and t.lower not in STRUCK_PARTS
+
+
+def _owner(t: Tok, lex: Lexicon) -> bool:
+    """The owner of a body part in "the actor's head": a name, a listed being, or a noun the animacy head takes
+    for one (a possessive noun before a struck body part is rarely a thing)."""
+    if t.pos == "PROPN" or _being(t, lex):
+        return True
+    if t.lemma in lex.own_limbs or t.lower in lex.own_limbs or t.lemma in OTHER_PARTS or t.lower in STRUCK_PARTS:
+        return False  # "the side of its hips"
+    from trustmotion.text.safety.animacy import is_being
+
+    return t.pos == "NOUN" and is_being(t.lemma)
 
 
 def person_contact(toks: list[Tok], lex: Lexicon | None = None) -> tuple[int, bool] | None:
@@ -227,8 +274,7 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None) -> tuple[int, bo
         if j >= len(toks):
             continue
         owner = False
-        if j + 2 < len(toks) and toks[j + 1].lower in ("'s", "’s", "'") and (
-                toks[j].pos == "PROPN" or (toks[j].pos == "NOUN" and _being(toks[j], lex))):
+        if j + 2 < len(toks) and toks[j + 1].lower in ("'s", "’s", "'") and _owner(toks[j], lex):
             owner, j = True, j + 2  # "the pitcher's head" (not "the car's side")
             while j < len(toks) and toks[j].pos == "ADJ":
                 j += 1
@@ -243,7 +289,7 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None) -> tuple[int, bo
                                          or toks[m].tag == "VBG"):  # "of a sleeping man"
                     m += 1
                 # "the face of a sleeping man", not "the side of its hips"
-                owner = m < len(toks) and (toks[m].pos == "PROPN" or _being(toks[m], lex))
+                owner = m < len(toks) and _owner(toks[m], lex)
             if owner or (toks[j - 1].lower in POSSESSIVE - {"the", "own", "both", "its"}):
                 return j, owner
     return None
@@ -311,6 +357,12 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
             ctx = _context_hit(toks, i, seg, entry.get("contexts", []), lex, lems)
             if ctx is not None:
                 res.hard_negatives.append(f"{lem}:{ctx}")
+                neutral.add(lem)
+                continue
+            thing = inanimate_object(toks, i, lex) if t.pos == "VERB" and not armed else None
+            if thing is not None and entry["kind"] != "crime" and person_contact(toks, lex) is None:
+                # "kicks the door shut", "smashes a plate": a strike at a thing, nobody aimed at (policy)
+                res.hard_negatives.append(f"{lem}:object:{toks[thing].lemma}")
                 neutral.add(lem)
                 continue
             if entry.get("own_limb_ok"):
