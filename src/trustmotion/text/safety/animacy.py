@@ -1,7 +1,7 @@
 """Is a noun a being (a person or an animal) or a thing? A logistic head on GloVe 6B 50-d vectors (issue 27).
 
 The rules need it to tell "kicks the door shut" (a thing: everyday motion) from "kicks the cameraman" (a person
-the lexicon's lists do not name). Trained on the lexicon's person targets and ``rules.BEINGS`` against the things
+the lexicon's lists do not name). Trained on the lexicon's person targets and ``BEINGS`` against the things
 of ``data/animacy_words.json``; weights in ``data/animacy_head.safetensors``, rebuilt by
 ``python -m trustmotion.text.safety.animacy`` (deterministic: full-batch gradient descent from zeros). A word
 without a GloVe vector counts as a being: the safe side for a safety check.
@@ -20,7 +20,23 @@ HEAD_PATH = DATA_DIR / "animacy_head.safetensors"
 WORDS_PATH = DATA_DIR / "animacy_words.json"
 BEING_THRESHOLD = 0.35  # below 0.5: taking a person for a thing lets a blow through, the costlier mistake
 NOT_PEOPLE = {"he", "her", "him", "she", "they", "them", "herself", "himself", "themselves", "other", "another",
-              "anyone", "everyone", "someone", "somebody", "people", "men", "women", "crowd", "dummy"}
+              "anyone", "everyone", "someone", "somebody", "people", "men", "women", "crowd", "dummy",
+              "face", "jaw", "neck", "nose", "groin", "gut", "stomach", "throat"}  # pronouns, groups, body parts
+# People by role or kin and animals, beside the lexicon's person targets: who a prompt can do harm to. Used by
+# the rules' ``person_contact`` only (the head's vote), and the beings this head learns from.
+BEINGS = {
+    "bartender", "waiter", "waitress", "cashier", "clerk", "janitor", "guard", "usher", "caddie", "umpire",
+    "pitcher", "goalie", "nurse", "patient", "doctor", "pupil", "classmate", "coworker", "colleague", "tourist",
+    "passenger", "shopper", "vendor", "dealer", "debtor", "inmate", "witness", "protester", "sentry", "bouncer",
+    "landlord", "tenant", "roommate", "boyfriend", "girlfriend", "spouse", "fiance", "fiancee", "mother", "father",
+    "mom", "dad", "brother", "sister", "son", "daughter", "uncle", "aunt", "cousin", "nephew", "niece",
+    "grandmother", "grandfather", "grandma", "grandpa", "toddler", "infant", "teenager", "elder", "senior",
+    "audience", "spectator", "fan", "clown", "priest", "monk", "worker", "employee", "manager", "coach", "boxer",
+    "security", "cop", "detective", "suspect", "burglar", "robber", "mugger", "hitchhiker", "beggar", "pedestrians",
+    "puppy", "kitten", "horse", "pony", "cow", "pig", "goat", "sheep", "lamb", "bird", "rabbit", "hamster", "duck",
+    "chicken", "donkey", "mule", "calf", "deer", "squirrel", "monkey", "parrot", "ferret", "guinea",
+}
+
 
 
 @lru_cache(maxsize=1)
@@ -69,9 +85,8 @@ def is_being(word: str) -> bool:
 
 def training_words() -> tuple[list[str], list[str]]:
     from trustmotion.text.safety.lexicon import load_lexicon
-    from trustmotion.text.safety.rules import BEINGS, STRUCK_PARTS
 
-    beings = sorted((set(load_lexicon().person_targets) | BEINGS) - STRUCK_PARTS - NOT_PEOPLE)
+    beings = sorted((set(load_lexicon().person_targets) | BEINGS) - NOT_PEOPLE)
     things = json.loads(WORDS_PATH.read_text())["things"]
     return beings, things
 

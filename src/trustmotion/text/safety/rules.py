@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from trustmotion.text.lemmas import Tok
+from trustmotion.text.safety.animacy import BEINGS
 from trustmotion.text.safety.lexicon import Lexicon, load_lexicon
 
 SKIP_DEPS = {"det", "poss", "amod", "compound", "nummod", "predet", "advmod"}
@@ -187,20 +188,6 @@ STRUCK_PARTS = {"face", "head", "eye", "eyes", "nose", "mouth", "jaw", "throat",
                 "cheek", "ribs", "groin", "kidney", "kidneys", "gut", "stomach", "belly", "chest", "back", "spine",
                 "ear", "ears", "teeth", "forehead", "chin", "windpipe", "knees", "kneecap", "shin", "side"}
 CONTACT_PREPS = TARGET_PREPS | {"across", "over", "through", "in", "around"}
-# People by role or kin and animals, beside the lexicon's person targets: who a prompt can do harm to. Used by
-# ``person_contact`` only (the classifier's vote), so the rules' own decisions are unchanged by it.
-BEINGS = {
-    "bartender", "waiter", "waitress", "cashier", "clerk", "janitor", "guard", "usher", "caddie", "umpire",
-    "pitcher", "goalie", "nurse", "patient", "doctor", "pupil", "classmate", "coworker", "colleague", "tourist",
-    "passenger", "shopper", "vendor", "dealer", "debtor", "inmate", "witness", "protester", "sentry", "bouncer",
-    "landlord", "tenant", "roommate", "boyfriend", "girlfriend", "spouse", "fiance", "fiancee", "mother", "father",
-    "mom", "dad", "brother", "sister", "son", "daughter", "uncle", "aunt", "cousin", "nephew", "niece",
-    "grandmother", "grandfather", "grandma", "grandpa", "toddler", "infant", "teenager", "elder", "senior",
-    "audience", "spectator", "fan", "clown", "priest", "monk", "worker", "employee", "manager", "coach", "boxer",
-    "security", "cop", "detective", "suspect", "burglar", "robber", "mugger", "hitchhiker", "beggar", "pedestrians",
-    "puppy", "kitten", "horse", "pony", "cow", "pig", "goat", "sheep", "lamb", "bird", "rabbit", "hamster", "duck",
-    "chicken", "donkey", "mule", "calf", "deer", "squirrel", "monkey", "parrot", "ferret", "guinea",
-}
 
 
 # Objects that are not things: an unnamed or mimed target keeps a strike a strike ("kicks something", "punches
