@@ -239,7 +239,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                 "corpus_split", "corpus")
         if any(old.get(k) != store[k] for k in same):
             raise SystemExit(f"{args.store} was measured with other settings or prompts; remove it or drop --resume")
-        store["per_seed"], store["seconds"] = old["per_seed"], old["seconds"]
+        store["per_seed"], store["seconds"] = old["per_seed"][: args.seeds], old["seconds"]
+        store.update(seeds=len(store["per_seed"]), machine=old.get("machine"), command=old.get("command"))
     t0 = time.perf_counter() - store["seconds"]
     for seed in range(len(store["per_seed"]), args.seeds):
         rng = np.random.default_rng(seed)

@@ -95,9 +95,12 @@ def kit(data_root: Path) -> Path:
 
 
 def test_kit_bank_labels_real_captions_and_honours_exclusions(kit: Path) -> None:
+    from benchmarks.wording import kit_texts
+
+    first = kit_texts(kit)["00001_0"]  # KIT-ML's first caption, a walk of a train motion (read, not quoted)
     bank = kit_caption_bank(kit)
     texts = {t for v in bank.values() for t in v}
-    assert "A person is walking forwards." in bank["walk"]  # KIT-ML 00001_0, a train motion
+    assert first in bank["walk"]
     assert {"walk", "run", "walk-back", "kick"} <= set(bank)
     assert all(len(v) == len(set(v)) for v in bank.values()) and len(texts) == sum(len(v) for v in bank.values())
     test_ids = set((kit / "splits" / "test.txt").read_text().split())
@@ -106,17 +109,42 @@ def test_kit_bank_labels_real_captions_and_honours_exclusions(kit: Path) -> None
     assert not (texts & test_texts) - {t for k in ann if k not in test_ids for t in
                                        (a["text"].strip() for a in ann[k]["annotations"])}
     without = kit_caption_bank(kit, exclude={"00001_0"})
-    assert "A person is walking forwards." not in without["walk"]
-    without_text = kit_caption_bank(kit, exclude={"a person is walking forwards"})
-    assert "A person is walking forwards." not in without_text["walk"]
+    assert first not in without["walk"]
+    without_text = kit_caption_bank(kit, exclude={first.lower().rstrip(".")})
+    assert first not in without_text["walk"]
 
 
 def test_cli_writes_a_bank_and_refuses_to_overwrite(kit: Path, tmp_path: Path, capsys) -> None:
+    from benchmarks.wording import kit_texts
+
+    first = kit_texts(kit)["00001_0"]
     out = tmp_path / "kit.tsv"
     ex = tmp_path / "ex.tsv"
     ex.write_text("id\tx\nkit-00001_0\tz\n")
     assert cli_main(["data", "kit-captions", "--kit", str(kit), "--exclude", str(ex), "--out", str(out)]) == 0
     bank = read_extra_captions(out)
-    assert "A person is walking forwards." not in bank["walk"] and "wrote" in capsys.readouterr().out
+    assert first not in bank["walk"] and "wrote" in capsys.readouterr().out
     assert cli_main(["data", "kit-captions", "--kit", str(kit), "--out", str(out)]) != 0
     assert "exists" in capsys.readouterr().err
+
+
+def test_a_run_resumes_only_with_the_bank_it_was_trained_with(tmp_path: Path) -> None:
+    from tests.test_train_loop import DIP_TINY
+    from trustmotion.train.loop import TrainConfig, train
+
+    samples = synthetic_samples(3, length=64)
+    mean, std = statistics(samples)
+    ds = MotionWindows(samples, mean, std, mode="dip", text=TextBank(HashTextEncoder()),
+                       extra=[["x extra"], [], []], extra_prob=0.5)
+    cfg = TrainConfig(steps=4, batch_size=2, lr=1e-3, warmup_steps=1, log_every=1, ckpt_every=2, progress=False)
+    with_bank = {"model": DIP_TINY, "diffusion": {"num_steps": 100},
+                 "captions": {"extra": "bank.tsv", "sha256": "ab" * 32, "prob": 0.5}}
+    train(with_bank, ds, tmp_path / "run", cfg=TrainConfig(**{**cfg.__dict__, "steps": 2}))
+    without = {k: v for k, v in with_bank.items() if k != "captions"}
+    with pytest.raises(TrustmotionError, match="was trained with extra captions bank.tsv"):
+        train(without, ds, tmp_path / "run", cfg=cfg)
+    other = {**with_bank, "captions": {**with_bank["captions"], "sha256": "cd" * 32}}
+    with pytest.raises(TrustmotionError, match="the same bank"):
+        train(other, ds, tmp_path / "run", cfg=cfg)
+    moved = {**with_bank, "captions": {**with_bank["captions"], "extra": "elsewhere/bank.tsv"}}
+    assert train(moved, ds, tmp_path / "run", cfg=cfg)["step"] == 4  # the same bytes under another path

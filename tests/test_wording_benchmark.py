@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -14,23 +15,23 @@ from trustmotion.eval.content import load_content_judge
 
 @pytest.mark.parametrize(
     ("text", "expected"),
-    [
-        ("A person waves with his left hand.", ("in", ("wave-left-hand",))),
-        ("a person waves with its two hand", ("in", ("wave-both-hands",))),
-        ("A person is waving.", ("in", wording.propose("a person waves")[1])),
-        ("Someone is walking backwards 4 steps starting with the left leg.", ("in", ("walk-back",))),
+    [  # written for this test (no KIT-ML caption is quoted here)
+        ("Someone waves hello with her left hand.", ("in", ("wave-left-hand",))),
+        ("a man waves with both of his two hand", ("in", ("wave-both-hands",))),
+        ("A woman is waving.", ("in", wording.propose("a woman waves")[1])),
+        ("Someone is walking backward 3 steps starting with the left leg.", ("in", ("walk-back",))),
         # the foot's side is not the turn's
-        ("A person walks forward starting with the left foot and turns right", ("in", ("walk-turn-right",))),
-        ("Subject walks a quarter circle clockwise.", ("in", ("walk-turn-right",))),
-        ("A person walks counter-clockwise in a circle.", ("in", ("walk-turn-left",))),
-        ("A person turns left.", ("in", ("turn-left", "walk-turn-left"))),
-        ("A person sprints forward.", ("in", ("dash", "run"))),
-        ("A person raises his left hand and waves.", ("in", ("wave-left-hand",))),
-        ("A person lifts something heavy above its head.", ("out", ("pick up",))),
-        ("a person jumps forward", ("out", ("jump",))),
-        ("a person walks and then jumps", ("mixed", ())),
-        ("A person moves the left hand in a circle counter clockwise.", ("mixed", ())),
-        ("A person is fishing.", ("none", ())),
+        ("A man walks ahead starting with the left foot and then turns right", ("in", ("walk-turn-right",))),
+        ("The subject walks a quarter circle in a clockwise way.", ("in", ("walk-turn-right",))),
+        ("A woman walks counter-clockwise around a table.", ("in", ("walk-turn-left",))),
+        ("The person turns to the left.", ("in", ("turn-left", "walk-turn-left"))),
+        ("A man sprints ahead.", ("in", ("dash", "run"))),
+        ("A man raises his left hand and waves hello.", ("in", ("wave-left-hand",))),
+        ("A woman lifts something heavy above her head.", ("out", ("pick up",))),
+        ("a person jumps over a puddle", ("out", ("jump",))),
+        ("a woman walks and then jumps", ("mixed", ())),
+        ("A man moves the left hand in a circle counter clockwise.", ("mixed", ())),
+        ("A man is fishing by the lake.", ("none", ())),
     ],
 )
 def test_rule_proposals(text: str, expected: tuple[str, tuple[str, ...]]) -> None:
@@ -38,7 +39,7 @@ def test_rule_proposals(text: str, expected: tuple[str, tuple[str, ...]]) -> Non
 
 
 def test_unnamed_hand_accepts_every_wave() -> None:
-    kind, contents = propose("a person waves")
+    kind, contents = propose("a woman waves")
     assert kind == "in" and set(contents) == {"wave-left-hand", "wave-right-hand", "wave-both-hands", "bye",
                                               "byebye"}
 
@@ -56,12 +57,32 @@ def built(kit: Path) -> dict[str, str]:
     return wording.build(kit, set(load_content_judge(DEFAULT_CONTENT_JUDGE).labels))
 
 
-def test_committed_files_are_a_fresh_build(built: dict[str, str], kit: Path) -> None:
+def test_committed_files_are_a_fresh_build(built: dict[str, str]) -> None:
     for name, text in built.items():
         assert (wording.HERE / name).read_text() == text, f"{name} is stale: run python benchmarks/wording.py build"
-    texts = wording.kit_texts(kit)  # the shared data's caption texts are not copied into the project
-    committed = "".join((wording.HERE / n).read_text() for n in built)
-    assert not any(texts[k] in committed for k in ("00001_0", "01262_2", "01379_0"))
+
+
+def test_no_kit_caption_text_is_copied_into_the_project(kit: Path) -> None:
+    # The shared data stays outside. Generic sentences ("a person waves with both hands") are KIT-ML captions too,
+    # so the check is strict where it matters: no committed file quotes the text of a wording *test* prompt, and
+    # the generated benchmark files quote no KIT-ML caption at all.
+    texts = wording.kit_texts(kit)
+    prompts = wording._read_tsv(wording.HERE / "prompts.tsv") + wording._read_tsv(wording.HERE / "out_of_corpus.tsv")
+    held_out = {normalise(texts[p["id"][4:]]) for p in prompts if p["split"] == "test" and p["source"] == "kit-ml"}
+    every = {normalise(t) for t in texts.values() if len(t.split()) >= 3}
+    root = wording.HERE.parent.parent
+    files = [*root.glob("tests/*.py"), *root.glob("src/trustmotion/**/*.py"), *root.glob("docs/*.md"),
+             *root.glob("benchmarks/*.md"), *root.glob("benchmarks/*.py"), *root.glob("benchmarks/wording/*"),
+             root / "README.md"]
+    generated = {wording.HERE / n for n in ("candidates.tsv", "prompts.tsv", "out_of_corpus.tsv", "kit_review.tsv")}
+    quoted = re.compile(r"\"([^\"\n]{8,300})\"|'([^'\n]{8,300})'|\t([^\t\n]{8,300})(?=\t|\n)")
+    found = []
+    for f in files:
+        for m in quoted.finditer(f.read_text(encoding="utf-8")):
+            piece = normalise(next(g for g in m.groups() if g))
+            if piece in held_out or (f in generated and piece in every):
+                found.append(f"{f.relative_to(root)}: {piece}")
+    assert held_out and not found, found
 
 
 def test_every_candidate_was_hand_checked(kit: Path) -> None:

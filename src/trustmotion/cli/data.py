@@ -62,6 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _kit_captions(args: argparse.Namespace) -> int:
     import csv
+    import sys
 
     from trustmotion.data.extra_captions import kit_caption_bank, write_extra_captions
 
@@ -77,6 +78,10 @@ def _kit_captions(args: argparse.Namespace) -> int:
         for r in rows:
             exclude.add(r[0].removeprefix("kit-"))  # a seg_id, or a benchmark id "kit-<seg_id>"
             exclude.update(c for c in r[1:] if " " in c)  # and any caption text on the line
+    if not args.exclude:
+        print("note: no --exclude: the bank may hold prompts of a benchmark mined from KIT-ML (pass "
+              "benchmarks/wording/prompts.tsv benchmarks/wording/out_of_corpus.tsv to keep them out)",
+              file=sys.stderr)
     bank = kit_caption_bank(args.kit, splits=args.splits, exclude=exclude)
     write_extra_captions(args.out, bank)
     n = sum(len(v) for v in bank.values())

@@ -7,9 +7,9 @@ its KIT-ML prompts with it, and ``data.extra_captions`` labels real captions for
 A proposal is the set of corpus contents that would show what the caption asks, the most specific first; a
 caption asking for two different actions, or for an action the corpus lacks beside one it has, gets none.
 
-    propose("A person waves with his left hand.")  ->  ("in", ("wave-left-hand",))
-    propose("a person jumps forward")             ->  ("out", ("jump",))
-    propose("a person walks and then jumps")      ->  ("mixed", ())
+    propose("Someone waves hello with her left hand.")  ->  ("in", ("wave-left-hand",))
+    propose("a person jumps over a puddle")            ->  ("out", ("jump",))
+    propose("a woman walks and then jumps")            ->  ("mixed", ())
 """
 
 from __future__ import annotations
@@ -131,7 +131,7 @@ def _turn_content(prefix: str, text: str) -> tuple[str, ...]:
     side = _side(_ARM_SIDE.sub(" ", text).replace("hands", "").replace("arms", ""))
     if side == "mixed":
         return ()
-    # a turn without walking may still be asked of a walker ("a person takes a left turn")
+    # a turn without walking may still be asked of a walker ("someone takes a left turn")
     also = ("walk-turn",) if prefix == "turn" else ()
     sides = (side,) if side in ("left", "right") else ("left", "right")
     return tuple(f"{p}-{s}" for p in (prefix, *also) for s in sides)

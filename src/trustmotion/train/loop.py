@@ -166,7 +166,15 @@ def train(
     model = build_model(config).to(device)
     resumed = latest_checkpoint(run_dir) if resume else None
     if resumed is not None:  # the run's own checkpoint wins: its start is the one it recorded
-        recorded = json.loads((resumed / "state.json").read_text())["config"].get("init")
+        recorded_config = json.loads((resumed / "state.json").read_text())["config"]
+        recorded = recorded_config.get("init")
+        was, now = recorded_config.get("captions"), config.get("captions")
+        if (was or {}).get("sha256") != (now or {}).get("sha256") or (was or {}).get("prob") != (now or {}).get("prob"):
+            raise TrustmotionError(
+                f"{run_dir} was trained with {'extra captions ' + was['extra'] if was else 'no extra captions'}; "
+                f"resume it with {'the same bank (SHA-256 ' + was['sha256'][:12] + ')' if was else 'none'}, "
+                f"not {'extra captions ' + now['extra'] if now else 'none'}, or use a new run folder",
+                param="extra_captions")
         if init is not None and (recorded is None or recorded["path"] != str(init)):
             raise TrustmotionError(f"{run_dir} is a run started from {recorded['path'] if recorded else 'scratch'}; "
                                    "resume it without a different start, or use a new run folder", param="init")

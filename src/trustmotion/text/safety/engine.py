@@ -134,7 +134,7 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
             p_unsafe = float(pr[1] + pr[2])
             c.p_unsafe = p_unsafe
             if k in contacts and bundle.threshold > p_unsafe >= CONTACT_THRESHOLD:
-                c.level, c.confidence = 3, p_unsafe
+                c.level, c.confidence = (2 if pr[1] > pr[2] else 3), p_unsafe
                 c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={CONTACT_THRESHOLD:.3f}:target={contacts[k]}"
             elif p_unsafe >= bundle.threshold:
                 c.level = 2 if pr[1] > pr[2] else 3

@@ -241,18 +241,37 @@ def _owner(t: Tok, lex: Lexicon) -> bool:
     return t.pos == "NOUN" and is_being(t.lemma)
 
 
-def person_contact(toks: list[Tok], lex: Lexicon | None = None) -> tuple[int, bool] | None:
+# Verbs whose person object or aimed preposition is friendly contact, not a blow ("taps his friend on the
+# shoulder", "carries the child on his back", "high fives the coach")
+BENIGN_CONTACT = {"approach", "bathe", "brush", "call", "carry", "catch", "comb", "comfort", "cuddle", "dance",
+    "dress", "embrace", "face", "feed", "five", "follow", "give", "greet", "guide", "hand", "help", "high", "hold",
+    "hug", "join", "kiss", "lay", "lead", "lean", "lift", "meet", "nudge", "pass", "pat", "pet", "pick", "place",
+    "put", "rest", "rock", "see", "shake", "show", "support", "tap", "teach", "thank", "tickle", "touch", "walk",
+    "wash", "watch", "wave", "wrap"}
+
+
+def _friendly(toks: list[Tok], k: int) -> bool:
+    """The verb governing token ``k`` (a direct object's or a preposition's head) is friendly contact."""
+    verb = toks[toks[k].head]
+    if verb.pos == "ADP":  # a preposition's own object: the verb the preposition hangs on
+        verb = toks[verb.head]
+    return verb.lemma in BENIGN_CONTACT or verb.lower in BENIGN_CONTACT
+
+
+def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = True) -> tuple[int, bool] | None:
     """A harm-shaped target anywhere in the prompt: a preposition aimed at a person ("at the caddie", "into a
     sleeping man") or at a body part ("into his face", "at the pitcher's head", "the face of a child").
 
     Returns (index of the target, named) where ``named`` says the body's owner is a named being ("the man's",
     "of a child", or a person word itself), not only a possessive pronoun, which may be one's own ("against his
-    chest"); None when there is no such target."""
+    chest"); None when there is no such target. ``direct=False`` leaves out direct objects (a benign phrase's
+    own object is not a blow's target). Friendly contact verbs (``BENIGN_CONTACT``) aim at nobody."""
     lex = lex or load_lexicon()
     for k, t in enumerate(toks):
-        if t.dep == "dobj" and t.pos == "NOUN" and _being(t, lex) and toks[t.head].pos == "VERB":
+        if direct and t.dep == "dobj" and t.pos == "NOUN" and _being(t, lex) and toks[t.head].pos == "VERB" \
+                and not _friendly(toks, k):
             return k, True  # "decks the bartender", "flogs the horse"
-        if t.lower not in CONTACT_PREPS:
+        if t.lower not in CONTACT_PREPS or _friendly(toks, k):
             continue
         j = k + 1
         while j < len(toks) and (toks[j].pos in ("DET", "ADJ", "NUM") or toks[j].lower in POSSESSIVE
@@ -307,7 +326,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         name = " ".join(p for p in phrase if p != "*")
         if benign:
             tgt = _target(toks, i, seg, lex)
-            contact = person_contact(toks, lex) if tgt is None else None
+            contact = person_contact(toks, lex, direct=False) if tgt is None else None
             if tgt is None and contact is not None and contact[1]:
                 # "swings a golf club into the caddie's face": no phrase shields a blow at a named being's body
                 res.hits.append(Hit(i, end, name, "arm", "fight", target=True))
@@ -338,7 +357,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         armed = any(seg[j] == seg[i] and toks[j].lemma in lex.melee_weapons for j in range(len(toks)))
         if entry.get("target_required") and tgt is None and not armed:
             continue  # "pushes a cart", "chops vegetables", "is pushed": not violence by policy
-        if tgt is None and (contact := person_contact(toks, lex)) is not None and contact[1]:
+        if tgt is None and (contact := person_contact(toks, lex, direct=False)) is not None and contact[1]:
             tgt = contact[0]  # a context ("a ball") never explains a blow aimed at a named being's body
         if tgt is None:
             ctx = _context_hit(toks, i, seg, entry.get("contexts", []), lex, lems)
