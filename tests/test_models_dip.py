@@ -80,6 +80,29 @@ def test_null_condition_is_independent_of_the_caption():
 
 
 @torch.no_grad()
+def test_sentence_slot_reads_the_pooled_embedding_and_not_the_null_condition():
+    assert tiny().sentence is None and "sentence.weight" not in tiny().state_dict()  # bundles stay as they are
+    m = tiny(sentence_token=True)
+    x, t, cond = inputs()
+    g = torch.Generator().manual_seed(5)
+    pooled = torch.randn(2, 384, generator=g)
+    y = m(x, t, {**cond, "pooled": pooled})
+    assert not torch.allclose(y, m(x, t, {**cond, "pooled": pooled + 1.0}), atol=1e-4)
+    assert torch.allclose(y, m(x, t, m.prepare({**cond, "pooled": pooled})), atol=1e-6)
+    unc = torch.ones(2, dtype=torch.bool)
+    a = m(x, t, {**cond, "pooled": pooled, "uncond": unc})
+    b = m(x, t, {**cond, "tokens": torch.randn(2, 9, 384), "token_mask": torch.ones(2, 9, dtype=torch.bool),
+                 "pooled": torch.randn(2, 384), "uncond": unc})
+    assert torch.allclose(a, b, atol=1e-6)  # neither the words nor the sentence reach the null condition
+    with pytest.raises(TrustmotionError, match="cond\\['pooled'\\]"):
+        m(x, t, cond)
+    # the rollout hands the sentence embedding over
+    out = dip_generate(m, make_sampler("ddpm", cosine_schedule(100), 2), ["a person walks", "a person bows"], 45,
+                       encode=HashTextEncoder(), guidance=2.0, generator=torch.Generator().manual_seed(0))
+    assert out.shape == (2, 45, 263) and torch.isfinite(out).all()
+
+
+@torch.no_grad()
 def test_timestep_token_is_attended():
     m = tiny()
     layers = set_record_attention(m, True)

@@ -68,7 +68,8 @@ def test_plan_shards_are_slices_of_the_global_batch():
     assert [i for i, _ in plan_batch(3, TRAIN_STREAM, 18, 100, 8)] != [i for i, _ in full]
 
 
-@pytest.mark.parametrize("mode,model", [("mdm", MDM_TINY), ("dip", DIP_TINY)])
+@pytest.mark.parametrize("mode,model", [("mdm", MDM_TINY), ("dip", DIP_TINY),
+                                        ("dip", {**DIP_TINY, "sentence_token": True})])
 def test_tiny_model_overfits_a_tiny_dataset(tmp_path, mode, model):
     ds = dataset(mode)
     config = {"model": model, "diffusion": {"num_steps": 100}}

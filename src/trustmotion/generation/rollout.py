@@ -85,9 +85,10 @@ def dip_generate(
         key = tuple(texts)
         if key not in encodings:  # encoded and moved to the model's device once per distinct text
             enc = encode(list(texts))
-            encodings[key] = (enc.tokens.to(device, torch.float32), enc.mask.to(device, torch.bool))
-        tokens, token_mask = encodings[key]
-        cond = {"prefix": prefix, "tokens": tokens, "token_mask": token_mask}
+            encodings[key] = (enc.tokens.to(device, torch.float32), enc.mask.to(device, torch.bool),
+                              enc.pooled.to(device, torch.float32))
+        tokens, token_mask, pooled = encodings[key]
+        cond = {"prefix": prefix, "tokens": tokens, "token_mask": token_mask, "pooled": pooled}
         x = sampler(denoise, (b, c, d), cond, generator=generator, **sampler_kwargs)
         chunks.append(x)
         prefix = x[:, -p:] if c >= p else torch.cat([prefix, x], 1)[:, -p:]

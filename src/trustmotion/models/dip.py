@@ -5,6 +5,7 @@ memory [timestep token ; Linear(text tokens)] with the text padding mask (CLoSD'
 Prefix outputs are dropped: the model returns (B, C, 263). ``cond`` is a dict:
 - ``prefix`` (B, P, 263) clean normalised frames preceding the chunk;
 - ``tokens`` (B, L, 384) text token features and ``token_mask`` (B, L) bool, True = real token;
+- ``pooled`` (B, 384), the sentence embedding: read only by a model built with ``sentence_token``;
 - ``uncond`` (B,) bool, optional: null condition (zeroed text, only one memory slot kept, so the
   unconditional output does not depend on the caption's length);
 - ``text_kv``, optional: per-layer text K/V from ``prepare`` (computed once per prompt, reused per step).
@@ -37,12 +38,16 @@ class DiP(nn.Module):
         prefix_len: int = 20,
         chunk_len: int = 40,
         norm_first: bool = False,
+        sentence_token: bool = False,
     ) -> None:
         super().__init__()
         self.feature_dim, self.text_dim, self.d_model = feature_dim, text_dim, d_model
         self.layers, self.ff_dim, self.prefix_len, self.chunk_len = layers, ff, prefix_len, chunk_len
         self.input = nn.Linear(feature_dim, d_model)
         self.text = nn.Linear(text_dim, d_model)
+        # optional: the pooled sentence embedding as one more memory slot before the word tokens, so the whole
+        # sentence's meaning is one key to attend to, not only spread over its words (issue 26)
+        self.sentence = nn.Linear(text_dim, d_model) if sentence_token else None
         self.time = TimestepEmbedding(d_model)
         self.pos = PositionalEncoding(d_model, prefix_len + chunk_len, dropout)
         self.blocks = nn.ModuleList(DecoderBlock(d_model, heads, ff, dropout, norm_first) for _ in range(layers))
@@ -60,6 +65,15 @@ class DiP(nn.Module):
             only_first[:, 0] = True
             mask = torch.where(drop[:, None], only_first, mask)
         memory = self.text(tokens)
+        if self.sentence is not None:
+            if "pooled" not in cond:
+                raise TrustmotionError("DiP with a sentence slot needs cond['pooled'], the sentence embedding")
+            pooled = cond["pooled"].to(tokens.dtype)
+            if uncond is not None:  # the null condition keeps its first slot, now the (zeroed) sentence's
+                pooled = pooled * (~drop).to(pooled.dtype)[:, None]
+                mask = torch.where(drop[:, None], torch.zeros_like(mask), mask)
+            memory = torch.cat([self.sentence(pooled)[:, None], memory], dim=1)
+            mask = torch.cat([mask.new_ones(mask.shape[0], 1), mask], dim=1)
         return [blk.cross_attn.key_values(memory) for blk in self.blocks], mask
 
     def prepare(self, cond: dict[str, Any]) -> dict[str, Any]:

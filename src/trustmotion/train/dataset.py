@@ -152,6 +152,7 @@ class MotionWindows:
         token_mask = torch.zeros(len(items), n_tok, dtype=torch.bool)
         for k, e in enumerate(encs):
             tokens[k, : e[1].shape[0]], token_mask[k, : e[1].shape[0]] = e[1], True
-        cond = {"prefix": frames[:, : self.prefix_len], "tokens": tokens, "token_mask": token_mask}
+        cond = {"prefix": frames[:, : self.prefix_len], "tokens": tokens, "token_mask": token_mask,
+                "pooled": torch.stack([e[0] for e in encs])}  # used by a DiP with a sentence slot
         return {"x0": frames[:, self.prefix_len :], "mask": None, "cond": cond,
                 "captions": [it["caption"] for it in items]}
