@@ -27,3 +27,12 @@ def h3d_ref(data_root: Path) -> Path:
     if not path.is_dir():
         pytest.skip(f"{path} is missing")
     return path
+
+
+@pytest.fixture(scope="session")
+def kit(data_root: Path) -> Path:
+    """The KIT-ML captions folder of the shared data (tests skip without it)."""
+    path = data_root / "kit-ml-captions"
+    if not (path / "annotations.json").is_file():
+        pytest.skip("kit-ml-captions is not in the shared data")
+    return path

@@ -86,14 +86,6 @@ def test_corpus_datasets_take_the_bank_by_content_label(tmp_path: Path) -> None:
                               encode=HashTextEncoder())
 
 
-@pytest.fixture(scope="module")
-def kit(data_root: Path) -> Path:
-    path = data_root / "kit-ml-captions"
-    if not (path / "annotations.json").is_file():
-        pytest.skip("kit-ml-captions is not in the shared data")
-    return path
-
-
 def test_kit_bank_labels_real_captions_and_honours_exclusions(kit: Path) -> None:
     from benchmarks.wording import kit_texts
 

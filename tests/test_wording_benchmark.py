@@ -45,14 +45,6 @@ def test_unnamed_hand_accepts_every_wave() -> None:
 
 
 @pytest.fixture(scope="module")
-def kit(data_root: Path) -> Path:
-    path = data_root / "kit-ml-captions"
-    if not (path / "annotations.json").is_file():
-        pytest.skip("kit-ml-captions is not in the shared data")
-    return path
-
-
-@pytest.fixture(scope="module")
 def built(kit: Path) -> dict[str, str]:
     return wording.build(kit, set(load_content_judge(DEFAULT_CONTENT_JUDGE).labels))
 
