@@ -68,6 +68,31 @@ def test_plan_shards_are_slices_of_the_global_batch():
     assert [i for i, _ in plan_batch(3, TRAIN_STREAM, 18, 100, 8)] != [i for i, _ in full]
 
 
+def test_content_balance_weighs_items_by_their_contents_count():
+    samples = synthetic_samples(8, length=64)
+    mean, std = statistics(samples)
+    contents = ["walk"] * 6 + ["kick"] * 2
+    data = MotionWindows(samples, mean, std, mode="dip", text=TextBank(HashTextEncoder()), contents=contents)
+    assert data.balanced_weights(0.0) is None  # uniform: the batches are the ones drawn before balancing existed
+    w = data.balanced_weights(0.5)
+    assert w.sum() == pytest.approx(1.0)
+    assert w[6] / w[0] == pytest.approx(np.sqrt(3.0))  # per item: count ** -0.5
+    full = data.balanced_weights(1.0)
+    assert full[:6].sum() == pytest.approx(0.5) and full[6:].sum() == pytest.approx(0.5)  # every content alike
+    # a plan drawn with the weights follows them, and is the same for the same step
+    picks = np.array([i for s in range(200) for i, _ in plan_batch(0, TRAIN_STREAM, s, 8, 16, weights=full)])
+    assert 0.45 < np.mean(picks >= 6) < 0.55
+    assert [i for i, _ in plan_batch(0, TRAIN_STREAM, 3, 8, 16, weights=full)] == \
+        [i for i, _ in plan_batch(0, TRAIN_STREAM, 3, 8, 16, weights=full)]
+    with pytest.raises(TrustmotionError, match="content labels"):
+        MotionWindows(samples, mean, std, mode="dip", text=TextBank(HashTextEncoder()), contents=contents[:3])
+    unlabelled = MotionWindows(samples, mean, std, mode="dip", text=TextBank(HashTextEncoder()))
+    with pytest.raises(TrustmotionError, match="content label"):
+        unlabelled.balanced_weights(0.5)
+    with pytest.raises(TrustmotionError, match=r"in \[0, 1\]"):
+        data.balanced_weights(1.5)
+
+
 @pytest.mark.parametrize("mode,model", [("mdm", MDM_TINY), ("dip", DIP_TINY),
                                         ("dip", {**DIP_TINY, "sentence_token": True})])
 def test_tiny_model_overfits_a_tiny_dataset(tmp_path, mode, model):

@@ -8,6 +8,7 @@ what makes resuming exact and lets N processes each take a slice of the same glo
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -46,12 +47,20 @@ class TextBank:
 
 
 def plan_batch(
-    seed: int, stream: int, step: int, n_items: int, global_batch: int, rank: int = 0, world: int = 1
+    seed: int, stream: int, step: int, n_items: int, global_batch: int, rank: int = 0, world: int = 1,
+    weights: np.ndarray | None = None,
 ) -> list[tuple[int, np.random.Generator]]:
-    """This process's share of global batch ``step``: (item index, its own generator) pairs."""
+    """This process's share of global batch ``step``: (item index, its own generator) pairs. ``weights``: the
+    items' sampling probabilities (uniform without them, and then the same batches as before they existed)."""
     if global_batch % world:
         raise TrustmotionError(f"batch size {global_batch} is not divisible by {world} processes")
-    picks = np.random.default_rng([seed, stream, step]).integers(0, n_items, size=global_batch)
+    rng = np.random.default_rng([seed, stream, step])
+    if weights is None:
+        picks = rng.integers(0, n_items, size=global_batch)
+    else:
+        if len(weights) != n_items:
+            raise TrustmotionError(f"sampling weights: {len(weights)} for {n_items} items")
+        picks = rng.choice(n_items, size=global_batch, p=weights)
     per = global_batch // world
     return [(int(picks[j]), np.random.default_rng([seed, stream, step, j]))
             for j in range(rank * per, (rank + 1) * per)]
@@ -81,12 +90,15 @@ class MotionWindows:
         chunk_len: int = 40,
         extra: Sequence[Sequence[str]] | None = None,
         extra_prob: float = 0.0,
+        contents: Sequence[str | None] | None = None,
     ) -> None:
         if mode not in ("mdm", "dip"):
             raise TrustmotionError(f"dataset mode must be 'mdm' or 'dip', got {mode!r}")
         self.mode, self.text = mode, text
         if extra is not None and len(extra) != len(samples):
             raise TrustmotionError(f"extra captions: {len(extra)} lists for {len(samples)} samples")
+        if contents is not None and len(contents) != len(samples):
+            raise TrustmotionError(f"content labels: {len(contents)} for {len(samples)} samples")
         if not 0.0 <= extra_prob <= 1.0:
             raise TrustmotionError(f"extra caption probability must be in [0, 1], got {extra_prob}")
         self.extra_prob = float(extra_prob)
@@ -98,6 +110,7 @@ class MotionWindows:
         std = np.asarray(std, dtype=np.float32)
         self.items: list[tuple[str, np.ndarray, list[str]]] = []
         self.extra: list[list[str]] = []
+        self.contents: list[str | None] = []  # per item, its content label (None: unknown)
         self.skipped = 0
         for k, s in enumerate(samples):
             feats = np.asarray(s.features, dtype=np.float32)
@@ -111,11 +124,27 @@ class MotionWindows:
                 feats = np.concatenate([np.repeat(feats[:1], pad, axis=0), feats])
             self.items.append((s.id, (feats - mean) / std, list(s.captions)))
             self.extra.append(list(extra[k]) if extra is not None else [])
+            self.contents.append(contents[k] if contents is not None else None)
         if not self.items:
             raise TrustmotionError(f"no usable samples for {mode} (need >= {need} frames and a caption)")
 
     def __len__(self) -> int:
         return len(self.items)
+
+    def balanced_weights(self, balance: float) -> np.ndarray | None:
+        """Sampling probabilities that weigh each item by count(its content) ** -``balance``: 0 keeps uniform
+        sampling (None), 1 gives every content the same share; rare contents are otherwise seen too seldom for
+        the generator to learn them."""
+        if balance == 0:
+            return None
+        if balance < 0 or balance > 1:
+            raise TrustmotionError(f"content balance must be in [0, 1], got {balance}", param="content_balance")
+        if any(c is None for c in self.contents):
+            raise TrustmotionError("content balance needs every training sample's content label (the corpus' "
+                                   "labels.json); this corpus has none for some samples", param="content_balance")
+        counts = Counter(self.contents)
+        w = np.array([counts[c] ** -balance for c in self.contents], dtype=np.float64)
+        return w / w.sum()
 
     @property
     def captions(self) -> list[str]:

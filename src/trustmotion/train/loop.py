@@ -40,6 +40,8 @@ class TrainConfig(FitConfig):
     seed: int = 0
     val_batches: int = 4
     autocast_bf16: bool = False
+    # sampling weight of a training item: count(its content) ** -content_balance (0: uniform, as before)
+    content_balance: float = 0.0
     device: str = "auto"  # auto: cuda:LOCAL_RANK when a GPU is present, else cpu
 
     @classmethod
@@ -189,8 +191,10 @@ def train(
         print(note, file=sys.stderr)
     autocast = torch.autocast(device.type, dtype=torch.bfloat16) if cfg.autocast_bf16 else None
 
+    weights = train_set.balanced_weights(cfg.content_balance)
+
     def loss_fn(net: nn.Module, step: int) -> dict[str, Tensor]:
-        plan = plan_batch(cfg.seed, TRAIN_STREAM, step, len(train_set), cfg.batch_size, rank, world)
+        plan = plan_batch(cfg.seed, TRAIN_STREAM, step, len(train_set), cfg.batch_size, rank, world, weights)
         batch = diffusion_batch(train_set, plan, schedule, cfg.cond_drop, device)
         if autocast is None:
             return {"loss": batch_loss(net, schedule, batch)}
@@ -242,18 +246,18 @@ def build_corpus_datasets(
     else:
         kw["prefix_len"], kw["chunk_len"] = int(model.get("prefix_len", 20)), int(model.get("chunk_len", 40))
     train_samples = load_split(data_root, "train")
-    extra_kw: dict[str, Any] = {}
+    labels = load_labels(data_root)  # empty for a plain HumanML3D folder: no content labels
+    contents = [(labels.get(getattr(s, "clip_id", s.id)) or {}).get("content") for s in train_samples]
+    extra_kw: dict[str, Any] = {"contents": contents}
     captions = config.get("captions") or {}
     if captions.get("extra"):
         from trustmotion.data.extra_captions import read_extra_captions
 
         bank = read_extra_captions(captions["extra"])
-        labels = load_labels(data_root)
-        contents = [(labels.get(getattr(s, "clip_id", s.id)) or {}).get("content") for s in train_samples]
         if not any(c in bank for c in contents):
             raise TrustmotionError(f"extra captions {captions['extra']}: no content of {data_root} is in the bank")
-        extra_kw = {"extra": [bank.get(c, []) if c else [] for c in contents],
-                    "extra_prob": float(captions.get("prob", 0.5))}
+        extra_kw |= {"extra": [bank.get(c, []) if c else [] for c in contents],
+                     "extra_prob": float(captions.get("prob", 0.5))}
     train_set = MotionWindows(train_samples, mean, std, **kw, **extra_kw)
     try:
         val_set: MotionWindows | None = MotionWindows(load_split(data_root, "val"), mean, std, **kw)
