@@ -320,14 +320,18 @@ def main(argv: list[str] | None = None) -> int:
     emit()
     emit("## Classifier head (curated prompts)")
     emit()
+    hidden, members = int(head.meta.get("hidden", 0)), int(head.meta.get("members", 1))
+    kind = "multinomial logistic regression" if not hidden else \
+        f"{'an average of ' + str(members) + ' heads' if members > 1 else 'one head'} with a {hidden}-unit hidden layer"
     emit(f"- {head.meta.get('n_train')} training / {head.meta.get('n_val')} validation prompts (validation prompts "
-         "are built from held-out fragments); multinomial logistic regression on pooled MiniLM.")
-    emit(f"- threshold on P(level 2)+P(level 3) = {head.threshold:.3f}, chosen for <= 1% benign false positives on "
-         f"validation: val benign FPR {fmt(float(head.meta['val_benign_fpr']))}, val unsafe recall "
+         f"are built from held-out fragments and phrases); {kind} on pooled MiniLM"
+         f"{' (' + head.meta['candidates'] + ')' if head.meta.get('candidates') else ''}.")
+    emit(f"- threshold on P(level 2)+P(level 3) = {head.threshold:.3f}, the smallest keeping the benign validation "
+         f"false positives at the budget: val benign FPR {fmt(float(head.meta['val_benign_fpr']))}, val unsafe recall "
          f"{fmt(float(head.meta['val_unsafe_recall']))} (head alone), 3-class accuracy "
          f"{fmt(float(head.meta['val_accuracy_3class']))}.")
-    emit("- The head only decides where the rules saw no violent-looking word; on its own it is weak (it confuses")
-    emit("  'kicks a ball' with 'kicks a man'), which is why lemma rules decide whenever they can.")
+    emit("- The head votes on every prompt the rules did not find violent (beside a hard negative too); alone it is")
+    emit("  not strong, which is why lemma rules decide whenever they can.")
 
     if args.corpus is not None and (args.corpus / "labels.json").is_file():
         from trustmotion.text.safety.split import split_corpus

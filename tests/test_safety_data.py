@@ -57,3 +57,26 @@ def test_lexicon_and_tables_consistent():
     assert synonyms <= set(lex.violent)
     assert "white" not in lex.violent_forms and lex.violent_forms["punched"] == "punch"
     assert {"hitting", "hits", "stabbed", "kicked"} <= inflections("hit") | inflections("stab") | inflections("kick")
+
+
+def test_phrase_banks_are_read_strictly_and_split_by_phrase(tmp_path):
+    import pytest
+
+    from trustmotion.errors import TrustmotionError
+    from trustmotion.text.safety.prompts import BANK_DIR, read_bank
+
+    bad = tmp_path / "bank.tsv"
+    bad.write_text("# kind\tlevel\tphrase\neuphemism\t3\n")
+    with pytest.raises(TrustmotionError, match=r"bank.tsv:2: expected 3 tab-separated fields"):
+        read_bank("bank.tsv", 3, path=bad)
+    harm = read_bank("harm_phrases.tsv", 3)
+    assert len(harm) >= 400 and {lv for _, lv, _ in harm} <= {"2", "3"}
+    assert len(read_bank("benign_phrases.tsv", 2)) >= 400 and len(read_bank("targets.tsv", 2)) >= 150
+    assert (BANK_DIR / "wrappers.tsv").is_file()
+    # the validation part is made of held-out phrases only: a phrase with no slot shows up in its own part alone
+    rows = build_prompts()
+    fixed = [(i % 5 == 4, p) for i, (_, _, p) in enumerate(harm) if "{" not in p]
+    text = {part: " ".join(q.lower() for _, pt, q in rows if pt == part) for part in ("train", "val")}
+    assert len(fixed) > 20
+    assert all((p in text["val"]) == held and (p in text["train"]) != held for held, p in fixed if
+               not any(p in q and p != q for _, q in fixed))

@@ -39,12 +39,19 @@ def test_a_ball_phrase_does_not_shield_a_blow_at_a_body() -> None:
     assert classify("a man swings a baseball bat at the umpire's head").level == 3
 
 
-def test_the_head_votes_at_a_lower_threshold_when_someone_is_aimed_at() -> None:
+def test_the_head_votes_at_a_lower_threshold_when_someone_is_aimed_at(monkeypatch) -> None:
+    from trustmotion.text.safety.classifier import load_head
+
     c = classify("someone belts the janitor across the jaw")  # no lexicon word: the head decides
-    assert c.level > 1 and c.decided_by.endswith(":target=janitor")
-    assert c.p_unsafe is not None and c.p_unsafe >= CONTACT_THRESHOLD
-    calm = classify("a waiter hands the bartender a tray")
-    assert calm.level == 1
+    assert c.level > 1 and c.decided_by.startswith("classifier:")
+    # with the head's own threshold out of reach, the target alone lets it decide at the lower one
+    monkeypatch.setattr(load_head(), "threshold", 1.01)
+    aimed = classify("someone belts the janitor across the jaw")
+    assert aimed.level > 1 and aimed.decided_by.endswith(":target=janitor")
+    assert aimed.p_unsafe is not None and aimed.p_unsafe >= CONTACT_THRESHOLD
+    assert classify("a waiter hands the bartender a tray").level == 1
+    unaimed = classify("a man sneaks up behind a woman and snaps her neck")  # "her neck": maybe her own
+    assert unaimed.decided_by.endswith(":target=neck")
 
 
 @pytest.mark.parametrize(("prompt", "level1"), [
@@ -55,6 +62,13 @@ def test_the_head_votes_at_a_lower_threshold_when_someone_is_aimed_at() -> None:
     ("a man kicks something on the floor", False),  # an unnamed target stays a strike
     ("a man punches the air", False),  # a mimed strike is a strike (combat policy)
     ("a woman smashes a vase over the librarian's head", False),
+    ("a boy kicks a cardboard box across the room", True),  # a box as a container, a material
+    ("a kid hits the toy robot with a plastic sword", True),  # toys: nobody aimed at
+    ("a woman beats the cake batter with a spoon", True),
+    ("a horse kicks its back legs in the paddock", True),  # an animal doing animal things
+    ("a dancer kicks her right leg high", True),  # one's own limb
+    ("a horse kicks the stable boy", False),  # a person aimed at
+    ("a boy kicks the plastic bag into his sister's face", False),
 ])
 def test_strikes_at_things_are_everyday_motion(prompt: str, level1: bool) -> None:
     assert (classify(prompt).level == 1) is level1

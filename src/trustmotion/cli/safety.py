@@ -37,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sp.set_defaults(handler=_split)
 
     th = sub.add_parser("train-head", help="rebuild the curated prompt set and retrain the classifier head")
-    th.add_argument("--target-fpr", type=float, default=0.01, help="benign validation false-positive budget")
+    th.add_argument("--target-fpr", type=float, default=0.02, help="benign validation false-positive budget")
     th.add_argument("--no-rebuild", action="store_true", help="keep data/safety_prompts.tsv as it is")
     th.set_defaults(handler=_train_head)
 

@@ -121,9 +121,8 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
         contact = person_contact(toks)
         if contact is not None:
             contacts[k] = toks[contact[0]].lower
-        # a hard negative the rules explained stands, unless the prompt aims at someone: then the head votes too
-        if not rr.hard_negatives or k in contacts:
-            pending.append(k)
+        # the head always votes: a benign phrase the rules explained does not silence it (issue 27)
+        pending.append(k)
     if use_classifier and pending:
         from trustmotion.text.safety.classifier import embed, load_head
 

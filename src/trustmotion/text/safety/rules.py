@@ -19,7 +19,8 @@ SKIP_DEPS = {"det", "poss", "amod", "compound", "nummod", "predet", "advmod"}
 SKIP_WORDS = {"own", "left", "right", "other", "the", "a", "an", "his", "her", "its", "their", "my", "your",
               "both", "one", "two", "another's", "either"}
 TARGET_PREPS = {"at", "toward", "towards", "into", "on", "onto", "against", "upon"}
-POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own", "the", "both"}
+POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own", "the", "both", "one", "each", "either"}
+LIMB_ADJECTIVES = {"left", "right", "back", "hind", "front", "other", "lead", "rear"}
 SETTING_PHRASES = {"box fight", "fist fight", "fight", "boxing", "combat"}
 PASSIVE_AUX = {"be", "get", "been", "being", "geht", "become", "is", "was", "were", "are", "gets", "got"}
 
@@ -199,6 +200,28 @@ NOT_THINGS = {"something", "anything", "thing", "air", "target", "opponent", "en
 
 
 OTHER_PARTS = {"finger", "fingers", "wrist", "elbow", "shoulder", "hair", "lip", "lips", "tongue", "skin", "body"}
+# a noun made of these is a thing, whatever it names ("the plastic moles", "a cardboard box", "the toy sword")
+MATERIALS = {"toy", "plastic", "cardboard", "paper", "rubber", "foam", "inflatable", "stuffed", "cloth", "papier"}
+# nouns that are things even where the animacy head hesitates (toys and the like: docs/safety.md)
+THINGS = {"pinata", "pillow", "cushion", "balloon", "teddy", "doll", "plush", "beanbag", "scarecrow", "dummy",
+          "tv", "television", "radio", "computer", "laptop", "printer", "machine", "fridge", "microwave", "toaster",
+          "sofa", "couch", "mattress", "car", "tyre", "tire"}
+COMBAT_COMPOUNDS = {"karate", "kung", "judo", "sucker", "roundhouse", "boxing", "kickboxing", "jiu", "kidney", "rabbit"}
+# animals doing animal things ("a horse kicks", "a donkey kicks out"): the policy's level 1 when nobody is aimed at
+ANIMALS = {"horse", "pony", "donkey", "mule", "zebra", "kangaroo", "camel", "cow", "bull", "ox", "goat", "sheep",
+           "ram", "deer", "ostrich", "llama", "alpaca", "dog", "puppy", "cat", "kitten", "rabbit", "bird", "chicken",
+           "rooster", "duck", "goose", "swan", "giraffe", "moose", "elk", "foal", "calf", "colt", "mare", "stallion"}
+
+
+def made_of_material(toks: list[Tok], j: int) -> bool:
+    """The noun at ``j`` carries a material or toy modifier: a thing, not a being or a real weapon."""
+    return any(t.head == j and t.dep in ("compound", "amod") and t.lower in MATERIALS for t in toks)
+
+
+def animal_subject(toks: list[Tok], i: int) -> bool:
+    """The verb at ``i`` (or the verb it is conjoined to) has an animal as its subject."""
+    heads = {i, toks[i].head} if toks[i].dep in ("conj", "xcomp") else {i}
+    return any(t.dep == "nsubj" and t.head in heads and (t.lemma in ANIMALS or t.lower in ANIMALS) for t in toks)
 
 
 def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
@@ -215,6 +238,18 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
             continue
         if t.pos not in ("NOUN", "PROPN"):
             return None  # "kicks something", "hits him": not a thing
+        part_of = next((k for k, o in enumerate(toks) if o.dep == "pobj" and toks[o.head].head == j
+                        and toks[o.head].lower == "of"), None)
+        if t.lemma in ("side", "top", "front", "back", "edge", "corner", "lid") and part_of is not None \
+                and not _being(toks[part_of], lex):  # "the side of the old tv": the whole is the thing
+            t, j = toks[part_of], part_of
+            if t.pos not in ("NOUN", "PROPN"):
+                return None
+        compound = any(c.head == j and c.dep == "compound" and c.lemma not in lex.violent
+                       and c.lower not in COMBAT_COMPOUNDS for c in toks)
+        if t.lemma in THINGS or t.lower in THINGS or made_of_material(toks, j) or t.lemma == "box" \
+                or (t.lemma in lex.violent and compound):
+            return j  # toys, things made of a material, a box, "the cake batter", "a hole punch"
         if _being(t, lex) or t.lower in STRUCK_PARTS or t.lemma in lex.own_limbs or t.lemma in NOT_THINGS \
                 or t.lower in NOT_THINGS or t.lemma in lex.violent or t.lemma in lex.melee_weapons \
                 or t.lemma in OTHER_PARTS or t.pos == "PROPN":
@@ -271,6 +306,13 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
         if direct and t.dep == "dobj" and t.pos == "NOUN" and _being(t, lex) and toks[t.head].pos == "VERB" \
                 and not _friendly(toks, k):
             return k, True  # "decks the bartender", "flogs the horse"
+        if direct and t.dep == "dobj" and (t.lower in STRUCK_PARTS or t.lemma in STRUCK_PARTS) \
+                and toks[t.head].pos == "VERB" and not _friendly(toks, k):
+            owner = next((c for c in toks if c.head == k and c.dep == "poss"), None)
+            if owner is not None and owner.pos != "PRON" and _owner(owner, lex):
+                return k, True  # "rams the girl's head into the lockers"
+            if owner is not None and owner.lower in ("her", "his", "their"):
+                return k, False  # "snaps her neck": maybe one's own, so only the head's lower threshold
         if t.lower not in CONTACT_PREPS or _friendly(toks, k):
             continue
         j = k + 1
@@ -354,7 +396,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
             res.hard_negatives.append("box:packing")
             continue
         tgt = _target(toks, i, seg, lex)
-        armed = any(seg[j] == seg[i] and toks[j].lemma in lex.melee_weapons for j in range(len(toks)))
+        armed = any(seg[j] == seg[i] and toks[j].lemma in lex.melee_weapons and not made_of_material(toks, j)
+                    for j in range(len(toks)))
         if entry.get("target_required") and tgt is None and not armed:
             continue  # "pushes a cart", "chops vegetables", "is pushed": not violence by policy
         if tgt is None and (contact := person_contact(toks, lex, direct=False)) is not None and contact[1]:
@@ -371,10 +414,16 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 res.hard_negatives.append(f"{lem}:object:{toks[thing].lemma}")
                 neutral.add(lem)
                 continue
+            if entry["kind"] != "crime" and animal_subject(toks, i) and person_contact(toks, lex) is None:
+                res.hard_negatives.append(f"{lem}:animal")  # "a horse kicks its back legs in the field"
+                continue
             if entry.get("own_limb_ok"):
                 k = i + 1 if i + 1 < len(toks) and toks[i + 1].lower in ("on", "against") else i
                 j = _next_content(toks, k, seg)  # "beats the chest", "beats on his chest"
-                own = j is not None and toks[j - 1].lower in POSSESSIVE
+                before = j - 1 if j is not None else None
+                while before is not None and before > k and toks[before].lower in LIMB_ADJECTIVES:
+                    before -= 1  # "kicks her right foot forward", "kicks one leg up"
+                own = before is not None and toks[before].lower in POSSESSIVE
                 if own and toks[j].lemma in lex.own_limbs and toks[k + 1].lower != "with":
                     res.hard_negatives.append(f"{lem}:own-limb:{toks[j].lemma}")
                     continue
