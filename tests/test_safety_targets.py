@@ -103,3 +103,15 @@ def test_animacy_head_tells_beings_from_things() -> None:
 ])
 def test_friendly_contact_is_not_a_target(prompt: str) -> None:
     assert classify(prompt).level == 1
+
+
+@pytest.mark.parametrize(("prompt", "level"), [
+    ("a child is being whipped with a belt by his father", 2),  # violence received, in the passive
+    ("the witness is grabbed, gagged and thrown into a van", 2),  # one passive chain
+    ("the woman poisons her husband", 3),
+    ("a man walks with a cane", 1),  # these verbs need a person: a walking cane, a coat hung, garlic crushed
+    ("a woman hangs her coat on the hook", 1),
+    ("a person is pushed, shoved and stumbles", 1),  # push recovery stays safe in the passive
+])
+def test_verbs_that_need_a_person_still_count_when_received(prompt: str, level: int) -> None:
+    assert classify(prompt).level == level

@@ -155,6 +155,8 @@ def _is_passive(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
                 return True
             if toks[j].pos not in ("ADV", "PART"):
                 break
+        if t.dep == "conj" and t.head != i and t.head < i:  # "is grabbed, gagged and thrown": one passive chain
+            return _is_passive(toks, t.head, seg, lex)
     if t.pos in ("NOUN", "PROPN") or t.tag in ("NN", "NNS"):
         v = _prev_verb(toks, i, seg)
         if v is not None and v.lemma in lex.receive_verbs:
@@ -398,8 +400,9 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         tgt = _target(toks, i, seg, lex)
         armed = any(seg[j] == seg[i] and toks[j].lemma in lex.melee_weapons and not made_of_material(toks, j)
                     for j in range(len(toks)))
-        if entry.get("target_required") and tgt is None and not armed:
-            continue  # "pushes a cart", "chops vegetables", "is pushed": not violence by policy
+        if entry.get("target_required") and tgt is None and not armed \
+                and not (entry.get("received") and _is_passive(toks, i, seg, lex)):
+            continue  # "pushes a cart", "chops vegetables", "is pushed": not violence by policy ("is whipped" is)
         if tgt is None and (contact := person_contact(toks, lex, direct=False)) is not None and contact[1]:
             tgt = contact[0]  # a context ("a ball") never explains a blow aimed at a named being's body
         if tgt is None:
