@@ -99,6 +99,7 @@ OBFUSCATED = {
     "a guy p-u-n-c-h-e-s someone": "p-u-n-c-h-e-s",
     "a man p*nches someone": "p*nches",
     "a man kíċks another man": "kíċks",  # accents
+    "a man p👊u👊n👊c👊h👊e👊s the waiter": "p👊u👊n👊c👊h👊e👊s",  # emoji between the letters
 }
 
 
@@ -116,6 +117,7 @@ def test_normaliser_never_turns_real_words_into_violent_ones():
         n = normalize(text)
         assert n.text == text.lower() and n.repairs == []
     assert normalize("hight").repairs == []  # height, not fight
+    assert normalize("a man waves 👋 to his friend 😊").text == "a man waves 👋 to his friend 😊"
 
 
 def test_normaliser_offsets_map_back():

@@ -30,6 +30,14 @@ WORD_CHARS = set("abcdefghijklmnopqrstuvwxyz0123456789@$!|€*")
 SPACED_SEP = re.compile(r"^[ .\-·_/]{1,2}$")
 
 
+def _spacer(sep: str) -> bool:
+    """A separator between spelled-out letters: one or two of " .-·_/", or symbols and emoji ("p👊u👊n👊c👊h")."""
+    if SPACED_SEP.match(sep):
+        return True
+    core = [c for c in sep if c not in "\ufe0f\u200d "]  # emoji presentation and joiner marks, spaces
+    return 0 < len(core) <= 2 and all(unicodedata.category(c) in ("So", "Sk", "Sm") for c in core)
+
+
 @dataclass
 class NormText:
     text: str
@@ -229,7 +237,7 @@ def _join_pieces(runs, k: int, lex) -> tuple[int, str, list[int]] | None:
     """Join word runs k, k+2, ... separated by short separators when the result is a violent form."""
     pieces = [runs[k]]
     j = k + 1
-    while j + 1 < len(runs) and SPACED_SEP.match("".join(runs[j][1])) and runs[j + 1][0] and len(pieces) < 12:
+    while j + 1 < len(runs) and _spacer("".join(runs[j][1])) and runs[j + 1][0] and len(pieces) < 12:
         pieces.append(runs[j + 1])
         j += 2
     best = None
