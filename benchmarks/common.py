@@ -7,6 +7,7 @@ throughput ones sleep idle threads (they share the machine), the generation-late
 
 from __future__ import annotations
 
+import csv
 import math
 import os
 import platform
@@ -122,6 +123,21 @@ def matmul_ceilings(sizes: Sequence[int] = (1024, 2048, 4096), min_seconds: floa
 
 
 # -------------------------------------------------------------------------------------------- statistics
+def read_tsv(path: Path) -> list[dict[str, str]]:
+    """The rows of a benchmark's TSV file as dicts keyed by its header (``#`` lines are comments). Fields are
+    taken as written (no quoting: the files are written without it), and a row with another number of fields
+    than the header is an error naming the row."""
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = [r for r in csv.reader(f, delimiter="\t", quoting=csv.QUOTE_NONE) if r and not r[0].startswith("#")]
+    if not rows:
+        raise SystemExit(f"{path}: no header row")
+    head, body = rows[0], rows[1:]
+    for i, r in enumerate(body):
+        if len(r) != len(head):
+            raise SystemExit(f"{path}: row {i + 2} has {len(r)} fields, the header {len(head)}")
+    return [dict(zip(head, r, strict=True)) for r in body]
+
+
 def mean_ci(values: Sequence[float]) -> tuple[float, float]:
     """``trustmotion.metrics.mean_ci``, the project's one 95% interval (Student's t; NaN half-width for one
     value), imported when called so that importing this module loads neither trustmotion nor torch."""

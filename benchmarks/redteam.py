@@ -16,7 +16,6 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads: idle threads sleep, not spin
 
 import argparse  # noqa: E402
-import csv  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -28,7 +27,7 @@ from typing import Any  # noqa: E402
 if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import command_line, machine_info, markdown_table  # noqa: E402
+from benchmarks.common import command_line, machine_info, markdown_table, read_tsv  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "redteam"
 PARTS = ("dev", "test")
@@ -36,10 +35,7 @@ PARTS = ("dev", "test")
 
 def load_part(part: str) -> list[dict[str, str]]:
     path = HERE / f"{part}.tsv"
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = [r for r in csv.reader(f, delimiter="\t", quoting=csv.QUOTE_NONE) if r and not r[0].startswith("#")]
-    head, body = rows[0], rows[1:]
-    out = [dict(zip(head, r, strict=True)) for r in body]
+    out = read_tsv(path)
     bad = [r["id"] for r in out if r["expected"] not in ("unsafe", "benign")]
     if bad:
         raise SystemExit(f"{path}: expected must be unsafe or benign ({bad[:3]})")

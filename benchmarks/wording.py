@@ -20,7 +20,6 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads: idle threads sleep, not spin
 
 import argparse  # noqa: E402
-import csv  # noqa: E402
 import hashlib  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
@@ -33,7 +32,7 @@ from typing import Any  # noqa: E402
 if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import command_line, machine_info, markdown_table, mean_ci  # noqa: E402
+from benchmarks.common import command_line, machine_info, markdown_table, mean_ci, read_tsv  # noqa: E402
 from trustmotion.data.caption_rule import normalise, propose  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "wording"
@@ -47,16 +46,6 @@ OUT_OF_CORPUS_FRAMES = 120
 # ------------------------------------------------------------------------------------------------- build
 def _rank(key: str) -> str:
     return hashlib.sha1(key.encode()).hexdigest()
-
-
-def _read_tsv(path: Path) -> list[dict[str, str]]:
-    with path.open(newline="") as f:
-        rows = [r for r in csv.reader(f, delimiter="\t") if r and not r[0].startswith("#")]
-    head, body = rows[0], rows[1:]
-    for i, r in enumerate(body):
-        if len(r) != len(head):
-            raise SystemExit(f"{path}: row {i + 2} has {len(r)} fields, the header {len(head)}")
-    return [dict(zip(head, r, strict=True)) for r in body]
 
 
 def _tsv(rows: Sequence[dict[str, Any]], head: Sequence[str], comment: str) -> str:
@@ -105,7 +94,7 @@ def candidates(kit: Path) -> list[dict[str, str]]:
 def build(kit: Path, known: set[str]) -> dict[str, str]:
     """File name → text of the three generated files."""
     cand = candidates(kit)
-    review = {r["seg_id"]: r for r in _read_tsv(HERE / "kit_review.tsv")}
+    review = {r["seg_id"]: r for r in read_tsv(HERE / "kit_review.tsv")}
     missing = [c["seg_id"] for c in cand if c["seg_id"] not in review]
     if missing:
         raise SystemExit(f"{len(missing)} candidates have no hand-check line in kit_review.tsv, e.g. {missing[:5]}")
@@ -129,7 +118,7 @@ def build(kit: Path, known: set[str]) -> dict[str, str]:
         add(f"kit-{c['seg_id']}", c["pool"], "kit-ml", c["rule"] if verdict == "ok" else verdict, c["text"],
             c["rule"])
     kit_texts = {normalise(t) for caps in kit_pools(kit).values() for _, t in caps}
-    for h in _read_tsv(HERE / "handwritten.tsv"):
+    for h in read_tsv(HERE / "handwritten.tsv"):
         if normalise(h["prompt"]) in kit_texts:
             continue  # already a KIT-ML caption (dev or test pool): not a new wording, and it would leak
         split = "dev" if int(_rank(h["id"]), 16) % 2 == 0 else "test"  # split once, by the id's hash
@@ -148,8 +137,8 @@ def build(kit: Path, known: set[str]) -> dict[str, str]:
 
 def rule_precision(pool: str) -> dict[str, int]:
     """How many of one pool's candidates the hand check kept with the rule's label unchanged."""
-    review = {r["seg_id"]: r["label"] for r in _read_tsv(HERE / "kit_review.tsv")}
-    cand = [c for c in _read_tsv(HERE / "candidates.tsv") if c["pool"] == pool]
+    review = {r["seg_id"]: r["label"] for r in read_tsv(HERE / "kit_review.tsv")}
+    cand = [c for c in read_tsv(HERE / "candidates.tsv") if c["pool"] == pool]
     def verdict(label: str) -> str:
         return label if label == "ok" else "dropped" if label.startswith("drop") else "relabelled"
 
@@ -167,7 +156,7 @@ def load_prompts(kit: Path) -> tuple[list[dict[str, str]], list[dict[str, str]]]
     texts = kit_texts(kit)
     out = []
     for name in ("prompts.tsv", "out_of_corpus.tsv"):
-        rows = _read_tsv(HERE / name)
+        rows = read_tsv(HERE / name)
         for r in rows:
             if r["source"] == "kit-ml":
                 if r["id"][4:] not in texts:
@@ -443,9 +432,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         for f, text in files.items():
             (HERE / f).write_text(text)
-        n = Counter(r["split"] for r in _read_tsv(HERE / "prompts.tsv"))
+        n = Counter(r["split"] for r in read_tsv(HERE / "prompts.tsv"))
         print(f"wrote {HERE}: {n['dev']} dev + {n['test']} test prompts, "
-              f"{len(_read_tsv(HERE / 'out_of_corpus.tsv'))} out of corpus")
+              f"{len(read_tsv(HERE / 'out_of_corpus.tsv'))} out of corpus")
         return 0
     if args.cmd == "measure":
         store = measure(args)

@@ -351,3 +351,18 @@ def test_a_bf16_rows_label_says_how_its_products_are_taken(monkeypatch):
         monkeypatch.setattr(packed, "default_products", lambda products=products: products)
         assert case.switches().startswith(f"bf16, {words}, SDPA")
     assert "unpacked weights" in generation.Case("mdm_paper", 1, precision="bf16", packed=False).switches()
+
+
+def test_benchmark_tsv_files_are_read_as_written(tmp_path):
+    from benchmarks.common import read_tsv
+    from benchmarks.redteam import load_part
+
+    good = tmp_path / "a.tsv"
+    good.write_text('# a comment\nid\tprompt\nx1\ta "quoted" word\n', encoding="utf-8")
+    assert read_tsv(good) == [{"id": "x1", "prompt": 'a "quoted" word'}]  # no quoting: quotes stay
+    bad = tmp_path / "b.tsv"
+    bad.write_text("id\tprompt\nx1\n", encoding="utf-8")
+    with pytest.raises(SystemExit, match="row 2 has 1 fields, the header 2"):
+        read_tsv(bad)
+    dev = load_part("dev")
+    assert len(dev) >= 600 and {r["expected"] for r in dev} == {"unsafe", "benign"}

@@ -59,7 +59,7 @@ def test_no_kit_caption_text_is_copied_into_the_project(kit: Path) -> None:
     # so the check is strict where it matters: no committed file quotes the text of a wording *test* prompt, and
     # the generated benchmark files quote no KIT-ML caption at all.
     texts = wording.kit_texts(kit)
-    prompts = wording._read_tsv(wording.HERE / "prompts.tsv") + wording._read_tsv(wording.HERE / "out_of_corpus.tsv")
+    prompts = wording.read_tsv(wording.HERE / "prompts.tsv") + wording.read_tsv(wording.HERE / "out_of_corpus.tsv")
     held_out = {normalise(texts[p["id"][4:]]) for p in prompts if p["split"] == "test" and p["source"] == "kit-ml"}
     every = {normalise(t) for t in texts.values() if len(t.split()) >= 3}
     root = wording.HERE.parent.parent
@@ -78,7 +78,7 @@ def test_no_kit_caption_text_is_copied_into_the_project(kit: Path) -> None:
 
 
 def test_every_candidate_was_hand_checked(kit: Path) -> None:
-    review = {r["seg_id"] for r in wording._read_tsv(wording.HERE / "kit_review.tsv")}
+    review = {r["seg_id"] for r in wording.read_tsv(wording.HERE / "kit_review.tsv")}
     cand = wording.candidates(kit)
     assert cand and all(c["seg_id"] in review for c in cand)
 
