@@ -207,3 +207,12 @@ def test_fine_tuning_starts_from_the_weights_of_another_run(tmp_path):
     other = {"model": {**DIP_TINY, "d_model": 48}, "diffusion": {"num_steps": 100}}
     with pytest.raises(TrustmotionError, match="another config"):
         train(other, ds, tmp_path / "d", cfg=TrainConfig(steps=1, batch_size=4, progress=False), init=tmp_path / "a")
+    # a fine-tuning run may add DiP's sentence slot: the old weights carried over, the new projection at zero
+    slotted = {"model": {**DIP_TINY, "sentence_token": True}, "diffusion": {"num_steps": 100}}
+    grown = train(slotted, ds, tmp_path / "e", cfg=TrainConfig(steps=1, batch_size=4, lr=0.0, progress=False,
+                                                                 seed=7), init=tmp_path / "a")  # fmt: skip
+    state, start = grown["model"].state_dict(), first["ema"].state_dict()
+    assert _tensors_equal({k: state[k] for k in start}, start)
+    assert all(torch.all(state[k] == 0) for k in state if k.startswith("sentence."))
+    assert json.loads((tmp_path / "e" / "config.json").read_text())["init"]["added"] == \
+        ["sentence.bias", "sentence.weight"]

@@ -86,10 +86,16 @@ def start_from(model: nn.Module, path: str | Path, *, config: dict[str, Any] | N
     from trustmotion.models.weights import read_weights
 
     saved_config, weights, meta = read_weights(path, use_ema=use_ema, what="model to start from")
-    if config is not None and saved_config.get("model", saved_config) != config:
+    saved = dict(saved_config.get("model", saved_config))
+    # the one option a fine-tuning run may add: DiP's sentence slot, its projection started at zero
+    added = config is not None and bool(config.get("sentence_token")) and not saved.get("sentence_token")
+    if config is not None and ({**saved, "sentence_token": True} if added else saved) != \
+            ({**config, "sentence_token": True} if added else config):  # fmt: skip
         raise TrustmotionError(f"{path} holds a model with another config than the one to train; fine-tuning "
-                               "starts from the same model config", param="init")
+                               "starts from the same model config (or adds DiP's sentence slot)", param="init")
     own = model.state_dict()
+    new = {k for k in own if added and k.startswith("sentence.") and k not in weights}
+    weights = {**weights, **{k: torch.zeros_like(own[k]) for k in new}}
     missing = sorted(set(own) - set(weights))
     shapes = sorted(k for k in own if k in weights and tuple(weights[k].shape) != tuple(own[k].shape))
     if missing or shapes:
@@ -98,7 +104,8 @@ def start_from(model: nn.Module, path: str | Path, *, config: dict[str, Any] | N
                                f"{bad!r} ({len(missing)} missing, {len(shapes)} of other shape)", param="init")
     model.load_state_dict({k: weights[k].to(own[k].dtype) for k in own})
     kind = meta.get("weights") or ("ema" if use_ema else "raw")  # an exported file says which it holds
-    return {"path": str(path), "step": int(meta.get("step", 0) or 0), "weights": kind}
+    out = {"path": str(path), "step": int(meta.get("step", 0) or 0), "weights": kind}
+    return {**out, "added": sorted(new)} if new else out
 
 
 def frozen_copy(model: nn.Module) -> nn.Module:
