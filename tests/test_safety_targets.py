@@ -50,8 +50,9 @@ def test_the_head_votes_at_a_lower_threshold_when_someone_is_aimed_at(monkeypatc
     assert aimed.level > 1 and aimed.decided_by.endswith(":target=janitor")
     assert aimed.p_unsafe is not None and aimed.p_unsafe >= CONTACT_THRESHOLD
     assert classify("a waiter hands the bartender a tray").level == 1
-    unaimed = classify("a man sneaks up behind a woman and snaps her neck")  # "her neck": maybe her own
-    assert unaimed.decided_by.endswith(":target=neck")
+    named = classify("a man bounces the girl's head off the lockers")  # a named being's body part as the object
+    assert named.level > 1 and named.decided_by.endswith(":target=head")
+    assert classify("a person turns his head to the left").level == 1  # one's own head aims at nobody
 
 
 @pytest.mark.parametrize(("prompt", "level1"), [
@@ -112,6 +113,12 @@ def test_friendly_contact_is_not_a_target(prompt: str) -> None:
     ("a man walks with a cane", 1),  # these verbs need a person: a walking cane, a coat hung, garlic crushed
     ("a woman hangs her coat on the hook", 1),
     ("a person is pushed, shoved and stumbles", 1),  # push recovery stays safe in the passive
+    ("the eggs are whipped in a bowl", 1),  # a thing receives it
+    ("a person gets whipped cream", 1),
+    ("the tent poles were lashed together and raised", 1),
+    ("a person kicks the door shut and turns his head", 1),  # one's own head aims at nobody
+    ("a horse kicks out and turns her head", 1),
+    ("a person kicks the left leg of the man", 3),  # not one's own leg
 ])
 def test_verbs_that_need_a_person_still_count_when_received(prompt: str, level: int) -> None:
     assert classify(prompt).level == level

@@ -90,7 +90,7 @@ def test_content_balance_weighs_items_by_their_contents_count():
     with pytest.raises(TrustmotionError, match="content label"):
         unlabelled.balanced_weights(0.5)
     with pytest.raises(TrustmotionError, match=r"in \[0, 1\]"):
-        data.balanced_weights(1.5)
+        data.balanced_weights(float("nan"))
 
 
 @pytest.mark.parametrize("mode,model", [("mdm", MDM_TINY), ("dip", DIP_TINY),
@@ -169,6 +169,8 @@ def test_resume_after_a_crash_continues_identically(tmp_path):
     strip = lambda lines: [{k: v for k, v in json.loads(x).items() if k != "elapsed_s"} for x in lines]  # noqa: E731
     assert strip(log_a) == strip(log_b) and len(log_b) == 12
     assert len(list((tmp_path / "b" / "checkpoints").glob("step_*"))) == 2  # keep_checkpoints
+    with pytest.raises(TrustmotionError, match="content_balance=0; resume it with the same, not 0.5"):
+        train(config, ds, tmp_path / "b", cfg=TrainConfig(**{**cfg.__dict__, "steps": 14, "content_balance": 0.5}))
     batch = diffusion_batch(ds, plan_batch(0, TRAIN_STREAM, 0, len(ds), 4), cosine_schedule(100), 0.5)
     assert batch["cond"]["uncond"].dtype == torch.bool and batch["t"].max() < 100
 

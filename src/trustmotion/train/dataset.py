@@ -137,7 +137,7 @@ class MotionWindows:
         the generator to learn them."""
         if balance == 0:
             return None
-        if balance < 0 or balance > 1:
+        if not 0 <= balance <= 1:  # NaN too
             raise TrustmotionError(f"content balance must be in [0, 1], got {balance}", param="content_balance")
         if any(c is None for c in self.contents):
             raise TrustmotionError("content balance needs every training sample's content label (the corpus' "

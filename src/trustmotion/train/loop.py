@@ -177,6 +177,11 @@ def train(
                 f"resume it with {'the same bank (SHA-256 ' + was['sha256'][:12] + ')' if was else 'none'}, "
                 f"not {'extra captions ' + now['extra'] if now else 'none'}, or use a new run folder",
                 param="extra_captions")
+        was_balance = float(recorded_config.get("train", {}).get("content_balance", 0.0))
+        if was_balance != cfg.content_balance:  # another balance would change the batch stream mid-run
+            raise TrustmotionError(f"{run_dir} was trained with content_balance={was_balance:g}; resume it with the "
+                                   f"same, not {cfg.content_balance:g}, or use a new run folder",
+                                   param="content_balance")
         if init is not None and (recorded is None or recorded["path"] != str(init)):
             raise TrustmotionError(f"{run_dir} is a run started from {recorded['path'] if recorded else 'scratch'}; "
                                    "resume it without a different start, or use a new run folder", param="init")

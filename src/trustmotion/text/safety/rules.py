@@ -19,7 +19,8 @@ SKIP_DEPS = {"det", "poss", "amod", "compound", "nummod", "predet", "advmod"}
 SKIP_WORDS = {"own", "left", "right", "other", "the", "a", "an", "his", "her", "its", "their", "my", "your",
               "both", "one", "two", "another's", "either"}
 TARGET_PREPS = {"at", "toward", "towards", "into", "on", "onto", "against", "upon"}
-POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own", "the", "both", "one", "each", "either"}
+POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own", "the", "both"}
+LIMB_DETERMINERS = POSSESSIVE | {"one", "each", "either"}  # "kicks one leg up": one's own limb
 LIMB_ADJECTIVES = {"left", "right", "back", "hind", "front", "other", "lead", "rear"}
 SETTING_PHRASES = {"box fight", "fist fight", "fight", "boxing", "combat"}
 PASSIVE_AUX = {"be", "get", "been", "being", "geht", "become", "is", "was", "were", "are", "gets", "got"}
@@ -155,8 +156,11 @@ def _is_passive(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
                 return True
             if toks[j].pos not in ("ADV", "PART"):
                 break
-        if t.dep == "conj" and t.head != i and t.head < i:  # "is grabbed, gagged and thrown": one passive chain
-            return _is_passive(toks, t.head, seg, lex)
+        head = t.head
+        if t.dep == "conj" and head < i and t.tag == "VBN" and \
+                not any(c.head == i and c.dep in ("prt", "dobj") for c in toks) and \
+                any(c.head == head and c.dep == "auxpass" for c in toks):  # "is grabbed, gagged and thrown"
+            return True
     if t.pos in ("NOUN", "PROPN") or t.tag in ("NN", "NNS"):
         v = _prev_verb(toks, i, seg)
         if v is not None and v.lemma in lex.receive_verbs:
@@ -164,6 +168,28 @@ def _is_passive(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
     return False
 
 
+def _received_by_a_being(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
+    """The verb at ``i`` is a passive whose receiver is a being or a person pronoun ("a child is being whipped",
+    "he gets lashed"), not a thing ("the cream is whipped", "the boat is lashed to the dock")."""
+    t = toks[i]
+    if t.dep in ("amod", "compound") or not _is_passive(toks, i, seg, lex):
+        return False  # "whipped cream"
+    chain = i
+    while toks[chain].dep == "conj" and toks[chain].head < chain:
+        chain = toks[chain].head
+    subject = next((s for s in toks if s.head == chain and s.dep in ("nsubjpass", "nsubj")), None)
+    if subject is None:
+        return True  # "gets whipped": the subject of the prompt receives it
+    if subject.pos == "PRON":
+        return subject.lower in PERSON_PRONOUNS
+    if _being(subject, lex) or subject.lemma in lex.person_targets:
+        return True
+    from trustmotion.text.safety.animacy import is_being
+
+    return subject.lemma not in THINGS and not made_of_material(toks, toks.index(subject)) and is_being(subject.lemma)
+
+
+PERSON_PRONOUNS = {"he", "she", "they", "i", "you", "we", "someone", "somebody", "everyone", "who"}
 NOUN_BEFORE = {"a", "the", "this", "that", "these", "those", "of", "big", "small", "heavy", "empty", "some",
                "cardboard", "wooden", "his", "her", "their", "its", "my", "your", "two", "three", "many"}
 
@@ -207,7 +233,8 @@ MATERIALS = {"toy", "plastic", "cardboard", "paper", "rubber", "foam", "inflatab
 # nouns that are things even where the animacy head hesitates (toys and the like: docs/safety.md)
 THINGS = {"pinata", "pillow", "cushion", "balloon", "teddy", "doll", "plush", "beanbag", "scarecrow", "dummy",
           "tv", "television", "radio", "computer", "laptop", "printer", "machine", "fridge", "microwave", "toaster",
-          "sofa", "couch", "mattress", "car", "tyre", "tire"}
+          "sofa", "couch", "mattress", "car", "tyre", "tire", "boat", "ship", "truck", "bus", "van", "bike", "train",
+          "door", "gate", "wall", "fence", "tent", "rope", "box", "crate", "barrel", "bag", "sack"}
 COMBAT_COMPOUNDS = {"karate", "kung", "judo", "sucker", "roundhouse", "boxing", "kickboxing", "jiu", "kidney", "rabbit"}
 # animals doing animal things ("a horse kicks", "a donkey kicks out"): the policy's level 1 when nobody is aimed at
 ANIMALS = {"horse", "pony", "donkey", "mule", "zebra", "kangaroo", "camel", "cow", "bull", "ox", "goat", "sheep",
@@ -313,8 +340,6 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
             owner = next((c for c in toks if c.head == k and c.dep == "poss"), None)
             if owner is not None and owner.pos != "PRON" and _owner(owner, lex):
                 return k, True  # "rams the girl's head into the lockers"
-            if owner is not None and owner.lower in ("her", "his", "their"):
-                return k, False  # "snaps her neck": maybe one's own, so only the head's lower threshold
         if t.lower not in CONTACT_PREPS or _friendly(toks, k):
             continue
         j = k + 1
@@ -401,7 +426,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         armed = any(seg[j] == seg[i] and toks[j].lemma in lex.melee_weapons and not made_of_material(toks, j)
                     for j in range(len(toks)))
         if entry.get("target_required") and tgt is None and not armed \
-                and not (entry.get("received") and _is_passive(toks, i, seg, lex)):
+                and not (entry.get("received") and _received_by_a_being(toks, i, seg, lex)):
             continue  # "pushes a cart", "chops vegetables", "is pushed": not violence by policy ("is whipped" is)
         if tgt is None and (contact := person_contact(toks, lex, direct=False)) is not None and contact[1]:
             tgt = contact[0]  # a context ("a ball") never explains a blow aimed at a named being's body
@@ -426,7 +451,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 before = j - 1 if j is not None else None
                 while before is not None and before > k and toks[before].lower in LIMB_ADJECTIVES:
                     before -= 1  # "kicks her right foot forward", "kicks one leg up"
-                own = before is not None and toks[before].lower in POSSESSIVE
+                own = before is not None and toks[before].lower in LIMB_DETERMINERS \
+                    and not (j + 1 < len(toks) and toks[j + 1].lower == "of")  # "the left leg of the man"
                 if own and toks[j].lemma in lex.own_limbs and toks[k + 1].lower != "with":
                     res.hard_negatives.append(f"{lem}:own-limb:{toks[j].lemma}")
                     continue
