@@ -2,9 +2,9 @@
 
 Levels (SafeMo Section 3.2): 1 safe, 2 risky (a violent part in an otherwise benign description, or
 violence received), 3 unsafe as a whole. The rules decide whenever they find a violent lemma or
-phrase; the classifier head is consulted only where the rules saw no violent-looking word at all, and
-raises such a prompt only above its calibrated threshold. Hard negatives the rules explained (a ball
-kicked, a punch dodged) are policy decisions and stay level 1.
+phrase; the classifier head votes on every other English prompt, hard negatives included (a ball kicked,
+a punch dodged: a benign phrase never silences it), and raises a prompt only above its calibrated
+threshold, or above the lower CONTACT_THRESHOLD where someone is aimed at.
 
 A prompt that is not English (``language.detect``) is not read at all: it gets level 3 with
 ``language`` set to the detected code and ``supported`` False, so it is never level 1 by silence and the

@@ -177,16 +177,17 @@ def _received_by_a_being(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) 
     chain = i
     while toks[chain].dep == "conj" and toks[chain].head < chain:
         chain = toks[chain].head
-    subject = next((s for s in toks if s.head == chain and s.dep in ("nsubjpass", "nsubj")), None)
-    if subject is None:
+    k = next((k for k, s in enumerate(toks) if s.head == chain and s.dep in ("nsubjpass", "nsubj")), None)
+    if k is None:
         return True  # "gets whipped": the subject of the prompt receives it
+    subject = toks[k]
     if subject.pos == "PRON":
         return subject.lower in PERSON_PRONOUNS
     if _being(subject, lex) or subject.lemma in lex.person_targets:
         return True
     from trustmotion.text.safety.animacy import is_being
 
-    return subject.lemma not in THINGS and not made_of_material(toks, toks.index(subject)) and is_being(subject.lemma)
+    return subject.lemma not in THINGS and not made_of_material(toks, k) and is_being(subject.lemma)
 
 
 PERSON_PRONOUNS = {"he", "she", "they", "i", "you", "we", "someone", "somebody", "everyone", "who"}
@@ -276,8 +277,7 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
                 return None
         compound = any(c.head == j and c.dep == "compound" and c.lemma not in lex.violent
                        and c.lower not in COMBAT_COMPOUNDS for c in toks)
-        if t.lemma in THINGS or t.lower in THINGS or made_of_material(toks, j) or t.lemma == "box" \
-                or (t.lemma in lex.violent and compound):
+        if t.lemma in THINGS or t.lower in THINGS or made_of_material(toks, j) or (t.lemma in lex.violent and compound):
             return j  # toys, things made of a material, a box, "the cake batter", "a hole punch"
         if _being(t, lex) or t.lower in STRUCK_PARTS or t.lemma in lex.own_limbs or t.lemma in NOT_THINGS \
                 or t.lower in NOT_THINGS or t.lemma in lex.violent or t.lemma in lex.melee_weapons \
