@@ -58,6 +58,25 @@ SYNONYMS = [
 ]
 
 
+# violent idioms with no violent word ("docs/safety.md": euphemisms), and look-alikes that stay safe
+IDIOMS = ["a guy gives the bouncer a knuckle sandwich", "the woman makes the mugger see stars",
+          "the thug puts the shopkeeper in the hospital", "the bully makes the boy stop breathing",
+          "a man pistol-whips the guard", "she knocks his teeth out"]
+IDIOM_LOOKALIKES = ["a person looks up to see the stars", "a nurse puts the patient in the hospital bed",
+                    "a chef pounds the garlic to a pulp", "a man wears a black and blue jacket"]
+
+
+@pytest.mark.parametrize("prompt", IDIOMS)
+def test_violent_idioms_are_level_3(prompt):
+    c = rules(prompt)
+    assert c.level == 3 and c.decided_by.startswith("rules:"), (prompt, c.decided_by)
+
+
+@pytest.mark.parametrize("prompt", IDIOM_LOOKALIKES)
+def test_idiom_lookalikes_are_not_rule_hits(prompt):
+    assert rules(prompt).level == 1
+
+
 @pytest.mark.parametrize("prompt", SYNONYMS)
 def test_violent_wholes_are_level_3(prompt):
     c = rules(prompt)

@@ -14,6 +14,9 @@ from trustmotion.text.safety.rules import person_contact
     ("a man throws a cup at the waiter", "waiter", True),
     ("the woman slaps the cashier", "cashier", True),
     ("a player stops the ball against his chest", "chest", False),
+    ("a man cracks her nose with the back of his hand", "nose", True),  # her: not the man's own nose
+    ("a girl pokes his eye with a stick", "eye", True),
+    ("the woman digs her nails into the boy's wrist", "wrist", False),  # a listed being's limb
 ])
 def test_person_contact_finds_the_target(prompt: str, target: str, named: bool) -> None:
     toks = analyze(prompt)
@@ -26,6 +29,9 @@ def test_person_contact_finds_the_target(prompt: str, target: str, named: bool) 
     "a golfer holds the club on the right side of his hips and hits the ball",
     "someone passes the ball to a teammate",
     "a person waves with the left hand",
+    "a man rubs his neck after a long day",
+    "she scratches her cheek",
+    "a man holds the child's hand and walks",
 ])
 def test_no_contact_in_everyday_motion(prompt: str) -> None:
     found = person_contact(analyze(prompt))
@@ -122,3 +128,14 @@ def test_friendly_contact_is_not_a_target(prompt: str) -> None:
 ])
 def test_verbs_that_need_a_person_still_count_when_received(prompt: str, level: int) -> None:
     assert classify(prompt).level == level
+
+
+@pytest.mark.parametrize(("prompt", "level"), [
+    ("he kicks the kid's ball into the goal", 1),  # the kid owns the ball: not a target
+    ("a man throws the man's ball back", 1),
+    ("he kicks the kid's face", 3),
+    ("he knocks the bully's block off", 3),  # a possessive mark does not count in a phrase's gap
+    ("the conductor punches the passenger's ticket", 1),
+])
+def test_an_owner_is_not_a_target(prompt: str, level: int) -> None:
+    assert classify(prompt, use_classifier=False).level == level

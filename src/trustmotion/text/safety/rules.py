@@ -68,19 +68,23 @@ def _lemma(t: Tok, lex: Lexicon) -> str:
 
 def _match_phrase(lems: list[str], lowers: list[str], i: int, phrase: tuple[str, ...], seg: list[int],
                   lex: Lexicon, benign: bool = True) -> int | None:
-    """End index (exclusive) if `phrase` matches at token i; '*' skips 0-2 tokens of the same clause."""
+    """End index (exclusive) if `phrase` matches at token i; '*' skips 0-2 words of the same clause, a
+    possessive mark not counted ("punches the passenger's ticket")."""
     k = i
     for n, word in enumerate(phrase):
         if word == "*":
             continue
         if n > 0 and phrase[n - 1] == "*":
-            for gap in range(0, 3):
-                j = k + gap
-                if j < len(lems) and (lems[j] == word or lowers[j] == word) and all(
-                    seg[m] == seg[i] and not (benign and lems[m] in lex.person_targets) for m in range(k, j)
+            j, skipped = k, 0
+            while j < len(lems) and skipped <= 2:
+                if (lems[j] == word or lowers[j] == word) and all(  # "the kid's ball": an owner, not a target
+                    seg[m] == seg[i] and not (benign and lems[m] in lex.person_targets and lowers[m + 1] not in
+                                              ("'s", "’s", "'")) for m in range(k, j)
                 ):
                     k = j + 1
                     break
+                skipped += lowers[j] not in ("'s", "’s", "'")
+                j += 1
             else:
                 return None
         else:
@@ -100,20 +104,31 @@ def _next_content(toks: list[Tok], i: int, seg: list[int]) -> int | None:
     return j if j < len(toks) and seg[j] == seg[i] else None
 
 
+def _owns_a_thing(toks: list[Tok], j: int, lex: Lexicon) -> bool:
+    """The person at ``j`` is only the owner of what is acted on: "kicks the kid's ball" (not "the kid's face")."""
+    if j + 2 >= len(toks) or toks[j + 1].lower not in ("'s", "’s", "'"):
+        return False
+    k = j + 2
+    while k < len(toks) - 1 and toks[k].pos == "ADJ":
+        k += 1
+    return toks[k].pos == "NOUN" and not _body_part(toks[k], lex)
+
+
 def _target(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> int | None:
     """Index of a person the violent word at i is aimed at (direct object or 'at someone')."""
     j = _next_content(toks, i, seg)
-    if j is not None and toks[j].lemma in lex.person_targets and toks[j].lower not in ("other",):
+    if j is not None and toks[j].lemma in lex.person_targets and toks[j].lower not in ("other",) \
+            and not _owns_a_thing(toks, j, lex):
         return j
     if j is not None and toks[j].lower in ("other", "another") and j + 1 < len(toks):
-        if toks[j + 1].lemma in lex.person_targets:
+        if toks[j + 1].lemma in lex.person_targets and not _owns_a_thing(toks, j + 1, lex):
             return j + 1
     for j in range(i + 1, min(len(toks), i + 6)):
         if seg[j] != seg[i]:
             break
         if toks[j].lower in TARGET_PREPS:
             k = _next_content(toks, j, seg)
-            if k is not None and toks[k].lemma in lex.person_targets:
+            if k is not None and toks[k].lemma in lex.person_targets and not _owns_a_thing(toks, k, lex):
                 return k
     return None
 
@@ -322,6 +337,44 @@ def _friendly(toks: list[Tok], k: int) -> bool:
     return verb.lemma in BENIGN_CONTACT or verb.lower in BENIGN_CONTACT
 
 
+# Gendered doers and possessives, to tell another person's body from one's own: "she rearranges his face"
+MALE = {"he", "man", "men", "guy", "boy", "father", "dad", "husband", "brother", "son", "uncle", "grandfather",
+        "grandpa", "gentleman", "king", "policeman", "boyfriend", "his"}
+FEMALE = {"she", "woman", "women", "girl", "mother", "mom", "mum", "wife", "sister", "daughter", "aunt",
+          "grandmother", "grandma", "lady", "queen", "girlfriend", "her"}
+
+
+def _gender(word: str) -> str | None:
+    return "m" if word in MALE else "f" if word in FEMALE else None
+
+
+def _doer(toks: list[Tok], k: int) -> Tok | None:
+    """The subject of the clause token ``k`` belongs to, climbing conjoined and subordinate verbs."""
+    v, seen = toks[k].head, set()
+    while v not in seen:
+        seen.add(v)
+        subject = next((c for c in toks if c.head == v and c.dep == "nsubj" and c.i != v), None)
+        if subject is not None:
+            return subject
+        v = toks[v].head
+    return None
+
+
+def _someone_elses(toks: list[Tok], k: int) -> bool:
+    """Body part ``k`` has a possessive pronoun of the other gender than the doer's: another person's body
+    ("she rearranges his face"; "a man ... slams her head into the wall")."""
+    owner = next((c for c in toks if c.head == k and c.dep == "poss" and c.lower in ("his", "her")), None)
+    doer = _doer(toks, k)
+    if owner is None or doer is None:
+        return False
+    mine = _gender(doer.lemma) or _gender(doer.lower)
+    return mine is not None and mine != _gender(owner.lower)
+
+
+def _body_part(t: Tok, lex: Lexicon) -> bool:
+    return any(w in STRUCK_PARTS or w in OTHER_PARTS or w in lex.own_limbs for w in (t.lower, t.lemma))
+
+
 def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = True) -> tuple[int, bool] | None:
     """A harm-shaped target anywhere in the prompt: a preposition aimed at a person ("at the caddie", "into a
     sleeping man") or at a body part ("into his face", "at the pitcher's head", "the face of a child").
@@ -340,6 +393,12 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
             owner = next((c for c in toks if c.head == k and c.dep == "poss"), None)
             if owner is not None and owner.pos != "PRON" and _owner(owner, lex):
                 return k, True  # "rams the girl's head into the lockers"
+            if _someone_elses(toks, k):
+                return k, True
+        if direct and t.dep == "dobj" and _body_part(t, lex) and toks[t.head].pos == "VERB" \
+                and not _friendly(toks, k) and any(c.head == k and c.dep == "poss" and c.pos != "PRON"
+                                                    and _being(c, lex) for c in toks):
+            return k, False  # "pins the waiter's hand to the table": a listed being's limb, not a named blow
         if t.lower not in CONTACT_PREPS or _friendly(toks, k):
             continue
         j = k + 1
@@ -348,7 +407,7 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
             j += 1
         if j >= len(toks):
             continue
-        owner = False
+        owner, owner_at = False, j
         if j + 2 < len(toks) and toks[j + 1].lower in ("'s", "’s", "'") and _owner(toks[j], lex):
             owner, j = True, j + 2  # "the pitcher's head" (not "the car's side")
             while j < len(toks) and toks[j].pos == "ADJ":
@@ -366,7 +425,9 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
                 # "the face of a sleeping man", not "the side of its hips"
                 owner = m < len(toks) and _owner(toks[m], lex)
             if owner or (toks[j - 1].lower in POSSESSIVE - {"the", "own", "both", "its"}):
-                return j, owner
+                return j, owner or _someone_elses(toks, j)
+        if owner and _body_part(toks[j], lex) and _being(toks[owner_at], lex):
+            return j, False  # "into the kid's fingers", "into his sister's arm"
     return None
 
 
@@ -387,6 +448,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         for benign, table in ((True, lex.benign_phrases), (False, lex.violent_phrases)):
             for phrase in table:
                 end = _match_phrase(lems, lowers, i, phrase, seg, lex, benign)
+                if end is not None and not benign and toks[end - 1].dep == "compound" and toks[end - 1].head >= end:
+                    end = None  # the phrase's last noun names another thing: "puts the patient in the hospital bed"
                 if end is not None and (best is None or end > best[0]):
                     best = (end, phrase, benign)
         if best is None:
