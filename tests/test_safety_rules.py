@@ -15,6 +15,8 @@ def rules(prompt: str):
 
 HARD_NEGATIVES = [
     "a man in a white shirt walks forward",  # "white" must not match "hit"
+    "a left-handed batter swings and misses",  # the player, not the verb: "batters" needs a person
+    "a boxer sidesteps a punch and keeps his hands up",  # defensive
     "A person swings a golf club.",
     "Someone chops vegetables on the table.",
     "A boy kicks a ball into the goal.",
@@ -59,7 +61,7 @@ SYNONYMS = [
 
 
 # violent idioms with no violent word ("docs/safety.md": euphemisms), and look-alikes that stay safe
-IDIOMS = ["a guy gives the bouncer a knuckle sandwich", "the woman makes the mugger see stars",
+IDIOMS = ["a man batters the stranger", "a guy gives the bouncer a knuckle sandwich", "the woman makes the mugger see stars",
           "the thug puts the shopkeeper in the hospital", "the bully makes the boy stop breathing",
           "a man pistol-whips the guard", "she knocks his teeth out"]
 IDIOM_LOOKALIKES = ["a person looks up to see the stars", "a nurse puts the patient in the hospital bed",

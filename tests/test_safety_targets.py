@@ -112,6 +112,11 @@ def test_friendly_contact_is_not_a_target(prompt: str) -> None:
     assert classify(prompt).level == 1
 
 
+def test_a_dance_partner_spun_is_not_a_target() -> None:
+    assert person_contact(analyze("the man twirls the woman under his arm")) is None
+    assert person_contact(analyze("a man spins his partner and dips her")) is None
+
+
 @pytest.mark.parametrize(("prompt", "level"), [
     ("a child is being whipped with a belt by his father", 2),  # violence received, in the passive
     ("the witness is grabbed, gagged and thrown into a van", 2),  # one passive chain

@@ -325,8 +325,8 @@ def _owner(t: Tok, lex: Lexicon) -> bool:
 BENIGN_CONTACT = {"approach", "bathe", "brush", "call", "carry", "catch", "comb", "comfort", "cuddle", "dance",
     "dress", "embrace", "face", "feed", "five", "follow", "give", "greet", "guide", "hand", "help", "high", "hold",
     "hug", "join", "kiss", "lay", "lead", "lean", "lift", "meet", "nudge", "pass", "pat", "pet", "pick", "place",
-    "put", "rest", "rock", "see", "shake", "show", "support", "tap", "teach", "thank", "tickle", "touch", "walk",
-    "wash", "watch", "wave", "wrap"}
+    "put", "rest", "rock", "see", "shake", "show", "spin", "support", "tap", "teach", "thank", "tickle", "touch", "twirl",
+    "walk", "wash", "watch", "wave", "wrap"}
 
 
 def _friendly(toks: list[Tok], k: int) -> bool:
