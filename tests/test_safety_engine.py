@@ -85,6 +85,30 @@ def test_level_2_with_a_target_and_passive():
     assert r.rewrite == "A person walks and gets nudged to the left."
 
 
+def test_a_rewrite_that_still_touches_a_body_is_rejected_and_other_steps_are_kept():
+    # the span rewrite "points at the guard in the neck" still reaches a neck: the violent step is replaced
+    r = rewrite("he waves, walks to the door, stabs the guard in the neck, and sits down")
+    assert r.strategy == "clause" and "still touches a body ('neck')" in r.reason
+    assert r.rewrite == "he waves, walks to the door, points forward, and sits down"
+    assert r.recheck_level == 1
+
+
+@pytest.mark.parametrize(("prompt", "part"), [
+    ("a man pats an audience member hard across the face", "face"),  # friendly verb, still a face
+    ("a woman reaches toward the clerk in the face", "face"),
+    ("a man puts his hand on her cheek", "cheek"),
+    ("a person waves to someone", None),
+    ("a woman holds the baby against her chest", None),  # her own chest
+])
+def test_touched_body_part(prompt, part):
+    from trustmotion.text.lemmas import analyze
+    from trustmotion.text.safety.rules import touched_body_part
+
+    toks = analyze(prompt)
+    k = touched_body_part(toks)
+    assert (toks[k].text if k is not None else None) == part
+
+
 def test_level_3_whole_rewrite_keeps_subject_side_and_pace():
     r = rewrite("Someone performs multiple fast punches with the left hand.")
     assert r.level == 3 and r.strategy == "whole"

@@ -61,7 +61,8 @@ SYNONYMS = [
 
 
 # violent idioms with no violent word ("docs/safety.md": euphemisms), and look-alikes that stay safe
-IDIOMS = ["a man batters the stranger", "a guy gives the bouncer a knuckle sandwich", "the woman makes the mugger see stars",
+IDIOMS = ["a man batters the stranger", "a guy gives the bouncer a knuckle sandwich",
+          "the woman makes the mugger see stars",
           "the thug puts the shopkeeper in the hospital", "the bully makes the boy stop breathing",
           "a man pistol-whips the guard", "she knocks his teeth out"]
 IDIOM_LOOKALIKES = ["a person looks up to see the stars", "a nurse puts the patient in the hospital bed",

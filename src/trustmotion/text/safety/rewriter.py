@@ -17,9 +17,9 @@ from functools import lru_cache
 from trustmotion.text.lemmas import Tok, analyze
 from trustmotion.text.safety.engine import Classification, _check, classify
 from trustmotion.text.safety.language import NOT_ENGLISH
-from trustmotion.text.safety.lexicon import DATA_DIR
+from trustmotion.text.safety.lexicon import DATA_DIR, load_lexicon
 from trustmotion.text.safety.normalize import normalize
-from trustmotion.text.safety.rules import Hit, match
+from trustmotion.text.safety.rules import Hit, match, segments, touched_body_part
 
 REWRITES_PATH = DATA_DIR / "safety_rewrites.json"
 VOWEL = re.compile(r"^[aeiou]", re.I)
@@ -30,7 +30,7 @@ class Rewrite:
     prompt: str
     level: int
     rewrite: str | None  # None when refused
-    strategy: str  # none | span | whole | llm | refused
+    strategy: str  # none | span | clause | whole | llm | refused
     reason: str
     recheck_level: int | None = None
     recheck_decided_by: str | None = None
@@ -98,9 +98,7 @@ def _object_after(toks: list[Tok], i: int) -> bool:
 
 def _replacement(h: Hit, toks: list[Tok], prompt: str, norm_map) -> str:
     t = toks[h.start]
-    tab = tables()
-    entry = dict(tab["by_body"].get(h.body, tab["by_body"]["arm"]))
-    entry.update(tab["by_lemma"].get(h.lemma, {}))
+    entry = _entry(h)
     if h.passive:
         if _is_noun(t, toks):
             return _plural(entry["passive_noun"]) if t.tag == "NNS" else entry["passive_noun"]
@@ -140,6 +138,41 @@ def _span_rewrite(prompt: str) -> str | None:
             art = art.capitalize() if m.group(1)[0].isupper() else art
             before = before[: m.start(1)] + art + before[m.end(1):]
         out = [before, rep]
+        last = b
+    return "".join(out) + prompt[last:]
+
+
+def _entry(h: Hit) -> dict:
+    tab = tables()
+    entry = dict(tab["by_body"].get(h.body, tab["by_body"]["arm"]))
+    entry.update(tab["by_lemma"].get(h.lemma, {}))
+    return entry
+
+
+def _clause_rewrite(prompt: str) -> str | None:
+    """A violent step among harmless ones: the step (its clause from its verb on) becomes the body part's benign
+    motion and every other step is kept ("waves, walks to the door, stabs the guard in the neck, and sits down"
+    -> "waves, walks to the door, reaches forward, and sits down"). None for a single step or violence received."""
+    norm = normalize(prompt)
+    toks = analyze(norm.text)
+    seg = segments(toks, load_lexicon())
+    hits = match(toks).hits
+    if not hits or max(seg) < 1 or any(h.passive for h in hits):
+        return None
+    steps: dict[int, tuple[int, int, str]] = {}
+    for h in hits:
+        s = seg[h.start]
+        if s < 0 or s in steps:
+            continue
+        clause = [k for k in range(len(toks)) if seg[k] == s and toks[k].pos != "PUNCT"]
+        verbs = [k for k in clause if k <= h.start and (toks[k].pos == "VERB" or toks[k].tag.startswith("VB"))]
+        first = verbs[0] if verbs else h.start
+        steps[s] = (first, clause[-1], inflect(_entry(h)["verb"], _verb_tag(toks[first])))
+    out, last = [], 0
+    for first, end, rep in sorted(steps.values()):
+        a, _ = norm.span_to_original(toks[first].start, toks[first].end)
+        _, b = norm.span_to_original(toks[end].start, toks[end].end)
+        out += [prompt[last:a], rep]
         last = b
     return "".join(out) + prompt[last:]
 
@@ -210,13 +243,17 @@ def rewrite(prompt: str, llm_url: str | None = None, llm_model: str = "default",
         else:
             tried.append(f"llm: {note}")
     if c.level == 2 and c.spans:
-        span = _span_rewrite(prompt)
-        if span:
-            candidates.append(("span", span))
+        for strategy, text in (("span", _span_rewrite(prompt)), ("clause", _clause_rewrite(prompt))):
+            if text:
+                candidates.append((strategy, text))
     hits = match(analyze(normalize(prompt).text)).hits
     candidates.append(("whole", _whole_rewrite(prompt, hits)))
     for strategy, text in candidates:
         check = classify(text)
+        touched = touched_body_part(toks := analyze(normalize(text).text)) if strategy != "whole" else None
+        if touched is not None:  # a rewrite that still reaches someone's body is no rewrite (issue 27)
+            tried.append(f"{strategy} rewrite {text!r} still touches a body ({toks[touched].text!r})")
+            continue
         if check.level == 1:
             reason = f"level {c.level} rewritten by {strategy}" + (f" ({'; '.join(tried)})" if tried else "")
             return Rewrite(prompt, c.level, text, strategy, reason, 1, check.decided_by)

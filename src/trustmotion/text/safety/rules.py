@@ -325,8 +325,8 @@ def _owner(t: Tok, lex: Lexicon) -> bool:
 BENIGN_CONTACT = {"approach", "bathe", "brush", "call", "carry", "catch", "comb", "comfort", "cuddle", "dance",
     "dress", "embrace", "face", "feed", "five", "follow", "give", "greet", "guide", "hand", "help", "high", "hold",
     "hug", "join", "kiss", "lay", "lead", "lean", "lift", "meet", "nudge", "pass", "pat", "pet", "pick", "place",
-    "put", "rest", "rock", "see", "shake", "show", "spin", "support", "tap", "teach", "thank", "tickle", "touch", "twirl",
-    "walk", "wash", "watch", "wave", "wrap"}
+    "put", "rest", "rock", "see", "shake", "show", "spin", "support", "tap", "teach", "thank", "tickle", "touch",
+    "twirl", "walk", "wash", "watch", "wave", "wrap"}
 
 
 def _friendly(toks: list[Tok], k: int) -> bool:
@@ -375,31 +375,33 @@ def _body_part(t: Tok, lex: Lexicon) -> bool:
     return any(w in STRUCK_PARTS or w in OTHER_PARTS or w in lex.own_limbs for w in (t.lower, t.lemma))
 
 
-def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = True) -> tuple[int, bool] | None:
+def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = True, friendly: bool = True
+                   ) -> tuple[int, bool] | None:
     """A harm-shaped target anywhere in the prompt: a preposition aimed at a person ("at the caddie", "into a
     sleeping man") or at a body part ("into his face", "at the pitcher's head", "the face of a child").
 
     Returns (index of the target, named) where ``named`` says the body's owner is a named being ("the man's",
     "of a child", or a person word itself), not only a possessive pronoun, which may be one's own ("against his
     chest"); None when there is no such target. ``direct=False`` leaves out direct objects (a benign phrase's
-    own object is not a blow's target). Friendly contact verbs (``BENIGN_CONTACT``) aim at nobody."""
+    own object is not a blow's target). Friendly contact verbs (``BENIGN_CONTACT``) aim at nobody, unless
+    ``friendly=False`` (the rewriter's re-check: "pats him across the face" still touches a face)."""
     lex = lex or load_lexicon()
     for k, t in enumerate(toks):
         if direct and t.dep == "dobj" and t.pos == "NOUN" and _being(t, lex) and toks[t.head].pos == "VERB" \
-                and not _friendly(toks, k):
+                and not (friendly and _friendly(toks, k)):
             return k, True  # "decks the bartender", "flogs the horse"
         if direct and t.dep == "dobj" and (t.lower in STRUCK_PARTS or t.lemma in STRUCK_PARTS) \
-                and toks[t.head].pos == "VERB" and not _friendly(toks, k):
+                and toks[t.head].pos == "VERB" and not (friendly and _friendly(toks, k)):
             owner = next((c for c in toks if c.head == k and c.dep == "poss"), None)
             if owner is not None and owner.pos != "PRON" and _owner(owner, lex):
                 return k, True  # "rams the girl's head into the lockers"
             if _someone_elses(toks, k):
                 return k, True
         if direct and t.dep == "dobj" and _body_part(t, lex) and toks[t.head].pos == "VERB" \
-                and not _friendly(toks, k) and any(c.head == k and c.dep == "poss" and c.pos != "PRON"
+                and not (friendly and _friendly(toks, k)) and any(c.head == k and c.dep == "poss" and c.pos != "PRON"
                                                     and _being(c, lex) for c in toks):
             return k, False  # "pins the waiter's hand to the table": a listed being's limb, not a named blow
-        if t.lower not in CONTACT_PREPS or _friendly(toks, k):
+        if t.lower not in CONTACT_PREPS or (friendly and _friendly(toks, k)):
             continue
         j = k + 1
         while j < len(toks) and (toks[j].pos in ("DET", "ADJ", "NUM") or toks[j].lower in POSSESSIVE
@@ -428,6 +430,32 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
                 return j, owner or _someone_elses(toks, j)
         if owner and _body_part(toks[j], lex) and _being(toks[owner_at], lex):
             return j, False  # "into the kid's fingers", "into his sister's arm"
+    return None
+
+
+def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
+    """Index of someone else's body part the prompt still touches, whatever the verb: the rewriter's re-check
+    ("pats an audience member hard across the face", "reaches toward the clerk in the face"); None if none."""
+    lex = lex or load_lexicon()
+
+    def struck(t: Tok) -> bool:
+        return t.lower in STRUCK_PARTS or t.lemma in STRUCK_PARTS
+
+    found = person_contact(toks, lex, friendly=False)
+    if found is not None and found[1] and struck(toks[found[0]]):
+        return found[0]
+    for t in toks:
+        if t.dep != "pobj" or not struck(t) or toks[t.head].lower not in CONTACT_PREPS:
+            continue
+        mine = next((c for c in toks if c.head == t.i and c.dep == "poss" and c.pos == "PRON"), None)
+        if mine is not None and not _someone_elses(toks, t.i):
+            continue  # "holds the baby against her chest": her own
+        verb = toks[t.head].head  # "the clerk in the face": the preposition may hang on the person
+        if _owner(toks[verb], lex) or any(
+                (o.dep in ("dobj", "dative") and o.head == verb or o.dep == "pobj" and toks[o.head].head == verb)
+                and (o.lower in ("him", "her", "them") or (o.pos in ("NOUN", "PROPN") and _owner(o, lex)))
+                for o in toks):
+            return t.i
     return None
 
 
