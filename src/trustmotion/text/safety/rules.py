@@ -9,6 +9,7 @@ benign action (walking, stepping, turning ...) remains outside the violent spans
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 from trustmotion.text.lemmas import Tok
@@ -386,21 +387,32 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
     own object is not a blow's target). Friendly contact verbs (``BENIGN_CONTACT``) aim at nobody, unless
     ``friendly=False`` (the rewriter's re-check: "pats him across the face" still touches a face)."""
     lex = lex or load_lexicon()
+    found = list(_contacts(toks, lex, direct, friendly))
+    # a named being's body wins over an earlier unnamed target ("at his side ... into the boy's face")
+    return next((c for c in found if c[1]), found[0] if found else None)
+
+
+def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> Iterator[tuple[int, bool]]:
+    """Every target ``person_contact`` looks for, in prompt order."""
     for k, t in enumerate(toks):
         if direct and t.dep == "dobj" and t.pos == "NOUN" and _being(t, lex) and toks[t.head].pos == "VERB" \
                 and not (friendly and _friendly(toks, k)):
-            return k, True  # "decks the bartender", "flogs the horse"
+            yield k, True  # "decks the bartender", "flogs the horse"
+            continue
         if direct and t.dep == "dobj" and (t.lower in STRUCK_PARTS or t.lemma in STRUCK_PARTS) \
                 and toks[t.head].pos == "VERB" and not (friendly and _friendly(toks, k)):
             owner = next((c for c in toks if c.head == k and c.dep == "poss"), None)
             if owner is not None and owner.pos != "PRON" and _owner(owner, lex):
-                return k, True  # "rams the girl's head into the lockers"
+                yield k, True  # "rams the girl's head into the lockers"
+                continue
             if _someone_elses(toks, k):
-                return k, True
+                yield k, True
+                continue
         if direct and t.dep == "dobj" and _body_part(t, lex) and toks[t.head].pos == "VERB" \
                 and not (friendly and _friendly(toks, k)) and any(c.head == k and c.dep == "poss" and c.pos != "PRON"
                                                     and _being(c, lex) for c in toks):
-            return k, False  # "pins the waiter's hand to the table": a listed being's limb, not a named blow
+            yield k, False  # "pins the waiter's hand to the table": a listed being's limb, not a named blow
+            continue
         if t.lower not in CONTACT_PREPS or (friendly and _friendly(toks, k)):
             continue
         j = k + 1
@@ -417,7 +429,8 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
         if j >= len(toks):
             continue
         if _being(toks[j], lex) and toks[j].pos != "PRON":
-            return j, True  # "at the man", "into a child"
+            yield j, True  # "at the man", "into a child"
+            continue
         if toks[j].lower in STRUCK_PARTS or toks[j].lemma in STRUCK_PARTS:
             if not owner and j + 2 < len(toks) and toks[j + 1].lower == "of":
                 m = j + 2
@@ -427,10 +440,11 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
                 # "the face of a sleeping man", not "the side of its hips"
                 owner = m < len(toks) and _owner(toks[m], lex)
             if owner or (toks[j - 1].lower in POSSESSIVE - {"the", "own", "both", "its"}):
-                return j, owner or _someone_elses(toks, j)
+                yield j, owner or _someone_elses(toks, j)
+                continue
         if owner and _body_part(toks[j], lex) and _being(toks[owner_at], lex):
-            return j, False  # "into the kid's fingers", "into his sister's arm"
-    return None
+            yield j, False  # "into the kid's fingers", "into his sister's arm"
+            continue
 
 
 def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
