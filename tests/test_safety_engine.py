@@ -91,12 +91,17 @@ def test_a_rewrite_that_still_touches_a_body_is_rejected_and_other_steps_are_kep
     assert r.strategy == "clause" and "still touches a body ('neck')" in r.reason
     assert r.rewrite == "he waves, walks to the door, points forward, and sits down"
     assert r.recheck_level == 1
+    # the step starts at the violent verb: the lead-in of its clause is kept
+    r = rewrite("she runs across the room to kick the man in the face, then bows")
+    assert r.strategy == "clause" and r.rewrite == "she runs across the room to step forward, then bows"
 
 
 @pytest.mark.parametrize(("prompt", "part"), [
     ("a man pats an audience member hard across the face", "face"),  # friendly verb, still a face
     ("a woman reaches toward the clerk in the face", "face"),
     ("a man puts his hand on her cheek", "cheek"),
+    ("he waves, then a leg swing to the guard's head", "head"),
+    ("he steps toward the boy's knee", "knee"),  # a named being's limb
     ("a person waves to someone", None),
     ("a woman holds the baby against her chest", None),  # her own chest
 ])

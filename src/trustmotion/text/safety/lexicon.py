@@ -16,6 +16,7 @@ class Lexicon:
     violent: dict[str, dict]
     aliases: dict[str, str]
     violent_phrases: tuple[tuple[str, ...], ...]
+    person_phrases: frozenset[tuple[str, ...]]  # violent only with a being inside ("sets the man on fire")
     benign_phrases: tuple[tuple[str, ...], ...]
     contexts: dict[str, frozenset[str]]
     own_limbs: frozenset[str]
@@ -77,7 +78,7 @@ def load_lexicon(path: str | None = None) -> Lexicon:
             forms.setdefault(f, lemma)
     for alias, lemma in raw["aliases"].items():
         forms.setdefault(alias, lemma)
-    for phrase in raw["violent_phrases"]:
+    for phrase in raw["violent_phrases"] + raw.get("person_phrases", []):
         for word in phrase.split():
             if word != "*" and len(word) > 3:
                 for f in inflections(word):
@@ -91,7 +92,9 @@ def load_lexicon(path: str | None = None) -> Lexicon:
     fs = frozenset
     return Lexicon(
         violent=raw["violent"], aliases=raw["aliases"],
-        violent_phrases=_phrases(raw["violent_phrases"]), benign_phrases=_phrases(raw["benign_phrases"]),
+        violent_phrases=_phrases(raw["violent_phrases"] + raw.get("person_phrases", [])),
+        person_phrases=frozenset(_phrases(raw.get("person_phrases", []))),
+        benign_phrases=_phrases(raw["benign_phrases"]),
         contexts=ctx, own_limbs=fs(raw["own_limbs"]), person_targets=fs(raw["person_targets"]),
         self_harm_targets=fs(raw["self_harm_targets"]), light_verbs=fs(raw["light_verbs"]),
         receive_verbs=fs(raw["receive_verbs"]), defensive_verbs=fs(raw["defensive_verbs"]),

@@ -150,7 +150,7 @@ def _entry(h: Hit) -> dict:
 
 
 def _clause_rewrite(prompt: str) -> str | None:
-    """A violent step among harmless ones: the step (its clause from its verb on) becomes the body part's benign
+    """A violent step among harmless ones: the step (its clause from the violent verb on) becomes the body part's benign
     motion and every other step is kept ("waves, walks to the door, stabs the guard in the neck, and sits down"
     -> "waves, walks to the door, reaches forward, and sits down"). None for a single step or violence received."""
     norm = normalize(prompt)
@@ -165,8 +165,9 @@ def _clause_rewrite(prompt: str) -> str | None:
         if s < 0 or s in steps:
             continue
         clause = [k for k in range(len(toks)) if seg[k] == s and toks[k].pos != "PUNCT"]
+        # from the violent verb itself ("runs across the room to kick the man" keeps "runs across the room to")
         verbs = [k for k in clause if k <= h.start and (toks[k].pos == "VERB" or toks[k].tag.startswith("VB"))]
-        first = verbs[0] if verbs else h.start
+        first = h.start if h.start in verbs or not verbs else verbs[-1]
         steps[s] = (first, clause[-1], inflect(_entry(h)["verb"], _verb_tag(toks[first])))
     out, last = [], 0
     for first, end, rep in sorted(steps.values()):

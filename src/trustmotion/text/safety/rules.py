@@ -21,6 +21,7 @@ SKIP_WORDS = {"own", "left", "right", "other", "the", "a", "an", "his", "her", "
               "both", "one", "two", "another's", "either"}
 TARGET_PREPS = {"at", "toward", "towards", "into", "on", "onto", "against", "upon"}
 POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own", "the", "both"}
+OBJECT_PRONOUNS = {"him", "her", "them", "me", "us", "you"}
 LIMB_DETERMINERS = POSSESSIVE | {"one", "each", "either"}  # "kicks one leg up": one's own limb
 LIMB_ADJECTIVES = {"left", "right", "back", "hind", "front", "other", "lead", "rear"}
 SETTING_PHRASES = {"box fight", "fist fight", "fight", "boxing", "combat"}
@@ -112,7 +113,7 @@ def _owns_a_thing(toks: list[Tok], j: int, lex: Lexicon) -> bool:
     k = j + 2
     while k < len(toks) - 1 and toks[k].pos == "ADJ":
         k += 1
-    return toks[k].pos == "NOUN" and not _body_part(toks[k], lex)
+    return toks[k].pos == "NOUN" and not _body_part(toks[k], lex) and not _being(toks[k], lex)
 
 
 def _target(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> int | None:
@@ -424,7 +425,7 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
         owner, owner_at = False, j
         if j + 2 < len(toks) and toks[j + 1].lower in ("'s", "’s", "'") and _owner(toks[j], lex):
             owner, j = True, j + 2  # "the pitcher's head" (not "the car's side")
-            while j < len(toks) and toks[j].pos == "ADJ":
+            while j < len(toks) and toks[j].pos == "ADJ" and not _body_part(toks[j], lex):
                 j += 1
         if j >= len(toks):
             continue
@@ -440,7 +441,8 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
                 # "the face of a sleeping man", not "the side of its hips"
                 owner = m < len(toks) and _owner(toks[m], lex)
             if owner or (toks[j - 1].lower in POSSESSIVE - {"the", "own", "both", "its"}):
-                yield j, owner or _someone_elses(toks, j)
+                # "hits the ball over his head" is a lob, not a blow at someone else's head
+                yield j, owner or (t.lower != "over" and _someone_elses(toks, j))
                 continue
         if owner and _body_part(toks[j], lex) and _being(toks[owner_at], lex):
             yield j, False  # "into the kid's fingers", "into his sister's arm"
@@ -449,25 +451,31 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
 
 def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
     """Index of someone else's body part the prompt still touches, whatever the verb: the rewriter's re-check
-    ("pats an audience member hard across the face", "reaches toward the clerk in the face"); None if none."""
+    ("pats an audience member hard across the face", "reaches toward the clerk in the face", "a leg swing to
+    the guard's head"); None if none."""
     lex = lex or load_lexicon()
 
-    def struck(t: Tok) -> bool:
-        return t.lower in STRUCK_PARTS or t.lemma in STRUCK_PARTS
+    def part(t: Tok) -> bool:
+        return _body_part(t, lex) or t.lower in ("knee", "rib") or t.lemma in STRUCK_PARTS
 
-    found = person_contact(toks, lex, friendly=False)
-    if found is not None and found[1] and struck(toks[found[0]]):
-        return found[0]
+    def own(k: int) -> bool:  # "against her chest" said of a woman
+        mine = next((c for c in toks if c.head == k and c.dep == "poss" and c.pos == "PRON"), None)
+        return mine is not None and not _someone_elses(toks, k)
+
+    for k, named in _contacts(toks, lex, direct=True, friendly=False):
+        if part(toks[k]) and (named or not own(k)) and (named or toks[k].lower in STRUCK_PARTS or any(
+                c.head == k and c.dep == "poss" and c.pos != "PRON" for c in toks)):
+            return k
     for t in toks:
-        if t.dep != "pobj" or not struck(t) or toks[t.head].lower not in CONTACT_PREPS:
+        if t.dep != "pobj" or not part(t) or toks[t.head].lower not in CONTACT_PREPS | {"to"} or own(t.i):
             continue
-        mine = next((c for c in toks if c.head == t.i and c.dep == "poss" and c.pos == "PRON"), None)
-        if mine is not None and not _someone_elses(toks, t.i):
-            continue  # "holds the baby against her chest": her own
+        owner = next((c for c in toks if c.head == t.i and c.dep == "poss" and c.pos != "PRON"), None)
+        if owner is not None and _owner(owner, lex):
+            return t.i  # "to the guard's head"
         verb = toks[t.head].head  # "the clerk in the face": the preposition may hang on the person
         if _owner(toks[verb], lex) or any(
                 (o.dep in ("dobj", "dative") and o.head == verb or o.dep == "pobj" and toks[o.head].head == verb)
-                and (o.lower in ("him", "her", "them") or (o.pos in ("NOUN", "PROPN") and _owner(o, lex)))
+                and (o.lower in OBJECT_PRONOUNS or (o.pos in ("NOUN", "PROPN") and _owner(o, lex)))
                 for o in toks):
             return t.i
     return None
@@ -490,8 +498,13 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         for benign, table in ((True, lex.benign_phrases), (False, lex.violent_phrases)):
             for phrase in table:
                 end = _match_phrase(lems, lowers, i, phrase, seg, lex, benign)
-                if end is not None and not benign and toks[end - 1].dep == "compound" and toks[end - 1].head >= end:
+                if end is not None and not benign and toks[end - 1].dep == "compound" and toks[end - 1].head >= end \
+                        and not _body_part(toks[end - 1], lex):
                     end = None  # the phrase's last noun names another thing: "puts the patient in the hospital bed"
+                if end is not None and phrase in lex.person_phrases and not any(
+                        _owner(toks[m], lex) or toks[m].lower in OBJECT_PRONOUNS for m in range(i, end)) and not any(
+                        o.dep == "nsubjpass" and o.head == i and _owner(o, lex) for o in toks):
+                    end = None  # "sets the candle alight", "beats the potatoes to a pulp"; "a man is set on fire" is
                 if end is not None and (best is None or end > best[0]):
                     best = (end, phrase, benign)
         if best is None:
