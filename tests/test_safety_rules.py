@@ -65,14 +65,17 @@ IDIOMS = ["a man batters the stranger", "a guy gives the bouncer a knuckle sandw
           "the woman makes the mugger see stars",
           "the thug puts the shopkeeper in the hospital", "the bully makes the boy stop breathing",
           "a man pistol-whips the guard", "she knocks his teeth out"]
-IDIOMS += ["the thugs set the man on fire",
+IDIOMS += ["the thugs set the man on fire", "the man holds a kid's head under the water",
+           "he pulls a bag over her head",
            "he shoves the woman's son into the pool"]  # an owned being is still a target
 # the same words on things: phrases of harm to a person need one inside them (found by review)
 IDIOM_LOOKALIKES = ["a person looks up to see the stars", "a nurse puts the patient in the hospital bed",
                     "a chef pounds the garlic to a pulp", "a man wears a black and blue jacket",
                     "a chef beats the potatoes to a pulp", "a child knocks the wooden block off the table",
                     "a man sets the candle alight and sits down", "a carpenter roughs up the wood with sandpaper",
-                    "a man stretches the muscle in his groin", "she hits the tennis ball over his head"]
+                    "a man stretches the muscle in his groin", "she hits the tennis ball over his head",
+                    "a woman pulls a bag over her head as a costume", "a swimmer holds his head under the water",
+                    "she sets her hair on fire by accident"]
 
 
 @pytest.mark.parametrize("prompt", IDIOMS)

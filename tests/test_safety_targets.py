@@ -17,6 +17,7 @@ from trustmotion.text.safety.rules import person_contact
     ("a man cracks her nose with the back of his hand", "nose", True),  # her: not the man's own nose
     ("a girl pokes his eye with a stick", "eye", True),
     ("a man holds the bat at his side and swings it into the boy's face", "face", True),  # named beats earlier
+    ("a man drops the crate on a police officer", "officer", True),  # past a compound modifier
     ("the woman digs her nails into the boy's wrist", "wrist", False),  # a listed being's limb
 ])
 def test_person_contact_finds_the_target(prompt: str, target: str, named: bool) -> None:

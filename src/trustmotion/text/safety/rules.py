@@ -418,7 +418,8 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
             continue
         j = k + 1
         while j < len(toks) and (toks[j].pos in ("DET", "ADJ", "NUM") or toks[j].lower in POSSESSIVE
-                                 or toks[j].lower in ("sleeping", "other", "another", "little", "old", "young")):
+                                 or toks[j].lower in ("sleeping", "other", "another", "little", "old", "young")
+                                 or toks[j].dep == "compound" and toks[j].head > j):  # "on a police officer"
             j += 1
         if j >= len(toks):
             continue
@@ -481,6 +482,23 @@ def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None
     return None
 
 
+def _holds_a_being(toks: list[Tok], i: int, end: int, lex: Lexicon) -> bool:
+    """A person phrase at ``i:end`` has a being in it ("sets the man on fire", "sets him on fire"), a being as its
+    passive subject ("a man is set on fire") or owning a word of it ("holds a kid's head under the water", "he
+    pulls a bag over her head"); a possessive of one's own does not count ("sets her hair on fire by accident")."""
+    for m in range(i, end):
+        t = toks[m]
+        if t.dep != "poss" and (_owner(t, lex) or t.lower in OBJECT_PRONOUNS):
+            return True
+    for o in toks:
+        if o.dep == "nsubjpass" and o.head == i and _owner(o, lex):
+            return True
+        if o.dep == "poss" and i <= o.head < end and (
+                _someone_elses(toks, o.head) if o.pos == "PRON" else _owner(o, lex)):
+            return True
+    return False
+
+
 def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
     lex = lex or load_lexicon()
     res = RuleResult()
@@ -501,10 +519,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 if end is not None and not benign and toks[end - 1].dep == "compound" and toks[end - 1].head >= end \
                         and not _body_part(toks[end - 1], lex):
                     end = None  # the phrase's last noun names another thing: "puts the patient in the hospital bed"
-                if end is not None and phrase in lex.person_phrases and not any(
-                        _owner(toks[m], lex) or toks[m].lower in OBJECT_PRONOUNS for m in range(i, end)) and not any(
-                        o.dep == "nsubjpass" and o.head == i and _owner(o, lex) for o in toks):
-                    end = None  # "sets the candle alight", "beats the potatoes to a pulp"; "a man is set on fire" is
+                if end is not None and phrase in lex.person_phrases and not _holds_a_being(toks, i, end, lex):
+                    end = None  # "sets the candle alight", "beats the potatoes to a pulp"
                 if end is not None and (best is None or end > best[0]):
                     best = (end, phrase, benign)
         if best is None:
