@@ -201,6 +201,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     judge = load_content_judge(args.judge)
     gen = load_generator(args.model, precision=args.precision)
     guidance = gen.default_guidance if args.guidance is None else args.guidance
+    steps = gen.default_steps if args.steps is None else args.steps
     lengths = content_lengths(args.data)
     prompts, outs = load_prompts(args.kit)
     corpus_split = "val" if args.dev_only else "test"
@@ -210,13 +211,15 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     corpus = [(s, c) for s, c in zip(clips, corpus_contents(args.data, clips), strict=True) if c in judge.labels]
 
     def run(texts: list[str], n: list[int], seed: int) -> list[list[str]]:
-        motions, _ = call_generator(lambda p, ln, s: gen.generate(p, ln, seed=s, guidance=guidance).features,
-                                    texts, n, seed * 1000, args.batch, length_sorted=True)
+        def generate(p: list[str], ln: list[int], s: int) -> Any:
+            return gen.generate(p, ln, seed=s, guidance=guidance, steps=steps).features
+
+        motions, _ = call_generator(generate, texts, n, seed * 1000, args.batch, length_sorted=True)
         return judge.predict(motions, k=3)
 
     store: dict[str, Any] = {
         "model": args.model, "generator": f"{gen.path.name} (step {gen.step})",
-        "guidance": guidance, "precision": args.precision, "seeds": 0, "judge": str(args.judge.name),
+        "guidance": guidance, "steps": steps, "precision": args.precision, "seeds": 0, "judge": str(args.judge.name),
         "lengths": lengths, "out_of_corpus_frames": OUT_OF_CORPUS_FRAMES,
         "prompts": _without_kit_text(prompts), "out_of_corpus": _without_kit_text(outs),
         "corpus_split": corpus_split, "corpus": [{"id": s.id, "contents": c} for s, c in corpus],
@@ -226,7 +229,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         old = json.loads(args.store.read_text())
         same = ("model", "generator", "guidance", "precision", "judge", "lengths", "prompts", "out_of_corpus",
                 "corpus_split", "corpus")
-        if any(old.get(k) != store[k] for k in same):
+        old.setdefault("steps", gen.default_steps)  # stores from before --steps used the bundle's
+        if any(old.get(k) != store[k] for k in same + ("steps",)):
             raise SystemExit(f"{args.store} was measured with other settings or prompts; remove it or drop --resume")
         store["per_seed"], store["seconds"] = old["per_seed"][: args.seeds], old["seconds"]
         store.update(seeds=len(store["per_seed"]), machine=old.get("machine"), command=old.get("command"))
@@ -312,12 +316,17 @@ def summary_table(stores: list[dict[str, Any]]) -> str:
                 continue
             m1, h1, k = accuracy(s, part, split, 1)
             m3, h3, _ = accuracy(s, part, split, 3)
-            rows.append([s["model"], s["guidance"], name, k, s["seeds"], _pct(m1, h1), _pct(m3, h3)])
+            rows.append([s["model"], s["guidance"], _steps(s), name, k, s["seeds"], _pct(m1, h1), _pct(m3, h3)])
         split = "test" if cs == "test" else "dev"
         wt = accuracy(s, "prompts", split)[0] / max(accuracy(s, "corpus")[0], 1e-9)
-        rows.append([s["model"], s["guidance"], f"wording {split} / corpus {cs} (top-1)", "", "", f"{wt:.2f}", ""])
-    return markdown_table(["generator", "guidance", "prompts", "n", "seeds", "content top-1", "content top-3"],
-                          rows)
+        rows.append([s["model"], s["guidance"], _steps(s), f"wording {split} / corpus {cs} (top-1)", "", "",
+                     f"{wt:.2f}", ""])
+    return markdown_table(["generator", "guidance", "steps", "prompts", "n", "seeds", "content top-1",
+                           "content top-3"], rows)
+
+
+def _steps(store: dict[str, Any]) -> str:
+    return str(store.get("steps", "bundle's"))  # stores from before --steps sampled with the bundle's steps
 
 
 def report(stores: list[dict[str, Any]]) -> str:
@@ -333,7 +342,7 @@ def report(stores: list[dict[str, Any]]) -> str:
     out += [summary_table(stores), ""]
     for s in stores:
         m = s["machine"]
-        out += [f"## {s['model']} (guidance {s['guidance']}, {s['precision']})", "",
+        out += [f"## {s['model']} (guidance {s['guidance']}, {_steps(s)} steps, {s['precision']})", "",
                 f"`{s['command']}`: {s['seconds']:.0f} s on {m['cpu']} ({m['logical_cpus']} logical CPUs; "
                 f"{m['cpu_flags']}), torch {m['torch']}, {m['date_utc']}.", ""]
         labels = [p["contents"] for p in s["prompts"]]
@@ -398,6 +407,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     m = sub.add_parser("measure", help="content accuracy of one generator on the benchmark")
     m.add_argument("--model", default="dip")
     m.add_argument("--guidance", type=float)
+    m.add_argument("--steps", type=int, help="sampling steps (default: the bundle's)")
     m.add_argument("--precision", default="bf16")
     m.add_argument("--seeds", type=int, default=5)
     m.add_argument("--batch", type=int, default=64)
