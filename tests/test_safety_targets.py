@@ -122,6 +122,8 @@ def test_a_dance_partner_spun_is_not_a_target() -> None:
 @pytest.mark.parametrize(("prompt", "level"), [
     ("a child is being whipped with a belt by his father", 2),  # violence received, in the passive
     ("the old man is set on fire", 2),  # a phrase of harm to a person, received
+    ("a man gets kneed in the groin and doubles over", 2),
+    ("a person gets on his knees and stands up again", 1),  # knees, the noun
     ("the witness is grabbed, gagged and thrown into a van", 2),  # one passive chain
     ("the woman poisons her husband", 3),
     ("a man walks with a cane", 1),  # these verbs need a person: a walking cane, a coat hung, garlic crushed

@@ -189,8 +189,9 @@ def _received_by_a_being(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) 
     """The verb at ``i`` is a passive whose receiver is a being or a person pronoun ("a child is being whipped",
     "he gets lashed"), not a thing ("the cream is whipped", "the boat is lashed to the dock")."""
     t = toks[i]
-    if t.dep in ("amod", "compound") or not _is_passive(toks, i, seg, lex):
-        return False  # "whipped cream"
+    if t.dep in ("amod", "compound") or (t.pos == "NOUN" and not t.lower.endswith("ed")) \
+            or not _is_passive(toks, i, seg, lex):
+        return False  # "whipped cream"; "gets on his knees" (a noun; "gets kneed" is tagged one too)
     chain = i
     while toks[chain].dep == "conj" and toks[chain].head < chain:
         chain = toks[chain].head
