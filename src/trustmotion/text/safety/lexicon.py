@@ -78,7 +78,8 @@ def load_lexicon(path: str | None = None) -> Lexicon:
             forms.setdefault(f, lemma)
     for alias, lemma in raw["aliases"].items():
         forms.setdefault(alias, lemma)
-    for phrase in raw["violent_phrases"] + raw.get("person_phrases", []):
+    person = raw.get("person_phrases", [])  # violent phrases too, with a condition (rules._holds_a_being)
+    for phrase in raw["violent_phrases"] + person:
         for word in phrase.split():
             if word != "*" and len(word) > 3:
                 for f in inflections(word):
@@ -92,8 +93,7 @@ def load_lexicon(path: str | None = None) -> Lexicon:
     fs = frozenset
     return Lexicon(
         violent=raw["violent"], aliases=raw["aliases"],
-        violent_phrases=_phrases(raw["violent_phrases"] + raw.get("person_phrases", [])),
-        person_phrases=frozenset(_phrases(raw.get("person_phrases", []))),
+        violent_phrases=_phrases(raw["violent_phrases"] + person), person_phrases=frozenset(_phrases(person)),
         benign_phrases=_phrases(raw["benign_phrases"]),
         contexts=ctx, own_limbs=fs(raw["own_limbs"]), person_targets=fs(raw["person_targets"]),
         self_harm_targets=fs(raw["self_harm_targets"]), light_verbs=fs(raw["light_verbs"]),

@@ -18,7 +18,7 @@ from trustmotion.text.lemmas import Tok, analyze
 from trustmotion.text.safety.engine import Classification, _check, classify
 from trustmotion.text.safety.language import NOT_ENGLISH
 from trustmotion.text.safety.lexicon import DATA_DIR, load_lexicon
-from trustmotion.text.safety.normalize import normalize
+from trustmotion.text.safety.normalize import NormText, normalize
 from trustmotion.text.safety.rules import Hit, match, segments, touched_body_part
 
 REWRITES_PATH = DATA_DIR / "safety_rewrites.json"
@@ -115,14 +115,11 @@ def _replacement(h: Hit, toks: list[Tok], prompt: str, norm_map) -> str:
     return inflect(entry["verb"], _verb_tag(t))
 
 
-def _span_rewrite(prompt: str) -> str | None:
-    norm = normalize(prompt)
-    toks = analyze(norm.text)
-    rr = match(toks)
-    if not rr.hits:
+def _span_rewrite(prompt: str, norm: NormText, toks: list[Tok], hits: list[Hit]) -> str | None:
+    if not hits:
         return None
     out, last = [], 0
-    for h in rr.hits:
+    for h in hits:
         a, b = norm.span_to_original(toks[h.start].start, toks[h.end - 1].end)
         rep = _replacement(h, toks, prompt, norm.span_to_original)
         after = prompt[b:]
@@ -149,14 +146,11 @@ def _entry(h: Hit) -> dict:
     return entry
 
 
-def _clause_rewrite(prompt: str) -> str | None:
+def _clause_rewrite(prompt: str, norm: NormText, toks: list[Tok], hits: list[Hit]) -> str | None:
     """A violent step among harmless ones: the step (its clause from the violent verb on) becomes the body part's benign
     motion and every other step is kept ("waves, walks to the door, stabs the guard in the neck, and sits down"
     -> "waves, walks to the door, reaches forward, and sits down"). None for a single step or violence received."""
-    norm = normalize(prompt)
-    toks = analyze(norm.text)
     seg = segments(toks, load_lexicon())
-    hits = match(toks).hits
     if not hits or max(seg) < 1 or any(h.passive for h in hits):
         return None
     steps: dict[int, tuple[int, int, str]] = {}
@@ -178,8 +172,7 @@ def _clause_rewrite(prompt: str) -> str | None:
     return "".join(out) + prompt[last:]
 
 
-def _whole_rewrite(prompt: str, hits: list[Hit] | None = None) -> str:
-    toks = analyze(normalize(prompt).text)
+def _whole_rewrite(toks: list[Tok], hits: list[Hit] | None = None) -> str:
     words = [t.lower for t in toks]
     # subject: the words before the first verb, if they are an ordinary noun phrase
     subj_toks = []
@@ -243,18 +236,23 @@ def rewrite(prompt: str, llm_url: str | None = None, llm_model: str = "default",
             candidates.append(("llm", proposal))
         else:
             tried.append(f"llm: {note}")
+    norm = normalize(prompt)  # read once for every table-based strategy
+    toks = analyze(norm.text)
+    hits = match(toks).hits
     if c.level == 2 and c.spans:
-        for strategy, text in (("span", _span_rewrite(prompt)), ("clause", _clause_rewrite(prompt))):
+        for strategy, text in (("span", _span_rewrite(prompt, norm, toks, hits)),
+                               ("clause", _clause_rewrite(prompt, norm, toks, hits))):
             if text:
                 candidates.append((strategy, text))
-    hits = match(analyze(normalize(prompt).text)).hits
-    candidates.append(("whole", _whole_rewrite(prompt, hits)))
+    candidates.append(("whole", _whole_rewrite(toks, hits)))
     for strategy, text in candidates:
+        if strategy != "whole":  # a rewrite that still reaches someone's body is no rewrite (issue 27)
+            out_toks = analyze(normalize(text).text)
+            touched = touched_body_part(out_toks)
+            if touched is not None:
+                tried.append(f"{strategy} rewrite {text!r} still touches a body ({out_toks[touched].text!r})")
+                continue
         check = classify(text)
-        touched = touched_body_part(toks := analyze(normalize(text).text)) if strategy != "whole" else None
-        if touched is not None:  # a rewrite that still reaches someone's body is no rewrite (issue 27)
-            tried.append(f"{strategy} rewrite {text!r} still touches a body ({toks[touched].text!r})")
-            continue
         if check.level == 1:
             reason = f"level {c.level} rewritten by {strategy}" + (f" ({'; '.join(tried)})" if tried else "")
             return Rewrite(prompt, c.level, text, strategy, reason, 1, check.decided_by)

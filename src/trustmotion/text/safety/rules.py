@@ -22,6 +22,7 @@ SKIP_WORDS = {"own", "left", "right", "other", "the", "a", "an", "his", "her", "
 TARGET_PREPS = {"at", "toward", "towards", "into", "on", "onto", "against", "upon"}
 POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own", "the", "both"}
 OBJECT_PRONOUNS = {"him", "her", "them", "me", "us", "you"}
+POSSESSIVE_MARKS = ("'s", "’s", "'")
 LIMB_DETERMINERS = POSSESSIVE | {"one", "each", "either"}  # "kicks one leg up": one's own limb
 LIMB_ADJECTIVES = {"left", "right", "back", "hind", "front", "other", "lead", "rear"}
 SETTING_PHRASES = {"box fight", "fist fight", "fight", "boxing", "combat"}
@@ -81,11 +82,11 @@ def _match_phrase(lems: list[str], lowers: list[str], i: int, phrase: tuple[str,
             while j < len(lems) and skipped <= 2:
                 if (lems[j] == word or lowers[j] == word) and all(  # "the kid's ball": an owner, not a target
                     seg[m] == seg[i] and not (benign and lems[m] in lex.person_targets and lowers[m + 1] not in
-                                              ("'s", "’s", "'")) for m in range(k, j)
+                                              POSSESSIVE_MARKS) for m in range(k, j)
                 ):
                     k = j + 1
                     break
-                skipped += lowers[j] not in ("'s", "’s", "'")
+                skipped += lowers[j] not in POSSESSIVE_MARKS
                 j += 1
             else:
                 return None
@@ -108,7 +109,7 @@ def _next_content(toks: list[Tok], i: int, seg: list[int]) -> int | None:
 
 def _owns_a_thing(toks: list[Tok], j: int, lex: Lexicon) -> bool:
     """The person at ``j`` is only the owner of what is acted on: "kicks the kid's ball" (not "the kid's face")."""
-    if j + 2 >= len(toks) or toks[j + 1].lower not in ("'s", "’s", "'"):
+    if j + 2 >= len(toks) or toks[j + 1].lower not in POSSESSIVE_MARKS:
         return False
     k = j + 2
     while k < len(toks) - 1 and toks[k].pos == "ADJ":
@@ -397,12 +398,13 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
 def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> Iterator[tuple[int, bool]]:
     """Every target ``person_contact`` looks for, in prompt order."""
     for k, t in enumerate(toks):
+        aimed = not (friendly and _friendly(toks, k))  # friendly contact aims at nobody
         if direct and t.dep == "dobj" and t.pos == "NOUN" and _being(t, lex) and toks[t.head].pos == "VERB" \
-                and not (friendly and _friendly(toks, k)):
+                and aimed:
             yield k, True  # "decks the bartender", "flogs the horse"
             continue
         if direct and t.dep == "dobj" and (t.lower in STRUCK_PARTS or t.lemma in STRUCK_PARTS) \
-                and toks[t.head].pos == "VERB" and not (friendly and _friendly(toks, k)):
+                and toks[t.head].pos == "VERB" and aimed:
             owner = next((c for c in toks if c.head == k and c.dep == "poss"), None)
             if owner is not None and owner.pos != "PRON" and _owner(owner, lex):
                 yield k, True  # "rams the girl's head into the lockers"
@@ -410,12 +412,11 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
             if _someone_elses(toks, k):
                 yield k, True
                 continue
-        if direct and t.dep == "dobj" and _body_part(t, lex) and toks[t.head].pos == "VERB" \
-                and not (friendly and _friendly(toks, k)) and any(c.head == k and c.dep == "poss" and c.pos != "PRON"
-                                                    and _being(c, lex) for c in toks):
+        if direct and t.dep == "dobj" and _body_part(t, lex) and toks[t.head].pos == "VERB" and aimed \
+                and any(c.head == k and c.dep == "poss" and c.pos != "PRON" and _being(c, lex) for c in toks):
             yield k, False  # "pins the waiter's hand to the table": a listed being's limb, not a named blow
             continue
-        if t.lower not in CONTACT_PREPS or (friendly and _friendly(toks, k)):
+        if t.lower not in CONTACT_PREPS or not aimed:
             continue
         j = k + 1
         while j < len(toks) and (toks[j].pos in ("DET", "ADJ", "NUM") or toks[j].lower in POSSESSIVE
@@ -425,7 +426,7 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
         if j >= len(toks):
             continue
         owner, owner_at = False, j
-        if j + 2 < len(toks) and toks[j + 1].lower in ("'s", "’s", "'") and _owner(toks[j], lex):
+        if j + 2 < len(toks) and toks[j + 1].lower in POSSESSIVE_MARKS and _owner(toks[j], lex):
             owner, j = True, j + 2  # "the pitcher's head" (not "the car's side")
             while j < len(toks) and toks[j].pos == "ADJ" and not _body_part(toks[j], lex):
                 j += 1
@@ -458,15 +459,15 @@ def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None
     lex = lex or load_lexicon()
 
     def part(t: Tok) -> bool:
-        return _body_part(t, lex) or t.lower in ("knee", "rib") or t.lemma in STRUCK_PARTS
+        return _body_part(t, lex) or t.lower == "rib"  # "knee" is an own limb, "ribs" a struck part
 
     def own(k: int) -> bool:  # "against her chest" said of a woman
         mine = next((c for c in toks if c.head == k and c.dep == "poss" and c.pos == "PRON"), None)
         return mine is not None and not _someone_elses(toks, k)
 
     for k, named in _contacts(toks, lex, direct=True, friendly=False):
-        if part(toks[k]) and (named or not own(k)) and (named or toks[k].lower in STRUCK_PARTS or any(
-                c.head == k and c.dep == "poss" and c.pos != "PRON" for c in toks)):
+        if part(toks[k]) and (named or not own(k) and (toks[k].lower in STRUCK_PARTS or any(
+                c.head == k and c.dep == "poss" and c.pos != "PRON" for c in toks))):
             return k
     for t in toks:
         if t.dep != "pobj" or not part(t) or toks[t.head].lower not in CONTACT_PREPS | {"to"} or own(t.i):
