@@ -364,12 +364,17 @@ def _doer(toks: list[Tok], k: int) -> Tok | None:
     return None
 
 
+def _possessor(toks: list[Tok], k: int) -> Tok | None:
+    """The possessive that owns token ``k`` ("his" in "his face", "the waiter" in "the waiter's hand"), if any."""
+    return next((c for c in toks if c.head == k and c.dep == "poss"), None)
+
+
 def _someone_elses(toks: list[Tok], k: int) -> bool:
     """Body part ``k`` has a possessive pronoun of the other gender than the doer's: another person's body
     ("she rearranges his face"; "a man ... slams her head into the wall")."""
-    owner = next((c for c in toks if c.head == k and c.dep == "poss" and c.lower in ("his", "her")), None)
+    owner = _possessor(toks, k)
     doer = _doer(toks, k)
-    if owner is None or doer is None:
+    if owner is None or owner.lower not in ("his", "her") or doer is None:
         return False
     mine = _gender(doer.lemma) or _gender(doer.lower)
     return mine is not None and mine != _gender(owner.lower)
@@ -405,7 +410,7 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
             continue
         if direct and t.dep == "dobj" and (t.lower in STRUCK_PARTS or t.lemma in STRUCK_PARTS) \
                 and toks[t.head].pos == "VERB" and aimed:
-            owner = next((c for c in toks if c.head == k and c.dep == "poss"), None)
+            owner = _possessor(toks, k)
             if owner is not None and owner.pos != "PRON" and _owner(owner, lex):
                 yield k, True  # "rams the girl's head into the lockers"
                 continue
@@ -413,7 +418,7 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
                 yield k, True
                 continue
         if direct and t.dep == "dobj" and _body_part(t, lex) and toks[t.head].pos == "VERB" and aimed \
-                and any(c.head == k and c.dep == "poss" and c.pos != "PRON" and _being(c, lex) for c in toks):
+                and (o := _possessor(toks, k)) is not None and o.pos != "PRON" and _being(o, lex):
             yield k, False  # "pins the waiter's hand to the table": a listed being's limb, not a named blow
             continue
         if t.lower not in CONTACT_PREPS or not aimed:
@@ -462,18 +467,19 @@ def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None
         return _body_part(t, lex) or t.lower == "rib"  # "knee" is an own limb, "ribs" a struck part
 
     def own(k: int) -> bool:  # "against her chest" said of a woman
-        mine = next((c for c in toks if c.head == k and c.dep == "poss" and c.pos == "PRON"), None)
-        return mine is not None and not _someone_elses(toks, k)
+        mine = _possessor(toks, k)
+        return mine is not None and mine.pos == "PRON" and not _someone_elses(toks, k)
 
     for k, named in _contacts(toks, lex, direct=True, friendly=False):
-        if part(toks[k]) and (named or not own(k) and (toks[k].lower in STRUCK_PARTS or any(
-                c.head == k and c.dep == "poss" and c.pos != "PRON" for c in toks))):
+        owner = _possessor(toks, k)
+        if part(toks[k]) and (named or not own(k) and (toks[k].lower in STRUCK_PARTS
+                                                       or owner is not None and owner.pos != "PRON")):
             return k
     for t in toks:
         if t.dep != "pobj" or not part(t) or toks[t.head].lower not in CONTACT_PREPS | {"to"} or own(t.i):
             continue
-        owner = next((c for c in toks if c.head == t.i and c.dep == "poss" and c.pos != "PRON"), None)
-        if owner is not None and _owner(owner, lex):
+        owner = _possessor(toks, t.i)
+        if owner is not None and owner.pos != "PRON" and _owner(owner, lex):
             return t.i  # "to the guard's head"
         verb = toks[t.head].head  # "the clerk in the face": the preposition may hang on the person
         if _owner(toks[verb], lex) or any(
