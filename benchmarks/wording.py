@@ -325,11 +325,45 @@ def summary_table(stores: list[dict[str, Any]]) -> str:
                            "content top-3"], rows)
 
 
+COVERAGE = ((100, "100 or more"), (30, "30 to 99"), (0, "under 30"))  # train samples of a label's best content
+
+
+def train_counts(data: Path) -> dict[str, int] | None:
+    """Train samples per content of the corpus at ``data``; None when it has no labels.json."""
+    if not (data / "labels.json").is_file():
+        return None
+    labels = json.loads((data / "labels.json").read_text())
+    return dict(Counter(v["content"] for v in labels.values() if v.get("split") == "train" and v.get("content")))
+
+
+def coverage_table(stores: list[dict[str, Any]], counts: dict[str, int]) -> str:
+    """Top-1 of the prompts grouped by how many train samples the corpus has of the content they ask for: tells
+    wording the generator cannot read from contents it has barely seen."""
+    rows = []
+    for s in stores:
+        for split in ("dev", "test"):
+            idx = [i for i, p in enumerate(s["prompts"]) if p["split"] == split]
+            if not idx:
+                continue
+            bucket = {i: next(name for floor, name in COVERAGE if max(
+                counts.get(c, 0) for c in s["prompts"][i]["contents"].split("|")) >= floor) for i in idx}
+            for _, name in COVERAGE:
+                group = [i for i in idx if bucket[i] == name]
+                if not group:
+                    continue
+                per_seed = [sum(_hits([s["prompts"][i]["contents"] for i in group],
+                                      [seed["prompts"][i] for i in group], 1)) / len(group) for seed in s["per_seed"]]
+                m, h = mean_ci(per_seed)
+                rows.append([s["model"], _steps(s), f"wording {split}", name, len(group), _pct(m, h)])
+    return markdown_table(["generator", "steps", "prompts", "train samples of the content", "n", "content top-1"],
+                          rows)
+
+
 def _steps(store: dict[str, Any]) -> str:
     return str(store.get("steps", "bundle's"))  # stores from before --steps sampled with the bundle's steps
 
 
-def report(stores: list[dict[str, Any]]) -> str:
+def report(stores: list[dict[str, Any]], counts: dict[str, int] | None = None) -> str:
     out = ["# Real-wording benchmark", "",
            "Produced by `python benchmarks/wording.py report " + " ".join(s["_path"] for s in stores) + "`.", ""]
     prompts = stores[0]["prompts"]
@@ -340,6 +374,9 @@ def report(stores: list[dict[str, Any]]) -> str:
             "when the content judge's top-1 (top-3) on its motion is one of the contents its label accepts; "
             "mean ± Student-t 95% interval over seeds.", ""]
     out += [summary_table(stores), ""]
+    if counts is not None:
+        out += ["By how many train samples the corpus has of the asked content (a label's best-covered content; "
+                "mean ± Student-t 95% interval over seeds):", "", coverage_table(stores, counts), ""]
     for s in stores:
         m = s["machine"]
         out += [f"## {s['model']} (guidance {s['guidance']}, {_steps(s)} steps, {s['precision']})", "",
@@ -427,6 +464,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     r = sub.add_parser("report", help="the Markdown report of measured stores")
     r.add_argument("stores", type=Path, nargs="+")
     r.add_argument("--out", type=Path)
+    r.add_argument("--data", type=Path, default=DEFAULT_DATA,
+                   help="the corpus, for the table by train samples per content (left out if it is not there)")
     args = p.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
     if args.cmd == "build":
@@ -462,7 +501,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         s = json.loads(path.read_text())
         s["_path"] = str(path)
         stores.append(s)
-    text = report(stores)
+    text = report(stores, train_counts(args.data))
     if args.out:
         args.out.write_text(text + "\n")
     else:

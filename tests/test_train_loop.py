@@ -175,6 +175,30 @@ def test_resume_after_a_crash_continues_identically(tmp_path):
     assert batch["cond"]["uncond"].dtype == torch.bool and batch["t"].max() < 100
 
 
+def test_train_timesteps_trains_on_the_steps_a_sampler_of_as_many_visits(tmp_path, monkeypatch):
+    from trustmotion.diffusion.schedule import spaced_timesteps
+    from trustmotion.train import loop
+
+    seen: list[int] = []
+    real = loop.batch_loss
+
+    def spy(model, schedule, batch, per_sample=False):
+        seen.extend(schedule.timesteps[batch["t"]].tolist())  # what the network is told the step is
+        return real(model, schedule, batch, per_sample)
+
+    monkeypatch.setattr(loop, "batch_loss", spy)
+    ds = dataset("dip")
+    config = {"model": DIP_TINY, "diffusion": {"num_steps": 100}}
+    cfg = TrainConfig(steps=8, batch_size=4, lr=1e-3, log_every=1, ckpt_every=4, val_every=4, progress=False,
+                      train_timesteps=5)
+    train(config, ds, tmp_path / "a", cfg=cfg)
+    assert set(seen) <= set(spaced_timesteps(100, 5)) and len(set(seen)) >= 3
+    with pytest.raises(TrustmotionError, match="train_timesteps=5; resume it with the same, not 0"):
+        train(config, ds, tmp_path / "a", cfg=TrainConfig(**{**cfg.__dict__, "steps": 10, "train_timesteps": 0}))
+    with pytest.raises(TrustmotionError, match=r"train_timesteps must be in \[1, 100\]"):
+        train(config, ds, tmp_path / "b", cfg=TrainConfig(**{**cfg.__dict__, "train_timesteps": 101}))
+
+
 def test_bf16_autocast_training_says_when_the_cpu_only_emulates_it(tmp_path, capsys, monkeypatch):
     from trustmotion import runtime
 

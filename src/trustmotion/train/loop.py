@@ -22,7 +22,7 @@ import torch
 import torch.distributed as dist
 from torch import Tensor, nn
 
-from trustmotion.diffusion.schedule import Schedule, cosine_schedule, masked_l2, q_sample
+from trustmotion.diffusion.schedule import Schedule, cosine_schedule, masked_l2, q_sample, respace
 from trustmotion.errors import TrustmotionError
 from trustmotion.models.build import build_model, normalise_config
 from trustmotion.models.weights import latest_checkpoint
@@ -42,6 +42,9 @@ class TrainConfig(FitConfig):
     autocast_bf16: bool = False
     # sampling weight of a training item: count(its content) ** -content_balance (0: uniform, as before)
     content_balance: float = 0.0
+    # train on this many evenly spaced steps of the diffusion schedule, the ones a sampler with as many steps
+    # visits (DiP trains at its 10 sampling steps); 0 trains on every step of the schedule
+    train_timesteps: int = 0
     device: str = "auto"  # auto: cuda:LOCAL_RANK when a GPU is present, else cpu
 
     @classmethod
@@ -182,6 +185,11 @@ def train(
             raise TrustmotionError(f"{run_dir} was trained with content_balance={was_balance:g}; resume it with the "
                                    f"same, not {cfg.content_balance:g}, or use a new run folder",
                                    param="content_balance")
+        was_steps = int(recorded_config.get("train", {}).get("train_timesteps", 0))
+        if was_steps != cfg.train_timesteps:  # the run's val losses and weights are for the steps it trained on
+            raise TrustmotionError(f"{run_dir} was trained with train_timesteps={was_steps}; resume it with the "
+                                   f"same, not {cfg.train_timesteps}, or use a new run folder",
+                                   param="train_timesteps")
         if init is not None and (recorded is None or recorded["path"] != str(init)):
             raise TrustmotionError(f"{run_dir} is a run started from {recorded['path'] if recorded else 'scratch'}; "
                                    "resume it without a different start, or use a new run folder", param="init")
@@ -190,6 +198,11 @@ def train(
     elif init is not None:
         full_config["init"] = start_from(model, init, config=config["model"])
     schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
+    if cfg.train_timesteps:
+        if not 0 < cfg.train_timesteps <= schedule.num_steps:
+            raise TrustmotionError(f"train_timesteps must be in [1, {schedule.num_steps}] (or 0: every step), got "
+                                   f"{cfg.train_timesteps}", param="train_timesteps")
+        schedule = respace(schedule, cfg.train_timesteps)
     note = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") \
         if cfg.autocast_bf16 and is_main else None  # fmt: skip
     if note is not None:
