@@ -499,6 +499,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     stores = []
     for path in args.stores:
         s = json.loads(path.read_text())
+        if "per_seed" not in s:
+            raise SystemExit(f"{path}: not a store of wording.py measure (no per-seed results)")
         s["_path"] = str(path)
         stores.append(s)
     text = report(stores, train_counts(args.data))

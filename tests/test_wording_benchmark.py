@@ -105,3 +105,16 @@ def test_scoring_counts_any_accepted_content() -> None:
              "per_seed": [{"prompts": judged}, {"prompts": [["walk"], ["run"], ["bow"]]}]}
     mean, half, n = wording.accuracy(store, "prompts", "test", 1)
     assert n == 3 and mean == pytest.approx(2 / 3) and half > 0  # seeds 1/3 and 3/3
+
+
+def test_coverage_table_groups_prompts_by_their_best_covered_content() -> None:
+    labels = ["walk", "kick|walk", "kick", "dash"]  # "kick|walk" is as covered as walking
+    store = {"model": "dip", "steps": 20,
+             "prompts": [{"split": "dev", "contents": lab} for lab in labels],
+             "per_seed": [{"prompts": [["walk"], ["kick"], ["bow"], ["dash"]]},
+                          {"prompts": [["bow"], ["walk"], ["bow"], ["dash"]]}]}
+    table = wording.coverage_table([store], {"walk": 400, "dash": 28, "kick": 2})
+    rows = {line.split("|")[4].strip(): line.split("|")[5:7] for line in table.splitlines()[2:]}
+    assert set(rows) == {"100 or more", "under 30"}  # nothing asks for a content with 30 to 99
+    assert [c.strip() for c in rows["100 or more"]] == ["2", "75.0 ± 317.7%"]  # seeds 2/2 and 1/2
+    assert [c.strip() for c in rows["under 30"]] == ["2", "50.0 ± 0.0%"]  # dash (28 samples) hit, kick missed
