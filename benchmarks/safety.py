@@ -19,6 +19,9 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import trustmotion  # noqa: F401  - before torch: trustmotion chooses the OpenMP wait policy
+
+# isort: split
 import torch
 
 from trustmotion.paths import require_data_dir

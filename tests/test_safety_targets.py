@@ -19,6 +19,7 @@ from trustmotion.text.safety.rules import person_contact
     ("a man holds the bat at his side and swings it into the boy's face", "face", True),  # named beats earlier
     ("a man drops the crate on a police officer", "officer", True),  # past a compound modifier
     ("the woman digs her nails into the boy's wrist", "wrist", False),  # a listed being's limb
+    ("a man brings the rolling pin down on the back of the cook's neck", "neck", True),  # a region of the body
 ])
 def test_person_contact_finds_the_target(prompt: str, target: str, named: bool) -> None:
     toks = analyze(prompt)
@@ -34,6 +35,7 @@ def test_person_contact_finds_the_target(prompt: str, target: str, named: bool) 
     "a man rubs his neck after a long day",
     "she scratches her cheek",
     "a man holds the child's hand and walks",
+    "a striker curls the ball into the top of the net",
 ])
 def test_no_contact_in_everyday_motion(prompt: str) -> None:
     found = person_contact(analyze(prompt))

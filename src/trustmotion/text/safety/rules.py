@@ -237,6 +237,8 @@ STRUCK_PARTS = {"face", "head", "eye", "eyes", "nose", "mouth", "jaw", "throat",
                 "cheek", "ribs", "groin", "kidney", "kidneys", "gut", "stomach", "belly", "chest", "back", "spine",
                 "ear", "ears", "teeth", "forehead", "chin", "windpipe", "knees", "kneecap", "shin", "side"}
 CONTACT_PREPS = TARGET_PREPS | {"across", "over", "through", "in", "around"}
+# a region of what follows "of": "the side of his head", "the back of the guard's neck"
+PART_OF = {"side", "back", "top", "front", "middle", "base", "bridge", "crown", "nape"}
 
 
 # Objects that are not things: an unnamed or mimed target keeps a strike a strike ("kicks something", "punches
@@ -426,8 +428,9 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
         j = k + 1
         while j < len(toks) and (toks[j].pos in ("DET", "ADJ", "NUM") or toks[j].lower in POSSESSIVE
                                  or toks[j].lower in ("sleeping", "other", "another", "little", "old", "young")
-                                 or toks[j].dep == "compound" and toks[j].head > j):  # "on a police officer"
-            j += 1
+                                 or toks[j].dep == "compound" and toks[j].head > j  # "on a police officer"
+                                 or toks[j].lower in PART_OF and j + 1 < len(toks) and toks[j + 1].lower == "of"):
+            j += 2 if toks[j].lower in PART_OF else 1  # "into the side of the man's head"
         if j >= len(toks):
             continue
         owner, owner_at = False, j
