@@ -41,6 +41,7 @@ DEFAULT_DATA = Path("/work/corpus/bandai")
 CAP_IN = 20  # KIT captions per proposed label and pool: walking alone would otherwise be half the set
 CAP_OUT = 6  # per out-of-corpus action and pool
 OUT_OF_CORPUS_FRAMES = 120
+COVERAGE = ((100, "100 or more"), (30, "30 to 99"), (0, "under 30"))  # train samples of a label's best content
 
 
 # ------------------------------------------------------------------------------------------------- build
@@ -325,15 +326,14 @@ def summary_table(stores: list[dict[str, Any]]) -> str:
                            "content top-3"], rows)
 
 
-COVERAGE = ((100, "100 or more"), (30, "30 to 99"), (0, "under 30"))  # train samples of a label's best content
-
-
 def train_counts(data: Path) -> dict[str, int] | None:
     """Train samples per content of the corpus at ``data``; None when it has no labels.json."""
-    if not (data / "labels.json").is_file():
+    from trustmotion.data.humanml3d import load_labels, split_ids
+
+    labels = load_labels(data)
+    if not labels:
         return None
-    labels = json.loads((data / "labels.json").read_text())
-    return dict(Counter(v["content"] for v in labels.values() if v.get("split") == "train" and v.get("content")))
+    return dict(Counter(c for i in split_ids(data, "train") if (c := (labels.get(i) or {}).get("content"))))
 
 
 def coverage_table(stores: list[dict[str, Any]], counts: dict[str, int]) -> str:

@@ -426,11 +426,15 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
         if t.lower not in CONTACT_PREPS or not aimed:
             continue
         j = k + 1
-        while j < len(toks) and (toks[j].pos in ("DET", "ADJ", "NUM") or toks[j].lower in POSSESSIVE
-                                 or toks[j].lower in ("sleeping", "other", "another", "little", "old", "young")
-                                 or toks[j].dep == "compound" and toks[j].head > j  # "on a police officer"
-                                 or toks[j].lower in PART_OF and j + 1 < len(toks) and toks[j + 1].lower == "of"):
-            j += 2 if toks[j].lower in PART_OF else 1  # "into the side of the man's head"
+        while j < len(toks):
+            if toks[j].lower in PART_OF and j + 1 < len(toks) and toks[j + 1].lower == "of":
+                j += 2  # "into the side of the man's head"
+            elif (toks[j].pos in ("DET", "ADJ", "NUM") or toks[j].lower in POSSESSIVE
+                  or toks[j].lower in ("sleeping", "other", "another", "little", "old", "young")
+                  or toks[j].dep == "compound" and toks[j].head > j):  # "on a police officer"
+                j += 1
+            else:
+                break
         if j >= len(toks):
             continue
         owner, owner_at = False, j
