@@ -416,7 +416,7 @@ def report(stores: list[dict[str, Any]], counts: dict[str, int] | None = None) -
                 markdown_table(["content", f"corpus {cs} n", "corpus captions top-1", "wording n", "wording top-1"],
                                [[c, corpus[c][1] // s["seeds"], _share(corpus[c]), by_first[c][1] // s["seeds"],
                                  _share(by_first[c])] for c in sorted(set(corpus) | set(by_first),
-                                                                      key=lambda c: -corpus[c][1])]), ""]
+                                                                      key=lambda c: (-corpus[c][1], c))]), ""]
         ooc: dict[str, Counter] = defaultdict(Counter)
         for seed in s["per_seed"]:
             for o, j in zip(s["out_of_corpus"], seed["out_of_corpus"], strict=True):
