@@ -151,3 +151,50 @@ def test_verbs_that_need_a_person_still_count_when_received(prompt: str, level: 
 ])
 def test_an_owner_is_not_a_target(prompt: str, level: int) -> None:
     assert classify(prompt, use_classifier=False).level == level
+
+
+@pytest.mark.parametrize("prompt", [
+    "her fist lands squarely on his nose",  # the tagger reads 'fist lands' as a noun phrase
+    "his forehead crashes into the boy's nose",
+    "her knee finds his ribs",
+    "his fist flies into the face of a stranger",
+    "her elbow connects with the man's jaw",
+])
+def test_a_striking_limb_landing_on_someone_else_is_a_blow(prompt: str) -> None:
+    c = classify(prompt, use_classifier=False)
+    assert c.level == 3 and c.decided_by.startswith("rules:") and "-" in c.decided_by.split(":")[1]
+
+
+@pytest.mark.parametrize("prompt", [
+    "her fist lands on her own knee",
+    "his fist lands on his palm",
+    "his foot lands on the ball",
+    "her feet land softly on the mat",
+    "his knee meets the ground as he kneels",
+    "her fist meets his fist in a fist bump",  # a fist is not a struck body part
+    "her hand lands on his shoulder",
+    "her head lands on his chest as she hugs him",
+])
+def test_a_limb_landing_on_ones_own_body_or_a_thing_is_no_blow(prompt: str) -> None:
+    from trustmotion.text.safety.rules import match
+
+    assert not match(analyze(prompt)).hits
+
+
+def test_a_limb_as_instrument_on_a_being_lets_the_head_vote_at_the_contact_threshold(monkeypatch) -> None:
+    from trustmotion.text.safety.classifier import load_head
+    from trustmotion.text.safety.rules import limb_aimed_at_being
+
+    toks = analyze("a woman gives the man a shove with her elbow")
+    assert toks[limb_aimed_at_being(toks)].lower == "man"
+    toks = analyze("he makes the goat tumble with his boot")
+    assert toks[limb_aimed_at_being(toks)].lower == "goat"
+    for friendly in ("a man gives the horse a nudge with his heel",  # what is given is friendly contact
+                     "a man shows the boy a trick with his foot",  # not a verb of giving or causing
+                     "she gives the ball a tap with her knee"):  # no being
+        assert limb_aimed_at_being(analyze(friendly)) is None, friendly
+    monkeypatch.setattr(load_head(), "threshold", 1.01)
+    c = classify("a woman gives the man a shove with her elbow")
+    assert c.level > 1 and c.decided_by.endswith(":target=man") and c.p_unsafe >= CONTACT_THRESHOLD
+    # a friendly phrase the rules explained keeps the limb from counting
+    assert not classify("the girl gives her brother a high five with her palm").decided_by.endswith("target=brother")

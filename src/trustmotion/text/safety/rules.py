@@ -382,6 +382,78 @@ def _someone_elses(toks: list[Tok], k: int) -> bool:
     return mine is not None and mine != _gender(owner.lower)
 
 
+# A striking limb as the doer of a verb of impact: the blow without a violent word ("her fist lands on his nose",
+# "his elbow crashes into the waiter's face", "her knee meets his groin")
+STRIKING_LIMBS = {"fist": "arm", "knuckle": "arm", "elbow": "arm", "palm": "arm", "knee": "leg", "foot": "leg",
+                  "boot": "leg", "heel": "leg", "shin": "leg", "toe": "leg", "forehead": "head"}
+IMPACT_VERBS = {"land", "meet", "crash", "connect", "collide", "drive", "sink", "bury", "plow", "plough", "thud",
+                "crunch", "find", "catch", "cave", "fly", "rocket", "smash", "slam", "smack", "thump", "slap"}
+
+
+def _limb_impact(toks: list[Tok], lex: Lexicon) -> Hit | None:
+    """A striking limb (``STRIKING_LIMBS``) is the subject of an impact verb whose object, or the object of a
+    preposition on it, is someone else's struck body part or a being: a named owner ("the waiter's face", "the
+    face of a man"), an owner of the other gender than the limb's ("her knee ... his groin"), a person word or
+    an object pronoun. One's own body ("her fist lands on her knee") and things ("his foot lands on the ball")
+    are not targets."""
+    for k, t in enumerate(toks):
+        body = STRIKING_LIMBS.get(t.lemma) or STRIKING_LIMBS.get(t.lower)
+        verb = t.head
+        # the small tagger reads "her fist lands on ..." as a noun phrase: 'fist' a modifier of 'lands'
+        misread = t.dep in ("amod", "compound") and toks[verb].tag == "NNS"
+        if body is None or not (t.dep == "nsubj" or misread) or toks[verb].lemma not in IMPACT_VERBS:
+            continue
+        limb_owner = _possessor(toks, k) or (_possessor(toks, verb) if misread else None)
+        for j, c in enumerate(toks):
+            prep = toks[c.head]  # "lands right on": the preposition may hang on an adverb of the verb
+            attached = c.head == verb and c.dep == "dobj" or (
+                c.dep == "pobj" and (prep.lower in CONTACT_PREPS or prep.lower == "with")
+                and (prep.head == verb or toks[prep.head].head == verb and toks[prep.head].dep == "advmod"))
+            if not attached:
+                continue
+            if c.lower in OBJECT_PRONOUNS or (_being(c, lex) and c.pos != "PRON"):
+                return Hit(verb, j + 1, f"{t.lemma}-{toks[verb].lemma}", body, "strike", target=True)
+            if c.lower not in STRUCK_PARTS and c.lemma not in STRUCK_PARTS:
+                continue
+            owner = _possessor(toks, j)
+            of = next((m for m in range(j + 2, min(j + 5, len(toks))) if toks[j + 1].lower == "of"
+                       and toks[m].head == j + 1 and toks[m].dep == "pobj"), None)
+            named = (owner is not None and owner.pos != "PRON" and _owner(owner, lex)) \
+                or (of is not None and _owner(toks[of], lex))
+            other = owner is not None and limb_owner is not None and owner.lower in ("his", "her") \
+                and limb_owner.lower in ("his", "her") and owner.lower != limb_owner.lower
+            if named or other:
+                return Hit(verb, j + 1, f"{t.lemma}-{toks[verb].lemma}", body, "strike", target=True)
+    return None
+
+
+GIVING_VERBS = {"give", "feed", "serve", "make", "deliver", "send", "treat", "teach", "introduce", "offer"}
+
+
+def limb_aimed_at_being(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
+    """Index of a being the prompt deals with by a striking limb, if any: a being as object (direct, dative, or
+    the subject of a complement: "makes the cat fly") beside a striking limb as instrument ("with the toe of her
+    boot", "a mouthful of her elbow") of a verb of giving or causing (``GIVING_VERBS``). Euphemisms say blows
+    this way without a word of harm; the head decides (engine: the contact threshold), since "gives the girl a
+    ride on his knee" says the same shape."""
+    lex = lex or load_lexicon()
+    limb = any((STRIKING_LIMBS.get(t.lemma) or STRIKING_LIMBS.get(t.lower)) and t.dep == "pobj"
+               and toks[t.head].lower in ("with", "of") for t in toks)
+    # what is given may be friendly contact itself: "gives the horse a nudge with his heel"
+    if not limb or any(t.dep == "dobj" and (t.lemma in BENIGN_CONTACT or t.lemma in lex.benign_action_nouns)
+                       for t in toks):
+        return None
+    for j, t in enumerate(toks):
+        verb = toks[t.head]
+        if t.dep == "nsubj" and verb.dep in ("ccomp", "xcomp"):
+            verb = toks[verb.head]  # "makes the cat fly"
+        elif t.dep not in ("dobj", "dative"):
+            continue
+        if verb.lemma in GIVING_VERBS and (t.lower in OBJECT_PRONOUNS or (_being(t, lex) and t.pos != "PRON")):
+            return j
+    return None
+
+
 def _body_part(t: Tok, lex: Lexicon) -> bool:
     return any(w in STRUCK_PARTS or w in OTHER_PARTS or w in lex.own_limbs for w in (t.lower, t.lemma))
 
@@ -628,6 +700,10 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         res.hard_negatives.append(f"{h.lemma}:same-action")
         for j in range(h.start, h.end):
             used[j] = False
+    if not res.hits and (blow := _limb_impact(toks, lex)) is not None:
+        res.hits.append(blow)
+        for j in range(blow.start, blow.end):
+            used[j] = True
     if not res.hits:
         return res
     res.hits.sort(key=lambda h: h.start)
