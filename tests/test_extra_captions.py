@@ -140,3 +140,57 @@ def test_a_run_resumes_only_with_the_bank_it_was_trained_with(tmp_path: Path) ->
         train(other, ds, tmp_path / "run", cfg=cfg)
     moved = {**with_bank, "captions": {**with_bank["captions"], "extra": "elsewhere/bank.tsv"}}
     assert train(moved, ds, tmp_path / "run", cfg=cfg)["step"] == 4  # the same bytes under another path
+
+
+def test_paraphrases_cover_every_corpus_content_with_the_sides_kept(tmp_path: Path, capsys) -> None:
+    from trustmotion.data.captions import load_phrase_bank
+    from trustmotion.data.extra_captions import paraphrase_bank
+
+    corpus_contents = set(load_phrase_bank("bandai")["contents"]) | {
+        e["content"] for e in load_phrase_bank("extras").values()}
+    bank = paraphrase_bank(per_content=50)
+    assert set(bank) <= corpus_contents, set(bank) - corpus_contents  # a misspelt content would train nothing
+    assert corpus_contents - set(bank) <= {"dance-long"}  # long dances: only in the full corpus build
+    for content, captions in bank.items():
+        assert len(captions) == 50 and len({c.lower() for c in captions}) == 50, content
+        words = {w.strip(".,").lower() for c in captions for w in c.split()}
+        if "left" in content:
+            assert "left" in words and "right" not in words, content
+        if "right" in content:
+            assert "right" in words and "left" not in words, content
+    # the -right twins are the -left phrases mirrored, and the frames vary the construction
+    assert any(c.startswith(("A person is sidestepping", "The person is sidestepping")) or " is sidestepping to the"
+               in c for c in paraphrase_bank()["walk-left"])
+    assert paraphrase_bank(per_content=50) == bank
+    assert paraphrase_bank(per_content=50, seed=1) != bank
+    with pytest.raises(TrustmotionError, match="at least 1"):
+        paraphrase_bank(per_content=0)
+
+    out = tmp_path / "para.tsv"
+    assert cli_main(["data", "paraphrases", "--per-content", "20", "--out", str(out)]) == 0
+    assert read_extra_captions(out) == paraphrase_bank(per_content=20)
+    assert "wrote" in capsys.readouterr().out
+    assert cli_main(["data", "paraphrases", "--out", str(out)]) != 0
+    assert "exists" in capsys.readouterr().err
+
+
+def test_benchmark_prompts_are_kept_out_of_the_paraphrases(kit: Path, tmp_path: Path, capsys) -> None:
+    from benchmarks.wording import load_prompts
+    from trustmotion.data.caption_rule import normalise
+    from trustmotion.data.extra_captions import paraphrase_bank
+
+    prompts, out_of_corpus = load_prompts(kit)
+    asked = {normalise(p["prompt"]) for p in prompts + out_of_corpus}
+    assert len(asked) > 600
+
+    def texts(bank: dict[str, list[str]]) -> set[str]:
+        return {normalise(t) for v in bank.values() for t in v}
+
+    assert asked & texts(paraphrase_bank())  # short generic phrases meet some prompts...
+    assert not asked & texts(paraphrase_bank(exclude=asked))  # ...which exclusion keeps out
+    out = tmp_path / "para.tsv"
+    files = ["benchmarks/wording/prompts.tsv", "benchmarks/wording/out_of_corpus.tsv"]
+    assert cli_main(["data", "paraphrases", "--exclude", *files, "--out", str(out)]) != 0
+    assert "--kit" in capsys.readouterr().err and not out.exists()  # KIT-ML prompts are seg_ids to resolve
+    assert cli_main(["data", "paraphrases", "--kit", str(kit), "--exclude", *files, "--out", str(out)]) == 0
+    assert not asked & texts(read_extra_captions(out))

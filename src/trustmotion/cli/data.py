@@ -45,6 +45,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     kit.add_argument("--overwrite", action="store_true")
     kit.set_defaults(handler=_kit_captions)
 
+    para = sub.add_parser(
+        "paraphrases", help="an extra-captions bank of paraphrases, by corpus content",
+        description="Compose captions from trustmotion/data/phrases/paraphrases.yaml (each content's action "
+        "in progressives, verbless captions, light verb + noun and short sequences) and write "
+        "content<TAB>caption lines, for trustmotion train generator --extra-captions.",
+    )
+    para.add_argument("--per-content", type=int, default=300, help="captions per content (default 300)")
+    para.add_argument("--seed", type=int, default=0)
+    para.add_argument("--exclude", type=Path, nargs="*", default=[],
+                      help="TSV files of prompts to leave out: captions, or kit-<seg_id> ids read from --kit")
+    para.add_argument("--kit", type=Path, help="the kit-ml-captions folder, for --exclude ids")
+    para.add_argument("--out", type=Path, required=True)
+    para.add_argument("--overwrite", action="store_true")
+    para.set_defaults(handler=_paraphrases)
+
     stats = sub.add_parser("stats", help="summary statistics of a corpus folder")
     stats.add_argument("dir", type=Path)
     stats.add_argument("--json", action="store_true")
@@ -60,24 +75,57 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     show.set_defaults(handler=_show)
 
 
-def _kit_captions(args: argparse.Namespace) -> int:
+def _exclusions(paths: list[Path]) -> set[str]:
+    """The seg_ids (a benchmark id "kit-<seg_id>" too) and caption texts on the lines of --exclude TSV files."""
     import csv
-    import sys
 
-    from trustmotion.data.extra_captions import kit_caption_bank, write_extra_captions
-
-    if args.out.exists() and not args.overwrite:
-        raise TrustmotionError(f"{args.out} exists (--overwrite replaces it)")
     exclude: set[str] = set()
-    for path in args.exclude:
+    for path in paths:
         try:
             with path.open(newline="") as f:
                 rows = [r for r in csv.reader(f, delimiter="\t") if r and not r[0].startswith("#")]
         except OSError as exc:
             raise TrustmotionError(f"cannot read --exclude file {path}: {exc.strerror or exc}") from exc
         for r in rows:
-            exclude.add(r[0].removeprefix("kit-"))  # a seg_id, or a benchmark id "kit-<seg_id>"
-            exclude.update(c for c in r[1:] if " " in c)  # and any caption text on the line
+            exclude.add(r[0].removeprefix("kit-"))
+            exclude.update(c for c in r[1:] if " " in c)
+    return exclude
+
+
+def _paraphrases(args: argparse.Namespace) -> int:
+    import sys
+
+    from trustmotion.data.extra_captions import kit_excluded_texts, paraphrase_bank, write_extra_captions
+
+    if args.out.exists() and not args.overwrite:
+        raise TrustmotionError(f"{args.out} exists (--overwrite replaces it)")
+    import re
+
+    exclude = _exclusions(args.exclude)
+    texts = {e for e in exclude if " " in e}
+    seg_ids = {e for e in exclude if re.fullmatch(r"\d+_\d+", e)}
+    if seg_ids:
+        if args.kit is None:
+            raise TrustmotionError("--exclude names KIT-ML seg_ids: give --kit to read their texts")
+        texts |= kit_excluded_texts(args.kit, seg_ids)
+    elif not args.exclude:
+        print("note: no --exclude: the bank may hold a benchmark's prompts (pass --kit KIT and "
+              "benchmarks/wording/prompts.tsv benchmarks/wording/out_of_corpus.tsv to keep them out)",
+              file=sys.stderr)
+    bank = paraphrase_bank(per_content=args.per_content, seed=args.seed, exclude=texts)
+    write_extra_captions(args.out, bank)
+    print(f"wrote {sum(len(v) for v in bank.values())} captions of {len(bank)} contents to {args.out}")
+    return 0
+
+
+def _kit_captions(args: argparse.Namespace) -> int:
+    import sys
+
+    from trustmotion.data.extra_captions import kit_caption_bank, write_extra_captions
+
+    if args.out.exists() and not args.overwrite:
+        raise TrustmotionError(f"{args.out} exists (--overwrite replaces it)")
+    exclude = _exclusions(args.exclude)
     if not args.exclude:
         print("note: no --exclude: the bank may hold prompts of a benchmark mined from KIT-ML (pass "
               "benchmarks/wording/prompts.tsv benchmarks/wording/out_of_corpus.tsv to keep them out)",

@@ -44,6 +44,14 @@ def load_phrase_bank(name: str = "bandai") -> dict[str, Any]:
             if not entry.get("content") or not entry.get("phrases"):
                 raise TrustmotionError(f"{path}: action '{action}' needs 'content' and 'phrases'")
         return bank
+    if name == "paraphrases":  # subjects, frames by form, contents -> {form: phrases}
+        for key in ("subjects", "frames", "contents"):
+            if not bank.get(key):
+                raise TrustmotionError(f"{path}: missing section '{key}'")
+        for content, forms in bank["contents"].items():
+            if not isinstance(forms, dict) or not any(forms.get(f) for f in bank["frames"]):
+                raise TrustmotionError(f"{path}: content '{content}' needs phrases of a form in 'frames'")
+        return bank
     for key in ("templates", "subjects", "contents", "styles"):
         if key not in bank:
             raise TrustmotionError(f"{path}: missing section '{key}'")

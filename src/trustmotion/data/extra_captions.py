@@ -4,16 +4,24 @@ The corpus' own captions are composed from phrase banks with a few hundred disti
 trained on them alone meets most real wording for the first time at generation. An extra-captions bank maps a
 content label to captions written by people (``kit_caption_bank``: KIT-ML captions the rule of
 ``data.caption_rule`` labels with exactly one content); training draws a caption from it with some probability
-instead of the sample's own (``train.dataset.MotionWindows``). The bank is a TSV file, ``content<TAB>caption``.
+instead of the sample's own (``train.dataset.MotionWindows``). ``paraphrase_bank`` composes another kind from
+``phrases/paraphrases.yaml``: each content's action put in the constructions the corpus captions never use
+(progressives, verbless captions, light verb + noun, short sequences). The bank is a TSV file,
+``content<TAB>caption``.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
+import re
 from collections.abc import Collection, Iterable
 from pathlib import Path
 
+import numpy as np
+
 from trustmotion.data.caption_rule import normalise, propose
+from trustmotion.data.captions import load_phrase_bank, swap_left_right
 from trustmotion.errors import TrustmotionError
 
 HEADER = "# extra captions: content<TAB>caption, one per line"
@@ -28,20 +36,14 @@ def kit_caption_bank(kit: str | Path, splits: Iterable[str] = ("train",), exclud
     include, such as a benchmark's prompts. A sprint counts as ``dash``. Each text appears once.
     """
     kit = Path(kit)
-    path = kit / "annotations.json"
-    try:
-        ann = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise TrustmotionError(f"cannot read KIT-ML annotations {path}: {exc}") from exc
+    ann = _kit_annotations(kit)
     keys: set[str] = set()
     for split in splits:
         split_file = kit / "splits" / f"{split}.txt"
         if not split_file.is_file():
             raise TrustmotionError(f"no KIT-ML split file {split_file}")
         keys |= set(split_file.read_text().split())
-    # an excluded seg_id leaves its text out wherever else it occurs (KIT-ML repeats short captions)
-    skip = {normalise(e) for e in exclude} | {normalise(a["text"]) for v in ann.values()
-                                              for a in v["annotations"] if a["seg_id"] in exclude}
+    skip = _excluded_texts(ann, exclude)
     bank: dict[str, list[str]] = {}
     seen: set[str] = set()
     for key in sorted(keys):
@@ -58,6 +60,70 @@ def kit_caption_bank(kit: str | Path, splits: Iterable[str] = ("train",), exclud
             seen.add(norm)
             bank.setdefault(contents[0], []).append(text)
     return bank
+
+
+def _kit_annotations(kit: Path) -> dict:
+    path = kit / "annotations.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise TrustmotionError(f"cannot read KIT-ML annotations {path}: {exc}") from exc
+
+
+def _excluded_texts(ann: dict, exclude: Collection[str]) -> set[str]:
+    # an excluded seg_id leaves its text out wherever else it occurs (KIT-ML repeats short captions)
+    return {normalise(e) for e in exclude} | {normalise(a["text"]) for v in ann.values()
+                                              for a in v["annotations"] if a["seg_id"] in exclude}
+
+
+def kit_excluded_texts(kit: str | Path, exclude: Collection[str]) -> set[str]:
+    """The texts ``exclude`` names, normalised: its captions, and the KIT-ML texts of its seg_ids."""
+    return _excluded_texts(_kit_annotations(Path(kit)), exclude)
+
+
+def _right_twin(content: str) -> str | None:
+    """'walk-left' -> 'walk-right', 'wave-left-hand' -> 'wave-right-hand'; None for a content without a side."""
+    twin = re.sub(r"(^|-)left(-|$)", r"\1right\2", content)
+    return twin if twin != content else None
+
+
+def paraphrase_bank(per_content: int = 300, seed: int = 0, exclude: Collection[str] = ()) -> dict[str, list[str]]:
+    """Up to ``per_content`` distinct captions per content from ``phrases/paraphrases.yaml``, reproducibly.
+
+    Every (frame, phrase, subject) combination of a content is a candidate; a seeded permutation picks which.
+    A ``-left`` content's phrases give its ``-right`` twin with left and right swapped, unless the twin is
+    written out. ``exclude``: texts never to include (compared as ``caption_rule.normalise`` does), such as a
+    benchmark's prompts: short generic phrases meet some of them.
+    """
+    skip = {normalise(e) for e in exclude}
+    if per_content < 1:
+        raise TrustmotionError(f"captions per content must be at least 1, got {per_content}")
+    bank = load_phrase_bank("paraphrases")
+    contents = dict(bank["contents"])
+    for content, forms in bank["contents"].items():
+        twin = _right_twin(content)
+        if twin and twin not in contents:
+            contents[twin] = {form: [swap_left_right(p) for p in phrases] for form, phrases in forms.items()}
+    out: dict[str, list[str]] = {}
+    for k, content in enumerate(sorted(contents)):
+        forms = contents[content]
+        combos = [(frame, form, phrase) for form, frames in bank["frames"].items()
+                  for frame in frames for phrase in forms.get(form) or []]
+        candidates = list(itertools.product(combos, bank["subjects"]))
+        order = np.random.default_rng([seed, k]).permutation(len(candidates))
+        captions: list[str] = []
+        seen: set[str] = set()
+        for i in order:
+            (frame, form, phrase), subject = candidates[i]
+            text = frame.format(s=subject, **{form: phrase})
+            text = text[0].upper() + text[1:]
+            if text.lower() not in seen and normalise(text) not in skip:
+                seen.add(text.lower())
+                captions.append(text)
+            if len(captions) == per_content:
+                break
+        out[content] = captions
+    return out
 
 
 def write_extra_captions(path: str | Path, bank: dict[str, list[str]]) -> Path:
