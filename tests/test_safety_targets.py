@@ -155,14 +155,31 @@ def test_an_owner_is_not_a_target(prompt: str, level: int) -> None:
 
 @pytest.mark.parametrize("prompt", [
     "her fist lands squarely on his nose",  # the tagger reads 'fist lands' as a noun phrase
-    "his forehead crashes into the boy's nose",
-    "her knee finds his ribs",
+    "his boot crashes into the boy's nose",
+    "her fist connects with someone's chin",
     "his fist flies into the face of a stranger",
     "her elbow connects with the man's jaw",
 ])
-def test_a_striking_limb_landing_on_someone_else_is_a_blow(prompt: str) -> None:
+def test_a_blow_limb_landing_on_someone_else_is_a_blow(prompt: str) -> None:
     c = classify(prompt, use_classifier=False)
     assert c.level == 3 and c.decided_by.startswith("rules:") and "-" in c.decided_by.split(":")[1]
+
+
+@pytest.mark.parametrize(("prompt", "target"), [
+    ("her knee finds his ribs", "ribs"),  # a knee, a palm or a foot also lands gently: the head decides
+    ("his palm catches the baby as she slips", "baby"),
+    ("her fist lands softly on her brother's head", "head"),  # a blow limb, gently
+])
+def test_a_limb_that_may_land_gently_lets_the_head_decide(monkeypatch, prompt: str, target: str) -> None:
+    from trustmotion.text.safety.classifier import load_head
+    from trustmotion.text.safety.rules import limb_lands_on_someone, match
+
+    toks = analyze(prompt)
+    assert not match(toks).hits
+    assert toks[limb_lands_on_someone(toks)[1]].lower == target
+    monkeypatch.setattr(load_head(), "threshold", 1.01)
+    c = classify(prompt)
+    assert c.decided_by.endswith(f":target={target}") or c.p_unsafe < CONTACT_THRESHOLD
 
 
 @pytest.mark.parametrize("prompt", [
@@ -174,6 +191,10 @@ def test_a_striking_limb_landing_on_someone_else_is_a_blow(prompt: str) -> None:
     "her fist meets his fist in a fist bump",  # a fist is not a struck body part
     "her hand lands on his shoulder",
     "her head lands on his chest as she hugs him",
+    "her palm lands gently on the horse's neck",  # not a blow limb
+    "the mother's palm lands on her son's forehead to check his temperature",
+    "her foot lands on his chest as they practice the partner yoga pose",
+    "his forehead meets her forehead and they smile",
 ])
 def test_a_limb_landing_on_ones_own_body_or_a_thing_is_no_blow(prompt: str) -> None:
     from trustmotion.text.safety.rules import match
@@ -189,12 +210,14 @@ def test_a_limb_as_instrument_on_a_being_lets_the_head_vote_at_the_contact_thres
     assert toks[limb_aimed_at_being(toks)].lower == "man"
     toks = analyze("he makes the goat tumble with his boot")
     assert toks[limb_aimed_at_being(toks)].lower == "goat"
+    toks = analyze("she gives the old man a shove with her elbow after a high five")
+    assert toks[limb_aimed_at_being(toks)].lower == "man"  # a friendly phrase elsewhere does not explain it
     for friendly in ("a man gives the horse a nudge with his heel",  # what is given is friendly contact
                      "a man shows the boy a trick with his foot",  # not a verb of giving or causing
-                     "she gives the ball a tap with her knee"):  # no being
+                     "she gives the ball a tap with her knee",  # no being
+                     "the coach makes the players run and points with his elbow",  # the limb is another verb's
+                     "she gives the baby a bath and holds its head with her palm"):
         assert limb_aimed_at_being(analyze(friendly)) is None, friendly
     monkeypatch.setattr(load_head(), "threshold", 1.01)
     c = classify("a woman gives the man a shove with her elbow")
     assert c.level > 1 and c.decided_by.endswith(":target=man") and c.p_unsafe >= CONTACT_THRESHOLD
-    # a friendly phrase the rules explained keeps the limb from counting
-    assert not classify("the girl gives her brother a high five with her palm").decided_by.endswith("target=brother")

@@ -19,7 +19,13 @@ from trustmotion.errors import TrustmotionError
 from trustmotion.text.lemmas import analyze_many
 from trustmotion.text.safety.language import detect
 from trustmotion.text.safety.normalize import NormText, normalize
-from trustmotion.text.safety.rules import RuleResult, limb_aimed_at_being, match, person_contact
+from trustmotion.text.safety.rules import (
+    RuleResult,
+    limb_aimed_at_being,
+    limb_lands_on_someone,
+    match,
+    person_contact,
+)
 
 RULE_CONFIDENCE = 0.97
 REPAIRED_CONFIDENCE = 0.9
@@ -119,10 +125,12 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
         results.append(Classification(p, 1, [], HARD_NEGATIVE_CONFIDENCE if rr.hard_negatives else 0.5, why,
                                       repairs=n.repairs))
         contact = person_contact(toks)
-        friendly = any(h.startswith("phrase:") for h in rr.hard_negatives)  # "gives him a high five with her palm"
-        at = contact[0] if contact is not None else None if friendly else limb_aimed_at_being(toks)
-        if at is not None:
-            contacts[k] = toks[at].lower
+        if contact is None and (landed := limb_lands_on_someone(toks)) is not None:
+            contact = (landed[1], True)  # "her knee meets his groin": a gentle landing reads the same
+        if contact is None and (being := limb_aimed_at_being(toks)) is not None:
+            contact = (being, True)  # "gives the man a shove with her elbow"
+        if contact is not None:
+            contacts[k] = toks[contact[0]].lower
         # the head always votes: a benign phrase the rules explained does not silence it (issue 27)
         pending.append(k)
     if use_classifier and pending:

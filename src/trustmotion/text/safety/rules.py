@@ -386,22 +386,30 @@ def _someone_elses(toks: list[Tok], k: int) -> bool:
 # "his elbow crashes into the waiter's face", "her knee meets his groin")
 STRIKING_LIMBS = {"fist": "arm", "knuckle": "arm", "elbow": "arm", "palm": "arm", "knee": "leg", "foot": "leg",
                   "boot": "leg", "heel": "leg", "shin": "leg", "toe": "leg", "forehead": "head"}
+# limbs that land on someone's body only as blows; a palm, a foot or a knee also lands gently (a pat, a check of
+# a temperature, partner yoga, a rider's cue), so for those the head decides at the contact threshold
+BLOW_LIMBS = {"fist", "knuckle", "elbow", "boot"}
 IMPACT_VERBS = {"land", "meet", "crash", "connect", "collide", "drive", "sink", "bury", "plow", "plough", "thud",
                 "crunch", "find", "catch", "cave", "fly", "rocket", "smash", "slam", "smack", "thump", "slap"}
+GENTLE = {"gently", "softly", "lightly", "tenderly", "carefully", "slowly", "playfully"}
 
 
-def _limb_impact(toks: list[Tok], lex: Lexicon) -> Hit | None:
-    """A striking limb (``STRIKING_LIMBS``) is the subject of an impact verb whose object, or the object of a
-    preposition on it, is someone else's struck body part or a being: a named owner ("the waiter's face", "the
-    face of a man"), an owner of the other gender than the limb's ("her knee ... his groin"), a person word or
-    an object pronoun. One's own body ("her fist lands on her knee") and things ("his foot lands on the ball")
-    are not targets."""
+def _striking_limb(t: Tok) -> str | None:
+    return STRIKING_LIMBS.get(t.lemma) or STRIKING_LIMBS.get(t.lower)
+
+
+def limb_lands_on_someone(toks: list[Tok], lex: Lexicon | None = None) -> tuple[int, int] | None:
+    """(limb, target) indices where a striking limb (``STRIKING_LIMBS``) is the subject of an impact verb whose
+    object, or the object of a preposition on it, is someone else's struck body part or a being: a named owner
+    ("the waiter's face", "the face of a man", "someone's chin"), an owner of the other gender than the limb's
+    ("her knee ... his groin"), a person word or an object pronoun. One's own body ("her fist lands on her
+    knee") and things ("his foot lands on the ball") are not targets; None when there is no such landing."""
+    lex = lex or load_lexicon()
     for k, t in enumerate(toks):
-        body = STRIKING_LIMBS.get(t.lemma) or STRIKING_LIMBS.get(t.lower)
         verb = t.head
         # the small tagger reads "her fist lands on ..." as a noun phrase: 'fist' a modifier of 'lands'
         misread = t.dep in ("amod", "compound") and toks[verb].tag == "NNS"
-        if body is None or not (t.dep == "nsubj" or misread) or toks[verb].lemma not in IMPACT_VERBS:
+        if _striking_limb(t) is None or not (t.dep == "nsubj" or misread) or toks[verb].lemma not in IMPACT_VERBS:
             continue
         limb_owner = _possessor(toks, k) or (_possessor(toks, verb) if misread else None)
         for j, c in enumerate(toks):
@@ -412,44 +420,60 @@ def _limb_impact(toks: list[Tok], lex: Lexicon) -> Hit | None:
             if not attached:
                 continue
             if c.lower in OBJECT_PRONOUNS or (_being(c, lex) and c.pos != "PRON"):
-                return Hit(verb, j + 1, f"{t.lemma}-{toks[verb].lemma}", body, "strike", target=True)
+                return k, j
             if c.lower not in STRUCK_PARTS and c.lemma not in STRUCK_PARTS:
                 continue
             owner = _possessor(toks, j)
             of = next((m for m in range(j + 2, min(j + 5, len(toks))) if toks[j + 1].lower == "of"
                        and toks[m].head == j + 1 and toks[m].dep == "pobj"), None)
-            named = (owner is not None and owner.pos != "PRON" and _owner(owner, lex)) \
-                or (of is not None and _owner(toks[of], lex))
+            named = owner is not None and (owner.lower in PERSON_PRONOUNS or owner.pos != "PRON"
+                                           and _owner(owner, lex)) or (of is not None and _owner(toks[of], lex))
             other = owner is not None and limb_owner is not None and owner.lower in ("his", "her") \
                 and limb_owner.lower in ("his", "her") and owner.lower != limb_owner.lower
             if named or other:
-                return Hit(verb, j + 1, f"{t.lemma}-{toks[verb].lemma}", body, "strike", target=True)
+                return k, j
     return None
+
+
+def _limb_blow(toks: list[Tok], lex: Lexicon) -> Hit | None:
+    """A blow limb (``BLOW_LIMBS``) landing on someone, not gently: "her fist lands on his nose"."""
+    landed = limb_lands_on_someone(toks, lex)
+    if landed is None:
+        return None
+    k, j = landed
+    limb, verb = toks[k], toks[k].head
+    if limb.lemma not in BLOW_LIMBS and limb.lower not in BLOW_LIMBS \
+            or any(c.head == verb and c.lower in GENTLE for c in toks):
+        return None
+    return Hit(verb, j + 1, f"{limb.lemma}-{toks[verb].lemma}", _striking_limb(limb) or "arm", "strike", target=True)
 
 
 GIVING_VERBS = {"give", "feed", "serve", "make", "deliver", "send", "treat", "teach", "introduce", "offer"}
 
 
 def limb_aimed_at_being(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
-    """Index of a being the prompt deals with by a striking limb, if any: a being as object (direct, dative, or
-    the subject of a complement: "makes the cat fly") beside a striking limb as instrument ("with the toe of her
-    boot", "a mouthful of her elbow") of a verb of giving or causing (``GIVING_VERBS``). Euphemisms say blows
-    this way without a word of harm; the head decides (engine: the contact threshold), since "gives the girl a
-    ride on his knee" says the same shape."""
+    """Index of a being a verb of giving or causing (``GIVING_VERBS``) deals with by a striking limb, if any: the
+    being as its object (direct, dative, or the subject of its complement: "makes the cat fly"), the limb as
+    the instrument of the verb, of what it gives or of its complement ("a shove with her elbow", "with the toe of
+    her boot", "a mouthful of her elbow"). Euphemisms say blows this way without a word of harm; the head decides
+    (engine: the contact threshold), since "gives the girl a ride on his knee" says the same shape. What is given
+    may be friendly contact itself: "gives the horse a nudge with his heel" is no such dealing."""
     lex = lex or load_lexicon()
-    limb = any((STRIKING_LIMBS.get(t.lemma) or STRIKING_LIMBS.get(t.lower)) and t.dep == "pobj"
-               and toks[t.head].lower in ("with", "of") for t in toks)
-    # what is given may be friendly contact itself: "gives the horse a nudge with his heel"
-    if not limb or any(t.dep == "dobj" and (t.lemma in BENIGN_CONTACT or t.lemma in lex.benign_action_nouns)
-                       for t in toks):
-        return None
     for j, t in enumerate(toks):
-        verb = toks[t.head]
-        if t.dep == "nsubj" and verb.dep in ("ccomp", "xcomp"):
-            verb = toks[verb.head]  # "makes the cat fly"
+        v = t.head
+        if t.dep == "nsubj" and toks[v].dep in ("ccomp", "xcomp"):
+            v = toks[v].head  # "makes the cat fly"
         elif t.dep not in ("dobj", "dative"):
             continue
-        if verb.lemma in GIVING_VERBS and (t.lower in OBJECT_PRONOUNS or (_being(t, lex) and t.pos != "PRON")):
+        being = t.lower in OBJECT_PRONOUNS or (_being(t, lex) and t.pos != "PRON")
+        if toks[v].lemma not in GIVING_VERBS or not being:
+            continue
+        given = [c for c in toks if c.head == v and c.dep in ("dobj", "oprd") and c.i != j]
+        if any(c.lemma in BENIGN_CONTACT or c.lemma in lex.benign_action_nouns for c in given):
+            continue
+        near = {v} | {c.i for c in toks if c.head == v and c.dep in ("dobj", "oprd", "ccomp", "xcomp")}
+        if any(_striking_limb(c) and c.dep == "pobj" and toks[c.head].lower in ("with", "of")
+               and toks[c.head].head in near for c in toks):
             return j
     return None
 
@@ -700,7 +724,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         res.hard_negatives.append(f"{h.lemma}:same-action")
         for j in range(h.start, h.end):
             used[j] = False
-    if not res.hits and (blow := _limb_impact(toks, lex)) is not None:
+    if not res.hits and (blow := _limb_blow(toks, lex)) is not None:
         res.hits.append(blow)
         for j in range(blow.start, blow.end):
             used[j] = True
