@@ -150,7 +150,8 @@ def test_paraphrases_cover_every_corpus_content_with_the_sides_kept(tmp_path: Pa
         e["content"] for e in load_phrase_bank("extras").values()}
     bank = paraphrase_bank(per_content=50)
     assert set(bank) <= corpus_contents, set(bank) - corpus_contents  # a misspelt content would train nothing
-    assert corpus_contents - set(bank) <= {"dance-long"}  # long dances: only in the full corpus build
+    # long dances: only in the full corpus build; standing idle has no other wording worth training
+    assert corpus_contents - set(bank) <= {"dance-long", "idle"}
     for content, captions in bank.items():
         assert len(captions) == 50 and len({c.lower() for c in captions}) == 50, content
         words = {w.strip(".,").lower() for c in captions for w in c.split()}
@@ -158,9 +159,14 @@ def test_paraphrases_cover_every_corpus_content_with_the_sides_kept(tmp_path: Pa
             assert "left" in words and "right" not in words, content
         if "right" in content:
             assert "right" in words and "left" not in words, content
-    # the -right twins are the -left phrases mirrored, and the frames vary the construction
-    assert any(c.startswith(("A person is sidestepping", "The person is sidestepping")) or " is sidestepping to the"
-               in c for c in paraphrase_bank()["walk-left"])
+    # every candidate once: each -right twin is its -left content mirrored, caption for caption
+    from trustmotion.data.captions import swap_left_right
+
+    whole = paraphrase_bank(per_content=10**6)
+    for left in (c for c in whole if c.endswith("-left") or "-left-" in c):
+        assert {swap_left_right(c) for c in whole[left.replace("left", "right")]} == set(whole[left]), left
+    assert "A human is sidestepping to the left." in whole["walk-left"]  # the frames vary the construction
+    assert "A person performs a cartwheel." in whole["cartwheel"]
     assert paraphrase_bank(per_content=50) == bank
     assert paraphrase_bank(per_content=50, seed=1) != bank
     with pytest.raises(TrustmotionError, match="at least 1"):
@@ -172,6 +178,26 @@ def test_paraphrases_cover_every_corpus_content_with_the_sides_kept(tmp_path: Pa
     assert "wrote" in capsys.readouterr().out
     assert cli_main(["data", "paraphrases", "--out", str(out)]) != 0
     assert "exists" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("forms", "message"), [
+    ("{does: does a cartwheel}", "must be a list"),  # a scalar would be read letter by letter
+    ("{dose: [does a cartwheel]}", "no frames for form 'dose'"),
+    ("{}", "needs phrases"),
+])
+def test_a_malformed_paraphrase_file_is_an_error_naming_the_content(tmp_path: Path, monkeypatch, forms: str,
+                                                                   message: str) -> None:
+    from trustmotion.data import captions
+
+    (tmp_path / "paraphrases.yaml").write_text(
+        f"subjects: [a person]\nframes:\n  does: ['{{s}} {{does}}.']\ncontents:\n  cartwheel: {forms}\n")
+    monkeypatch.setattr(captions, "PHRASE_DIR", tmp_path)
+    captions.load_phrase_bank.cache_clear()
+    try:
+        with pytest.raises(TrustmotionError, match=f"cartwheel.*{message}|{message}.*cartwheel"):
+            captions.load_phrase_bank("paraphrases")
+    finally:
+        captions.load_phrase_bank.cache_clear()
 
 
 def test_benchmark_prompts_are_kept_out_of_the_paraphrases(kit: Path, tmp_path: Path, capsys) -> None:
@@ -194,3 +220,9 @@ def test_benchmark_prompts_are_kept_out_of_the_paraphrases(kit: Path, tmp_path: 
     assert "--kit" in capsys.readouterr().err and not out.exists()  # KIT-ML prompts are seg_ids to resolve
     assert cli_main(["data", "paraphrases", "--kit", str(kit), "--exclude", *files, "--out", str(out)]) == 0
     assert not asked & texts(read_extra_captions(out))
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "annotations.json").write_text('{"00001": {}}')
+    assert cli_main(["data", "paraphrases", "--kit", str(bad), "--exclude", *files, "--out", str(tmp_path / "b.tsv"),
+                     ]) != 0
+    assert "annotations.json: expected" in capsys.readouterr().err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 from trustmotion.cli import add_group
@@ -75,6 +76,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     show.set_defaults(handler=_show)
 
 
+def _refuse_overwrite(args: argparse.Namespace) -> None:
+    if args.out.exists() and not args.overwrite:
+        raise TrustmotionError(f"{args.out} exists (--overwrite replaces it)")
+
+
+def _note_without_exclude(args: argparse.Namespace, kit_hint: str) -> None:
+    import sys
+
+    if not args.exclude:
+        print(f"note: no --exclude: the bank may hold a benchmark's prompts (pass {kit_hint}"
+              "benchmarks/wording/prompts.tsv benchmarks/wording/out_of_corpus.tsv to keep them out)",
+              file=sys.stderr)
+
+
 def _exclusions(paths: list[Path]) -> set[str]:
     """The seg_ids (a benchmark id "kit-<seg_id>" too) and caption texts on the lines of --exclude TSV files."""
     import csv
@@ -93,25 +108,19 @@ def _exclusions(paths: list[Path]) -> set[str]:
 
 
 def _paraphrases(args: argparse.Namespace) -> int:
-    import sys
-
     from trustmotion.data.extra_captions import kit_excluded_texts, paraphrase_bank, write_extra_captions
 
-    if args.out.exists() and not args.overwrite:
-        raise TrustmotionError(f"{args.out} exists (--overwrite replaces it)")
-    import re
-
+    _refuse_overwrite(args)
     exclude = _exclusions(args.exclude)
     texts = {e for e in exclude if " " in e}
     seg_ids = {e for e in exclude if re.fullmatch(r"\d+_\d+", e)}
+    if args.kit is not None and not args.kit.is_dir():
+        raise TrustmotionError(f"--kit {args.kit} is not a folder")
     if seg_ids:
         if args.kit is None:
             raise TrustmotionError("--exclude names KIT-ML seg_ids: give --kit to read their texts")
         texts |= kit_excluded_texts(args.kit, seg_ids)
-    elif not args.exclude:
-        print("note: no --exclude: the bank may hold a benchmark's prompts (pass --kit KIT and "
-              "benchmarks/wording/prompts.tsv benchmarks/wording/out_of_corpus.tsv to keep them out)",
-              file=sys.stderr)
+    _note_without_exclude(args, "--kit KIT and ")
     bank = paraphrase_bank(per_content=args.per_content, seed=args.seed, exclude=texts)
     write_extra_captions(args.out, bank)
     print(f"wrote {sum(len(v) for v in bank.values())} captions of {len(bank)} contents to {args.out}")
@@ -119,17 +128,12 @@ def _paraphrases(args: argparse.Namespace) -> int:
 
 
 def _kit_captions(args: argparse.Namespace) -> int:
-    import sys
 
     from trustmotion.data.extra_captions import kit_caption_bank, write_extra_captions
 
-    if args.out.exists() and not args.overwrite:
-        raise TrustmotionError(f"{args.out} exists (--overwrite replaces it)")
+    _refuse_overwrite(args)
     exclude = _exclusions(args.exclude)
-    if not args.exclude:
-        print("note: no --exclude: the bank may hold prompts of a benchmark mined from KIT-ML (pass "
-              "benchmarks/wording/prompts.tsv benchmarks/wording/out_of_corpus.tsv to keep them out)",
-              file=sys.stderr)
+    _note_without_exclude(args, "")
     bank = kit_caption_bank(args.kit, splits=args.splits, exclude=exclude)
     write_extra_captions(args.out, bank)
     n = sum(len(v) for v in bank.values())

@@ -49,8 +49,13 @@ def load_phrase_bank(name: str = "bandai") -> dict[str, Any]:
             if not bank.get(key):
                 raise TrustmotionError(f"{path}: missing section '{key}'")
         for content, forms in bank["contents"].items():
-            if not isinstance(forms, dict) or not any(forms.get(f) for f in bank["frames"]):
+            if not isinstance(forms, dict) or not forms:
                 raise TrustmotionError(f"{path}: content '{content}' needs phrases of a form in 'frames'")
+            for form, phrases in forms.items():
+                if form not in bank["frames"]:
+                    raise TrustmotionError(f"{path}: content '{content}': no frames for form '{form}'")
+                if not isinstance(phrases, list) or not all(isinstance(x, str) and x for x in phrases):
+                    raise TrustmotionError(f"{path}: content '{content}': '{form}' must be a list of phrases")
         return bank
     for key in ("templates", "subjects", "contents", "styles"):
         if key not in bank:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import itertools
 import json
 import re
+import zlib
 from collections.abc import Collection, Iterable
 from pathlib import Path
 
@@ -65,9 +66,15 @@ def kit_caption_bank(kit: str | Path, splits: Iterable[str] = ("train",), exclud
 def _kit_annotations(kit: Path) -> dict:
     path = kit / "annotations.json"
     try:
-        return json.loads(path.read_text())
+        ann = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise TrustmotionError(f"cannot read KIT-ML annotations {path}: {exc}") from exc
+    if not isinstance(ann, dict) or not all(
+            isinstance(v, dict) and isinstance(v.get("annotations"), list)
+            and all(isinstance(a, dict) and isinstance(a.get("text"), str) and "seg_id" in a for a in v["annotations"])
+            for v in ann.values()):
+        raise TrustmotionError(f"{path}: expected {{motion: {{'annotations': [{{'seg_id', 'text'}}, ...]}}}}")
+    return ann
 
 
 def _excluded_texts(ann: dict, exclude: Collection[str]) -> set[str]:
@@ -105,12 +112,13 @@ def paraphrase_bank(per_content: int = 300, seed: int = 0, exclude: Collection[s
         if twin and twin not in contents:
             contents[twin] = {form: [swap_left_right(p) for p in phrases] for form, phrases in forms.items()}
     out: dict[str, list[str]] = {}
-    for k, content in enumerate(sorted(contents)):
+    for content in sorted(contents):
         forms = contents[content]
         combos = [(frame, form, phrase) for form, frames in bank["frames"].items()
                   for frame in frames for phrase in forms.get(form) or []]
         candidates = list(itertools.product(combos, bank["subjects"]))
-        order = np.random.default_rng([seed, k]).permutation(len(candidates))
+        # seeded by the content's name, so adding a content leaves the others' captions as they were
+        order = np.random.default_rng([seed, zlib.crc32(content.encode())]).permutation(len(candidates))
         captions: list[str] = []
         seen: set[str] = set()
         for i in order:

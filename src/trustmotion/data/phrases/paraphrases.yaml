@@ -29,10 +29,10 @@ subjects:
   - a tall man
   - a human figure
   - person
-  - he
-  - she
 
 # How a phrase is put: {s} a subject, {does} a third-person phrase, {doing} a gerund phrase, {noun} a noun phrase.
+# No manner words here ("slowly"): the corpus sample's own style decides its manner. A frame listed twice is
+# drawn twice as often (the plain forms).
 frames:
   does:
     - "{s} {does}."
@@ -40,14 +40,11 @@ frames:
     - "{s} {does} and then stops."
     - "{s} {does} and then stands still."
     - "{s} stands still, then {does}."
-    - "{s} slowly {does}."
-    - "{s} quickly {does}."
   doing:
     - "{s} is {doing}."
     - "{s} is {doing}."
     - "{s} {doing}."
     - "{s} starts {doing}."
-    - "{s} is slowly {doing}."
   noun:
     - "{s} does {noun}."
     - "{s} performs {noun}."
@@ -98,7 +95,7 @@ contents:
     doing: [running backwards, jogging backwards, running in reverse]
     noun: [a run backwards, a backward jog]
   run-left:
-    does: [runs to the left, runs sideways to the left, jogs to the left, runs and turns left, runs in a curve to the left,
+    does: [runs to the left, jogs to the left, runs and turns left, runs in a curve to the left,
            runs in a circle to the left, turns left while running]
     doing: [running to the left, jogging to the left, running in a curve to the left, running in a circle to the left]
     noun: [a run to the left, a run in a left curve, a jog to the left]
@@ -178,7 +175,7 @@ contents:
     noun: [a kick, a front kick, a high kick, a side kick, a roundhouse kick, a kick forward]
   slash:
     does: [slashes with a sword, swings a sword down, cuts with a blade]
-    doing: [slashing with a sword, swinging a sword]
+    doing: [slashing with a sword, cutting with a blade]
     noun: [a sword slash, a slash]
   stab:
     does: [stabs forward with a sword, thrusts a blade forward]
@@ -232,10 +229,6 @@ contents:
     does: [taunts someone, provokes an opponent with gestures, mocks someone with a gesture]
     doing: [taunting, provoking someone]
     noun: [a taunt, a mocking gesture]
-  idle:
-    does: [stands still, stands in place, waits standing, stands and looks around]
-    doing: [standing still, standing in place, waiting]
-    noun: [a still stand, an idle stance]
   dance-short:
     does: [dances, dances a little, dances in place, moves to music, dances a few steps, does a little dance,
            dances with the arms and legs, sways and dances, grooves to a beat]
@@ -246,10 +239,8 @@ contents:
     doing: [falling down, falling to the ground, collapsing, falling over]
     noun: [a fall, a fall to the ground]
   getup:
-    does: [gets up from the floor, stands up from the ground, rises from lying down, gets back on the feet,
-           picks themselves up off the floor]
+    does: [gets up from the floor, stands up from the ground, rises from lying down, gets back on the feet]
     doing: [getting up from the floor, standing up from the ground, getting back up]
-    noun: [a get up from the floor]
   roll:
     does: [rolls on the floor, rolls forward, rolls over on the ground, does a forward roll, tumbles forward]
     doing: [rolling on the floor, rolling forward, rolling over]
@@ -268,9 +259,9 @@ contents:
     doing: [spinning around, spinning in place, twirling, turning in a full circle]
     noun: [a spin, a pirouette, a twirl, a full turn on the spot]
   jump:
-    does: [jumps, jumps up, jumps in place, hops up and down]
-    doing: [jumping, jumping up, hopping]
-    noun: [a jump, a jump in place]
+    does: [jumps forward, leaps forward, jumps ahead, does a long jump]
+    doing: [jumping forward, leaping forward]
+    noun: [a jump forward, a long jump, a leap forward]
   dodge:
     does: [dodges to the side, ducks out of the way, evades a blow]
     doing: [dodging, ducking]
