@@ -354,9 +354,9 @@ def coverage_table(stores: list[dict[str, Any]], counts: dict[str, int]) -> str:
                 per_seed = [sum(_hits([s["prompts"][i]["contents"] for i in group],
                                       [seed["prompts"][i] for i in group], 1)) / len(group) for seed in s["per_seed"]]
                 m, h = mean_ci(per_seed)
-                rows.append([s["model"], _steps(s), f"wording {split}", name, len(group), _pct(m, h)])
-    return markdown_table(["generator", "steps", "prompts", "train samples of the content", "n", "content top-1"],
-                          rows)
+                rows.append([s["model"], s["guidance"], _steps(s), f"wording {split}", name, len(group), _pct(m, h)])
+    return markdown_table(["generator", "guidance", "steps", "prompts", "train samples of the content", "n",
+                           "content top-1"], rows)
 
 
 def _steps(store: dict[str, Any]) -> str:

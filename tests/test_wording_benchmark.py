@@ -109,12 +109,12 @@ def test_scoring_counts_any_accepted_content() -> None:
 
 def test_coverage_table_groups_prompts_by_their_best_covered_content() -> None:
     labels = ["walk", "kick|walk", "kick", "dash"]  # "kick|walk" is as covered as walking
-    store = {"model": "dip", "steps": 20,
+    store = {"model": "dip", "guidance": 7.5, "steps": 20,
              "prompts": [{"split": "dev", "contents": lab} for lab in labels],
              "per_seed": [{"prompts": [["walk"], ["kick"], ["bow"], ["dash"]]},
                           {"prompts": [["bow"], ["walk"], ["bow"], ["dash"]]}]}
     table = wording.coverage_table([store], {"walk": 400, "dash": 28, "kick": 2})
-    rows = {line.split("|")[4].strip(): line.split("|")[5:7] for line in table.splitlines()[2:]}
+    rows = {line.split("|")[5].strip(): line.split("|")[6:8] for line in table.splitlines()[2:]}
     assert set(rows) == {"100 or more", "under 30"}  # nothing asks for a content with 30 to 99
     assert [c.strip() for c in rows["100 or more"]] == ["2", "75.0 ± 317.7%"]  # seeds 2/2 and 1/2
     assert [c.strip() for c in rows["under 30"]] == ["2", "50.0 ± 0.0%"]  # dash (28 samples) hit, kick missed
