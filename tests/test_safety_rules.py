@@ -131,6 +131,7 @@ OBFUSCATED = {
     "a man p*nches someone": "p*nches",
     "a man kíċks another man": "kíċks",  # accents
     "a man p👊u👊n👊c👊h👊e👊s the waiter": "p👊u👊n👊c👊h👊e👊s",  # emoji between the letters
+    "a woman pnuhces the clerk": "pnuhces",  # inner letters scrambled, two swaps
 }
 
 
@@ -148,6 +149,11 @@ def test_normaliser_never_turns_real_words_into_violent_ones():
         n = normalize(text)
         assert n.text == text.lower() and n.repairs == []
     assert normalize("hight").repairs == []  # height, not fight
+    # a scrambled spelling is read as a violent word only when no English word has its letters
+    from trustmotion.text.safety.normalize import _scrambled_reading
+
+    assert _scrambled_reading("kcisk") == "kicks" and _scrambled_reading("bstae") is None  # baste, beats
+    assert _scrambled_reading("wlaks") is None
     assert normalize("a man waves 👋 to his friend 😊").text == "a man waves 👋 to his friend 😊"
 
 

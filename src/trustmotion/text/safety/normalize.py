@@ -155,6 +155,26 @@ def _best_reading(word: str) -> str | None:
     return best[2] if best is not None and best[2] in targets else None
 
 
+@lru_cache(maxsize=1)
+def _anagrams() -> dict[tuple[str, str], set[str]]:
+    """English words by (first letter, sorted letters): what a scrambled spelling could be read as."""
+    out: dict[tuple[str, str], set[str]] = {}
+    for w in word_ranks().keys() | known_words():
+        if len(w) >= 5:
+            out.setdefault((w[0], "".join(sorted(w))), set()).add(w)
+    return out
+
+
+def _scrambled_reading(word: str) -> str | None:
+    """The violent word ``word`` spells with its inner letters scrambled ("kcisk": kicks), when exactly one
+    does and no English word does: two swaps are past the one-edit readings, and people read such words."""
+    if len(word) < 5 or not word.isalpha():
+        return None
+    key = (word[0], "".join(sorted(word)))
+    hits = [t for t in load_lexicon().violent_forms if len(t) == len(word) and (t[0], "".join(sorted(t))) == key]
+    return hits[0] if len(hits) == 1 and _anagrams().get(key, set()) <= set(hits) else None
+
+
 def repair_word(word: str) -> str | None:
     """A lexicon word that `word` is an obfuscation or typo of, or None."""
     lex = load_lexicon()
@@ -177,7 +197,7 @@ def repair_word(word: str) -> str | None:
         fixed = _best_reading(v)
         if fixed is not None:
             return fixed
-    return None
+    return _scrambled_reading(word)
 
 
 def normalize(text: str) -> NormText:
