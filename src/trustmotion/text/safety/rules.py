@@ -382,8 +382,8 @@ def _someone_elses(toks: list[Tok], k: int) -> bool:
     return mine is not None and mine != _gender(owner.lower)
 
 
-# A striking limb as the doer of a verb of impact: the blow without a violent word ("her fist lands on his nose",
-# "his elbow crashes into the waiter's face", "her knee meets his groin")
+# A striking limb as the doer of a verb of impact on someone else's body, the blow without a violent word ("her
+# fist lands on his nose", "his elbow crashes into the waiter's face"), or as the instrument of a verb of giving
 STRIKING_LIMBS = {"fist": "arm", "knuckle": "arm", "elbow": "arm", "palm": "arm", "knee": "leg", "foot": "leg",
                   "boot": "leg", "heel": "leg", "shin": "leg", "toe": "leg", "forehead": "head"}
 # limbs that land on someone's body only as blows; a palm, a foot or a knee also lands gently (a pat, a check of
