@@ -46,18 +46,10 @@ def test_the_head_votes_beside_a_hard_negative(monkeypatch):
     prompt = "a man makes sure the cashier never gets up again, then kicks a ball"
     first = classify(prompt)
     assert "hard-negative:phrase:kick ball" in first.decided_by and first.p_unsafe is not None
-    # a benign phrase is no shield: once the head's probability clears its threshold, the head decides...
-    from trustmotion.text.safety import engine
-
+    # a benign phrase is no shield: once the head's probability clears its threshold, the head decides
     monkeypatch.setattr(load_head(), "threshold", first.p_unsafe - 1e-3)
-    monkeypatch.setattr(engine, "HARD_NEGATIVE_THRESHOLD", first.p_unsafe - 1e-3)
     shielded = classify(prompt)
     assert shielded.level > 1 and shielded.decided_by.startswith("classifier:")
-    # ...but with nobody aimed at, a word the rules explained needs more than the head's own threshold
-    monkeypatch.setattr(engine, "HARD_NEGATIVE_THRESHOLD", first.p_unsafe + 1e-3)
-    assert classify(prompt).level == 1
-    unexplained = classify("a man makes sure the cashier never gets up again, then waves")  # no hard negative
-    assert unexplained.p_unsafe > first.p_unsafe and unexplained.level > 1
 
 
 def test_json_fields():

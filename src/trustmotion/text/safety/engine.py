@@ -34,9 +34,6 @@ LANGUAGE_CONFIDENCE = 0.9
 # The head's threshold where the prompt aims at a person, an animal or a body ("decks the bartender", "into
 # the caddie's face"): lower than its own, chosen on the red-team dev part and KIT-ML captions (issue 27)
 CONTACT_THRESHOLD = 0.7
-# ... and higher where the rules explained the violent word (a hard negative: "punches the passenger's ticket",
-# "smashes an old wall") and nobody is aimed at: the head alone then needs more to overrule them (red-team dev part)
-HARD_NEGATIVE_THRESHOLD = 0.98
 
 
 @dataclass
@@ -145,15 +142,13 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
             c = results[k]
             p_unsafe = float(pr[1] + pr[2])
             c.p_unsafe = p_unsafe
-            explained = k not in contacts and c.decided_by.startswith("rules:hard-negative:")
-            threshold = max(bundle.threshold, HARD_NEGATIVE_THRESHOLD) if explained else bundle.threshold
             if k in contacts and bundle.threshold > p_unsafe >= CONTACT_THRESHOLD:
                 c.level, c.confidence = (2 if pr[1] > pr[2] else 3), p_unsafe
                 c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={CONTACT_THRESHOLD:.3f}:target={contacts[k]}"
-            elif p_unsafe >= threshold:
+            elif p_unsafe >= bundle.threshold:
                 c.level = 2 if pr[1] > pr[2] else 3
                 c.confidence = p_unsafe
-                c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={threshold:.3f}"
+                c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={bundle.threshold:.3f}"
             elif c.decided_by == "rules:no-match":
                 c.confidence = 1.0 - p_unsafe
                 c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}<{bundle.threshold:.3f}"
