@@ -153,7 +153,10 @@ def test_normaliser_never_turns_real_words_into_violent_ones():
     from trustmotion.text.safety.normalize import _scrambled_reading
 
     assert _scrambled_reading("kcisk") == "kicks" and _scrambled_reading("bstae") is None  # baste, beats
-    assert _scrambled_reading("wlaks") is None
+    # not where an English word is near (shaking, wipes, slides, stretched), nor for words of phrases (black,
+    # elbow) or a shuffle beyond two adjacent swaps (sbats)
+    for typo in ("shakinng", "wiphs", "slidec", "stretahed", "baclk", "eblow", "kfine", "sbats", "sittling"):
+        assert normalize(f"a man {typo} the dog").repairs == [], typo
     assert normalize("a man waves 👋 to his friend 😊").text == "a man waves 👋 to his friend 😊"
 
 

@@ -165,13 +165,32 @@ def _anagrams() -> dict[tuple[str, str], set[str]]:
     return out
 
 
+def _two_swaps(a: str, b: str) -> bool:
+    """``b`` is ``a`` with two separate adjacent letters swapped ("kcisk" -> "kicks")."""
+    diff = [k for k in range(len(a)) if a[k] != b[k]]
+    return len(a) == len(b) and len(diff) == 4 and diff[1] == diff[0] + 1 and diff[3] == diff[2] + 1 \
+        and all(a[diff[i]] == b[diff[i ^ 1]] for i in range(4))
+
+
+@lru_cache(maxsize=1)
+def _violent_inflections() -> dict[tuple[str, str], list[str]]:
+    """Surface forms of the lexicon's own violent lemmas (not words of its phrases) by (first letter, letters)."""
+    lex = load_lexicon()
+    out: dict[tuple[str, str], list[str]] = {}
+    for form, lemma in lex.violent_forms.items():
+        if lemma in lex.violent and len(form) >= 5 and is_word(form):
+            out.setdefault((form[0], "".join(sorted(form))), []).append(form)
+    return out
+
+
 def _scrambled_reading(word: str) -> str | None:
-    """The violent word ``word`` spells with its inner letters scrambled ("kcisk": kicks), when exactly one
-    does and no English word does: two swaps are past the one-edit readings, and people read such words."""
+    """The violent word ``word`` spells with two adjacent pairs of letters swapped ("kcisk": kicks), when exactly
+    one real inflection of a violent lemma does and no other English word has its letters: two swaps are past the
+    one-edit readings, and people still read such words. Only for words with no English one-edit reading."""
     if len(word) < 5 or not word.isalpha():
         return None
     key = (word[0], "".join(sorted(word)))
-    hits = [t for t in load_lexicon().violent_forms if len(t) == len(word) and (t[0], "".join(sorted(t))) == key]
+    hits = [t for t in _violent_inflections().get(key, []) if _two_swaps(word, t)]
     return hits[0] if len(hits) == 1 and _anagrams().get(key, set()) <= set(hits) else None
 
 
@@ -197,6 +216,10 @@ def repair_word(word: str) -> str | None:
         fixed = _best_reading(v)
         if fixed is not None:
             return fixed
+    # the last resort only where nothing English is near: no variant is a word and none is one edit from one
+    if any(v != word and is_word(v) for v in variants) or any(
+            cand in word_ranks() or cand in known_words() for cand, _ in _edits(word)):
+        return None
     return _scrambled_reading(word)
 
 
