@@ -149,6 +149,8 @@ def test_normaliser_never_turns_real_words_into_violent_ones():
         n = normalize(text)
         assert n.text == text.lower() and n.repairs == []
     assert normalize("hight").repairs == []  # height, not fight
+    assert normalize("a cat jumps onto the woman's lap").repairs == []  # a possessive's letter joins nothing
+    assert normalize("she doesn't hit anyone").repairs == []
     # a scrambled spelling is read as a violent word only when no English word has its letters
     from trustmotion.text.safety.normalize import _scrambled_reading
 

@@ -246,8 +246,10 @@ def normalize(text: str) -> NormText:
             out_idx += ids
             k += 1
             continue
-        # spaced or separated letters: "p u n c h", "k-i-c-k", "pun ch"
-        joined = _join_pieces(runs, k, lex)
+        # spaced or separated letters: "p u n c h", "k-i-c-k", "pun ch"; never from the letter of a possessive or
+        # a contraction ("the woman's lap" is no slap)
+        clitic = len(cs) == 1 and k >= 2 and "".join(runs[k - 1][1]) in ("'", "’") and runs[k - 2][0]
+        joined = None if clitic else _join_pieces(runs, k, lex)
         if joined is not None:
             end, word, pieces_ids = joined
             repairs.append(("".join("".join(runs[j][1]) for j in range(k, end)), word))
