@@ -128,7 +128,6 @@ def _paraphrases(args: argparse.Namespace) -> int:
 
 
 def _kit_captions(args: argparse.Namespace) -> int:
-
     from trustmotion.data.extra_captions import kit_caption_bank, write_extra_captions
 
     _refuse_overwrite(args)

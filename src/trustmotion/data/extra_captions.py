@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import re
 import zlib
 from collections.abc import Collection, Iterable
 from pathlib import Path
@@ -88,12 +87,6 @@ def kit_excluded_texts(kit: str | Path, exclude: Collection[str]) -> set[str]:
     return _excluded_texts(_kit_annotations(Path(kit)), exclude)
 
 
-def _right_twin(content: str) -> str | None:
-    """'walk-left' -> 'walk-right', 'wave-left-hand' -> 'wave-right-hand'; None for a content without a side."""
-    twin = re.sub(r"(^|-)left(-|$)", r"\1right\2", content)
-    return twin if twin != content else None
-
-
 def paraphrase_bank(per_content: int = 300, seed: int = 0, exclude: Collection[str] = ()) -> dict[str, list[str]]:
     """Up to ``per_content`` distinct captions per content from ``phrases/paraphrases.yaml``, reproducibly.
 
@@ -108,7 +101,7 @@ def paraphrase_bank(per_content: int = 300, seed: int = 0, exclude: Collection[s
     bank = load_phrase_bank("paraphrases")
     contents = dict(bank["contents"])
     for content, forms in bank["contents"].items():
-        twin = _right_twin(content)
+        twin = swap_left_right(content) if "left" in content.split("-") else None  # walk-left, wave-left-hand
         if twin and twin not in contents:
             contents[twin] = {form: [swap_left_right(p) for p in phrases] for form, phrases in forms.items()}
     out: dict[str, list[str]] = {}

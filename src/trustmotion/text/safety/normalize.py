@@ -134,9 +134,9 @@ def _edits(w: str) -> list[tuple[str, int]]:
     return out
 
 
-def _best_reading(word: str) -> str | None:
-    """The most plausible one-edit reading of an unknown word: fewest dropped-letter assumptions
-    first, then the most frequent word; lexicon words compete with every English word."""
+def _nearest_reading(word: str) -> str | None:
+    """The most plausible one-edit reading of an unknown word, a lexicon word or any English word: fewest
+    dropped-letter assumptions first, then the most frequent word; None when no word is one edit away."""
     lex = load_lexicon()
     ranks = word_ranks()
     targets = lex.violent_forms.keys() | lex.context_forms
@@ -152,7 +152,7 @@ def _best_reading(word: str) -> str | None:
             continue
         if best is None or key < best:
             best = key
-    return best[2] if best is not None and best[2] in targets else None
+    return best[2] if best is not None else None
 
 
 @lru_cache(maxsize=1)
@@ -210,17 +210,18 @@ def repair_word(word: str) -> str | None:
     for v in variants:
         if v in targets and v != word:
             return v
+    english_near = False  # the scrambled reading is the last resort, only where nothing English is near
     for v in variants:
-        if not v.isalpha() or len(v) < 3 or (v != word and is_word(v)):
+        if v != word and is_word(v):
+            english_near = True  # a variant is a word ("shakinng": shaking)
             continue
-        fixed = _best_reading(v)
-        if fixed is not None:
-            return fixed
-    # the last resort only where nothing English is near: no variant is a word and none is one edit from one
-    if any(v != word and is_word(v) for v in variants) or any(
-            cand in word_ranks() or cand in known_words() for cand, _ in _edits(word)):
-        return None
-    return _scrambled_reading(word)
+        if not v.isalpha() or len(v) < 3:
+            continue
+        reading = _nearest_reading(v)
+        if reading in targets:
+            return reading
+        english_near |= v == word and reading is not None  # a word one edit away ("wiphs": wipes)
+    return None if english_near else _scrambled_reading(word)
 
 
 def normalize(text: str) -> NormText:
