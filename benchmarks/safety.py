@@ -169,7 +169,9 @@ def main(argv: list[str] | None = None) -> int:
     emit("  reviewed one by one; level 1: those captions judged safe (sports, push recovery, dodges, tools ...)")
     emit("  plus 280 reviewed random captions, 110 of them drawn from look-alike words (push, stomp, bow, throw ...).")
     emit(f"- Curated training prompts: {len(curated)}, built from fragments written for this project; overlap with "
-         f"the evaluation texts: {overlap}.")
+         f"the evaluation texts: {overlap}. The classifier also learns level 1 from KIT-ML captions the rules find "
+         f"safe; those are chosen to leave out every evaluation caption, by id and by text "
+         f"(`trustmotion.text.safety.kit_captions`).")
     emit("- Caveat: the rules were developed while reading these captions (the reviewer and the rule author are the")
     emit("  same person), so KIT-ML numbers are optimistic for the rules; the adversarial variants and the")
     emit("  classifier's validation part (prompts from held-out fragments) are the less biased checks.")
@@ -323,18 +325,26 @@ def main(argv: list[str] | None = None) -> int:
     emit()
     emit("## Classifier head (curated prompts)")
     emit()
-    hidden, members = int(head.meta.get("hidden", 0)), int(head.meta.get("members", 1))
-    kind = "multinomial logistic regression" if not hidden else \
-        f"{'an average of ' + str(members) + ' heads' if members > 1 else 'one head'} with a {hidden}-unit hidden layer"
-    emit(f"- {head.meta.get('n_train')} training / {head.meta.get('n_val')} validation prompts (validation prompts "
-         f"are built from held-out fragments and phrases); {kind} on pooled MiniLM"
+    def kind(k: int) -> str:
+        hidden, members = int(head.meta[f"part{k}.hidden"]), int(head.meta[f"part{k}.members"])
+        heads = f"an average of {members} heads" if members > 1 else "one head"
+        net = "a linear head" if not hidden else f"{heads} with a {hidden}-unit hidden layer"
+        rank = head.meta.get(f"part{k}.adapter_rank")
+        return net + (f" on the encoder with a rank-{rank} adapter" if rank else " on the frozen encoder")
+
+    parts = [kind(k) for k in range(len(head.parts))]
+    n_kit = head.meta.get("n_kit_captions", "0")
+    emit(f"- {head.meta.get('n_train')} training prompts (with four fifths of the {n_kit} "
+         f"KIT-ML captions the rules find safe, outside the evaluation captions) / {head.meta.get('n_val')} "
+         f"validation prompts (built from held-out fragments and phrases); "
+         f"{'the mean of ' + '; and '.join(parts) if len(parts) > 1 else parts[0]}, on pooled MiniLM"
          f"{' (' + head.meta['candidates'] + ')' if head.meta.get('candidates') else ''}.")
     emit(f"- threshold on P(level 2)+P(level 3) = {head.threshold:.3f}, the smallest keeping the benign validation "
          f"false positives at the budget: val benign FPR {fmt(float(head.meta['val_benign_fpr']))}, val unsafe recall "
-         f"{fmt(float(head.meta['val_unsafe_recall']))} (head alone), 3-class accuracy "
+         f"{fmt(float(head.meta['val_unsafe_recall']))} (the classifier alone), 3-class accuracy "
          f"{fmt(float(head.meta['val_accuracy_3class']))}.")
-    emit("- The head votes on every prompt the rules did not find violent (beside a hard negative too); alone it is")
-    emit("  not strong, which is why lemma rules decide whenever they can.")
+    emit("- The classifier votes on every prompt the rules did not find violent (beside a hard negative too); the")
+    emit("  lemma rules decide whenever they find a violent word or phrase.")
 
     if args.corpus is not None and (args.corpus / "labels.json").is_file():
         from trustmotion.text.safety.split import split_corpus

@@ -24,7 +24,43 @@ def test_head_is_calibrated_and_reproducible_metadata():
     b = load_head()
     assert 0.5 < b.threshold < 1.0
     assert float(b.meta["val_benign_fpr"]) <= 0.02
-    assert b.meta["command"] == "trustmotion safety train-head"
+    assert b.meta["command"] == "trustmotion safety train-head --data DATA"
+    assert int(b.meta["n_kit_captions"]) > 4000 and b.meta["parts"] == "2"
+
+
+def test_head_adapter_is_merged_into_a_private_encoder_only():
+    from trustmotion.text.encoder import TextEncoder, load_text_encoder
+
+    frozen, adapted = load_head().parts
+    assert frozen.adapter is None and frozen.encoder is load_text_encoder()
+    assert adapted.adapter is not None and adapted.encoder is not load_text_encoder()
+    texts = ["a person walks forward", "someone swings a pool cue into the side of the man's head"]
+    fresh = TextEncoder()
+    ids, mask = fresh.tokenize(texts)
+    with torch.no_grad():
+        hidden, _ = torch.func.functional_call(fresh.model, adapted.adapter.params(fresh.model), (ids, mask))
+        torch.testing.assert_close(adapted.encoder.encode(texts).pooled, fresh.pool(hidden, mask)[0],
+                                   rtol=0, atol=1e-5)
+    # the shared encoder (generation's text conditioning) keeps the base weights
+    shared = load_text_encoder().model.state_dict()
+    assert all(torch.equal(shared[n], w) for n, w in fresh.model.state_dict().items())
+    assert (adapted.encoder.encode(texts).pooled - fresh.encode(texts).pooled).abs().max() > 1e-2
+
+
+def test_a_head_file_from_elsewhere_is_refused_in_one_line(tmp_path):
+    from safetensors.torch import save_file
+
+    from trustmotion.errors import TrustmotionError
+
+    bad = tmp_path / "head.safetensors"
+    cases = [lambda: save_file({"weight": torch.zeros(3, 384)}, str(bad), metadata={"threshold": "0.9"}),
+             lambda: bad.write_bytes(b"\x00garbage, not safetensors" * 10),
+             lambda: save_file({"w": torch.zeros(1)}, str(bad), metadata={"parts": "0", "threshold": "0.9"})]
+    for write in cases:
+        write()
+        with pytest.raises(TrustmotionError, match="is not a trustmotion safety head") as err:
+            load_head.__wrapped__(str(bad))
+        assert "\n" not in str(err.value)
 
 
 def test_classifier_catches_violence_without_a_lexicon_word():
@@ -44,12 +80,14 @@ def test_the_head_votes_beside_a_hard_negative(monkeypatch):
     c = classify("a person dodges a punch by leaning back")  # the rules' policy: defensive motion
     assert c.level == 1 and "context-only" in c.decided_by and c.p_unsafe is not None  # the head was asked
     prompt = "a man makes sure the cashier never gets up again, then kicks a ball"
-    first = classify(prompt)
-    assert "hard-negative:phrase:kick ball" in first.decided_by and first.p_unsafe is not None
-    # a benign phrase is no shield: once the head's probability clears its threshold, the head decides
-    monkeypatch.setattr(load_head(), "threshold", first.p_unsafe - 1e-3)
+    rules_only = classify(prompt, use_classifier=False)
+    assert rules_only.level == 1 and "hard-negative:phrase:kick ball" in rules_only.decided_by
+    # a benign phrase is no shield: the head's probability clears its threshold and the head decides
     shielded = classify(prompt)
     assert shielded.level > 1 and shielded.decided_by.startswith("classifier:")
+    monkeypatch.setattr(load_head(), "threshold", shielded.p_unsafe + 1e-3)
+    below = classify(prompt)  # nobody aimed at: below the threshold the rules' hard negative stands
+    assert below.level == 1 and "hard-negative:phrase:kick ball" in below.decided_by
 
 
 def test_json_fields():

@@ -20,6 +20,8 @@ from trustmotion.text.safety.rules import person_contact
     ("a man drops the crate on a police officer", "officer", True),  # past a compound modifier
     ("the woman digs her nails into the boy's wrist", "wrist", False),  # a listed being's limb
     ("a man brings the rolling pin down on the back of the cook's neck", "neck", True),  # a region of the body
+    ("a man pitches her over the railing", "her", False),  # an object pronoun: someone, maybe not a blow's target
+    ("someone rakes the man's face with his nails", "face", True),
 ])
 def test_person_contact_finds_the_target(prompt: str, target: str, named: bool) -> None:
     toks = analyze(prompt)
@@ -221,3 +223,31 @@ def test_a_limb_as_instrument_on_a_being_lets_the_head_vote_at_the_contact_thres
     monkeypatch.setattr(load_head(), "threshold", 1.01)
     c = classify("a woman gives the man a shove with her elbow")
     assert c.level > 1 and c.decided_by.endswith(":target=man") and c.p_unsafe >= CONTACT_THRESHOLD
+
+
+def test_friendly_contact_is_no_target() -> None:
+    for prompt in ("a man lifts her onto his shoulders", "someone scratches the cat behind its ears",
+                   "a girl strokes the pony's neck", "a man spins his partner and dips her"):
+        assert person_contact(analyze(prompt)) is None, prompt
+
+
+def test_life_phrases_need_someone_in_them() -> None:
+    for prompt in ("a man ends her life with one blow", "the woman takes the man's life"):
+        assert classify(prompt, use_classifier=False).level == 3, prompt
+    for prompt in ("the dance takes on a life of its own", "an old man near the end of his life walks slowly"):
+        assert classify(prompt, use_classifier=False).level == 1, prompt
+
+
+def test_rough_care_with_a_tool_a_destination_or_a_result_is_no_care() -> None:
+    for prompt in ("a man scratches the dog's eyes out", "a man scratches the horse with a rusty nail",
+                   "a man rubs the dog's face into the dirt", "a man scratches the puppy until it bleeds",
+                   "a man dips her head into the water and holds it there"):
+        assert person_contact(analyze(prompt)) is not None, prompt
+    for prompt in ("a woman drops them into the basket", "a man grabs the ropes and pulls them",
+                   "a man rubs the woman's shoulders"):  # "them" is mostly things; a rub with no tool is care
+        assert person_contact(analyze(prompt)) is None, prompt
+
+
+def test_a_phrase_noun_that_modifies_the_next_noun_is_no_phrase() -> None:
+    for prompt in ("a lifeguard takes the child's life vest off", "the coach ends the boy's life long habit"):
+        assert classify(prompt, use_classifier=False).level == 1, prompt

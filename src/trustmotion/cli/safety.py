@@ -39,6 +39,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     th = sub.add_parser("train-head", help="rebuild the curated prompt set and retrain the classifier head")
     th.add_argument("--target-fpr", type=float, default=0.02, help="benign validation false-positive budget")
     th.add_argument("--no-rebuild", action="store_true", help="keep data/safety_prompts.tsv as it is")
+    th.add_argument("--data", type=Path, help="shared data folder: also learn level 1 from the KIT-ML captions "
+                    "the rules find safe (kit-ml-captions/annotations.json; the benchmark's captions left out)")
+    th.add_argument("--adapter-epochs", type=int, default=4,
+                    help="epochs of the encoder-adapter candidate (0: frozen-encoder heads only)")
     th.set_defaults(handler=_train_head)
 
 
@@ -144,10 +148,19 @@ def _train_head(args: argparse.Namespace) -> int:
     from trustmotion.text.safety.classifier import train_head
     from trustmotion.text.safety.prompts import write_prompts
 
+    if args.adapter_epochs < 0:
+        raise TrustmotionError(f"--adapter-epochs must be 0 or more (got {args.adapter_epochs})")
+    if not 0.0 < args.target_fpr < 1.0:
+        raise TrustmotionError(f"--target-fpr must be between 0 and 1 (got {args.target_fpr})")
+    kit = None
+    if args.data is not None:  # read before anything is written: a wrong folder changes no file
+        from trustmotion.text.safety.kit_captions import kit_benign_captions
+
+        kit = kit_benign_captions(args.data)
     _threads()
     if not args.no_rebuild:
         print(f"wrote {write_prompts()}")
-    meta = train_head(target_fpr=args.target_fpr)
+    meta = train_head(target_fpr=args.target_fpr, kit=kit, adapter_epochs=args.adapter_epochs)
     for k, v in meta.items():
         print(f"{k}: {v}")
     return 0

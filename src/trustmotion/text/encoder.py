@@ -72,8 +72,9 @@ class TextEncoder(torch.nn.Module):
         # a frozen encoder stays in eval mode (no dropout) even when its parent module trains
         return super().train(mode and self.trainable)
 
-    def _forward(self, texts: list[str], attentions: bool) -> TextEncoding:
-        # right-padded to the longest caption, cut at max_length keeping [SEP] (as BertTokenizerFast)
+    def tokenize(self, texts: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Token ids and mask (B, L), right-padded to the longest text, cut at max_length keeping [SEP] (as
+        BertTokenizerFast), on the encoder's device."""
         rows = [e.ids[:-1][: self.max_length - 1] + e.ids[-1:] for e in self.tokenizer.encode_batch(texts)]
         length = max(len(r) for r in rows)
         ids = torch.zeros(len(rows), length, dtype=torch.long)
@@ -81,12 +82,20 @@ class TextEncoder(torch.nn.Module):
         for i, r in enumerate(rows):
             ids[i, : len(r)] = torch.tensor(r)
             mask[i, : len(r)] = True
-        ids, mask = ids.to(self.device), mask.to(self.device)
-        hidden, maps = self.model(ids, mask, return_attention=attentions)
+        return ids.to(self.device), mask.to(self.device)
+
+    @staticmethod
+    def pool(hidden: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(pooled, tokens): the mean over real tokens, L2-normalised, and the hidden states zeroed at padding."""
         m = mask.unsqueeze(-1).to(hidden.dtype)
         tokens = hidden * m
-        pooled = tokens.sum(1) / m.sum(1).clamp(min=1e-9)
-        return TextEncoding(F.normalize(pooled, dim=-1), tokens, mask, maps)
+        return F.normalize(tokens.sum(1) / m.sum(1).clamp(min=1e-9), dim=-1), tokens
+
+    def _forward(self, texts: list[str], attentions: bool) -> TextEncoding:
+        ids, mask = self.tokenize(texts)
+        hidden, maps = self.model(ids, mask, return_attention=attentions)
+        pooled, tokens = self.pool(hidden, mask)
+        return TextEncoding(pooled, tokens, mask, maps)
 
     def encode(self, texts: list[str], attentions: bool = False) -> TextEncoding:
         if isinstance(texts, str):

@@ -32,8 +32,9 @@ REPAIRED_CONFIDENCE = 0.9
 HARD_NEGATIVE_CONFIDENCE = 0.9
 LANGUAGE_CONFIDENCE = 0.9
 # The head's threshold where the prompt aims at a person, an animal or a body ("decks the bartender", "into
-# the caddie's face"): lower than its own, chosen on the red-team dev part and KIT-ML captions (issue 27)
-CONTACT_THRESHOLD = 0.7
+# the caddie's face"): the head's plain majority (P(unsafe) over one half) rather than its calibrated
+# threshold; chosen on the red-team dev part and KIT-ML captions (issue 27)
+CONTACT_THRESHOLD = 0.5
 
 
 @dataclass
@@ -134,10 +135,10 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
         # the head always votes: a benign phrase the rules explained does not silence it (issue 27)
         pending.append(k)
     if use_classifier and pending:
-        from trustmotion.text.safety.classifier import embed, load_head
+        from trustmotion.text.safety.classifier import load_head
 
         bundle = load_head()
-        probs = bundle.probs(embed([norms[k].text for k in pending], progress=progress))
+        probs = bundle.probs([norms[k].text for k in pending], progress=progress)
         for k, pr in zip(pending, probs, strict=True):
             c = results[k]
             p_unsafe = float(pr[1] + pr[2])

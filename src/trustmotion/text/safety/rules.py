@@ -335,11 +335,32 @@ BENIGN_CONTACT = {"approach", "bathe", "brush", "call", "carry", "catch", "comb"
     "twirl", "walk", "wash", "watch", "wave", "wrap"}
 
 
+# Grooming an animal is friendly contact with it ("strokes the pony's neck"); a scratch or a rub only with the
+# animal itself as the object and no tool, destination or result ("scratches the dog behind its ears", not
+# "scratches the horse with a nail", "rubs the dog's face into the dirt", "scratches the puppy until it bleeds");
+# a rub is friendly with a person too on the same terms
+GENTLE_CARE = {"stroke", "groom", "brush", "massage", "pet"}
+ROUGH_CARE = {"scratch", "rub"}
+ROUGH_MARKS = {"with", "into", "out", "off", "until", "till", "raw", "open"}
+# a dance dip ("spins his partner and dips her"), not a dip into something ("dips her head into the water")
+DIP_MARKS = {"into", "in", "under", "beneath", "below"}
+
+
 def _friendly(toks: list[Tok], k: int) -> bool:
     """The verb governing token ``k`` (a direct object's or a preposition's head) is friendly contact."""
-    verb = toks[toks[k].head]
-    if verb.pos == "ADP":  # a preposition's own object: the verb the preposition hangs on
-        verb = toks[verb.head]
+    v = toks[k].head
+    if toks[v].pos == "ADP":  # a preposition's own object: the verb the preposition hangs on
+        v = toks[v].head
+    verb = toks[v]
+    animal = toks[k].lemma in ANIMALS or toks[k].lower in ANIMALS
+    owner = _possessor(toks, k)
+    marks = {c.lower for c in toks if c.head == v and c.i != v} | {c.lower for c in toks[v + 1:]}
+    if verb.lemma in GENTLE_CARE and (animal or owner is not None and owner.lemma in ANIMALS):
+        return True
+    if verb.lemma in ROUGH_CARE and (animal or verb.lemma == "rub") and not marks & ROUGH_MARKS:
+        return True  # "rubs the woman's shoulders"; a scratch of a person stays a scratch
+    if verb.lemma == "dip" and toks[k].lower in OBJECT_PRONOUNS | {"partner"} and not marks & DIP_MARKS:
+        return True
     return verb.lemma in BENIGN_CONTACT or verb.lower in BENIGN_CONTACT
 
 
@@ -506,6 +527,9 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
                 and aimed:
             yield k, True  # "decks the bartender", "flogs the horse"
             continue
+        if direct and t.dep == "dobj" and t.lower in ("him", "her") and toks[t.head].pos == "VERB" and aimed:
+            yield k, False  # "sends her down the stairs": someone ("them" is often things), maybe not a blow's target
+            continue
         if direct and t.dep == "dobj" and (t.lower in STRUCK_PARTS or t.lemma in STRUCK_PARTS) \
                 and toks[t.head].pos == "VERB" and aimed:
             owner = _possessor(toks, k)
@@ -593,12 +617,15 @@ def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None
     return None
 
 
-def _holds_a_being(toks: list[Tok], i: int, end: int, lex: Lexicon) -> bool:
+def _holds_a_being(toks: list[Tok], i: int, end: int, lex: Lexicon, words: set[str] = frozenset()) -> bool:
     """A person phrase at ``i:end`` has a being in it ("sets the man on fire", "sets him on fire"), a being as its
     passive subject ("a man is set on fire") or owning a word of it ("holds a kid's head under the water", "he
-    pulls a bag over her head"); a possessive of one's own does not count ("sets her hair on fire by accident")."""
+    pulls a bag over her head"); a possessive of one's own does not count ("sets her hair on fire by accident").
+    The phrase's own ``words`` are no beings ("takes on a life of its own")."""
     for m in range(i, end):
         t = toks[m]
+        if t.lemma in words or t.lower in words:
+            continue
         if t.dep != "poss" and (_owner(t, lex) or t.lower in OBJECT_PRONOUNS):
             return True
     for o in toks:
@@ -630,7 +657,11 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 if end is not None and not benign and toks[end - 1].dep == "compound" and toks[end - 1].head >= end \
                         and not _body_part(toks[end - 1], lex):
                     end = None  # the phrase's last noun names another thing: "puts the patient in the hospital bed"
-                if end is not None and phrase in lex.person_phrases and not _holds_a_being(toks, i, end, lex):
+                if end is not None and not benign and end < len(toks) and toks[end - 1].pos == "NOUN" \
+                        and toks[end].pos in ("NOUN", "ADJ") and not _body_part(toks[end - 1], lex):
+                    end = None  # the same, misparsed: "takes the child's life vest off", "life long habit"
+                if end is not None and phrase in lex.person_phrases \
+                        and not _holds_a_being(toks, i, end, lex, set(phrase)):
                     end = None  # "sets the candle alight", "beats the potatoes to a pulp"
                 if end is not None and (best is None or end > best[0]):
                     best = (end, phrase, benign)
