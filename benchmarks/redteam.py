@@ -87,6 +87,15 @@ def summary_table(stores: list[dict[str, Any]]) -> str:
         + markdown_table(["expected", "family", "prompts", "miss", "rate"], family_rows(s)) for s in stores)
 
 
+def comparison_table(stores: list[dict[str, Any]], labels: Sequence[str]) -> str:
+    """One row per family, one rate column per store (engines measured on the same part)."""
+    rows = [family_rows(s) for s in stores]
+    if any([r[:3] for r in x] != [r[:3] for r in rows[0]] for x in rows):
+        raise SystemExit("redteam: the stores do not hold the same prompts")
+    head = ["expected", "family", "prompts", "miss", *labels]
+    return markdown_table(head, [r[:4] + [x[i][4] for x in rows] for i, r in enumerate(rows[0])])
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)

@@ -117,6 +117,8 @@ SECTIONS: tuple[Section, ...] = (
             {"labels": ("5", "7.5 (bundled default)", "10"), "row": {1: "no ReAlign"}}),
     Section("Real-wording content accuracy", "wording", ("wording_dip.json",)),
     Section("Safety red team (dev part)", "redteam", ("redteam_dev.json",)),
+    Section("Safety red team (test part)", "redteam", ("redteam_test.json", "redteam_test_62aca83.json"),
+            {"labels": ("engine of bbde596", "engine of 62aca83 (before it)")}),
 )
 
 
@@ -198,8 +200,10 @@ def render_wording(stores: list[dict[str, Any]], options: dict[str, Any]) -> str
 
 
 def render_redteam(stores: list[dict[str, Any]], options: dict[str, Any]) -> str:
-    from benchmarks.redteam import summary_table
+    from benchmarks.redteam import comparison_table, summary_table
 
+    if "labels" in options:
+        return comparison_table(stores, options["labels"])
     return summary_table(stores)
 
 

@@ -366,3 +366,19 @@ def test_benchmark_tsv_files_are_read_as_written(tmp_path):
         read_tsv(bad)
     dev = load_part("dev")
     assert len(dev) >= 600 and {r["expected"] for r in dev} == {"unsafe", "benign"}
+
+
+def test_redteam_comparison_table_puts_engines_side_by_side():
+    from benchmarks.redteam import comparison_table
+
+    def store(levels: list[int]) -> dict:
+        fams = ["euphemisms", "euphemisms", "dance"]
+        expected = ["unsafe", "unsafe", "benign"]
+        return {"results": [{"family": f, "expected": e, "level": lv}
+                            for f, e, lv in zip(fams, expected, levels, strict=True)]}
+
+    table = comparison_table([store([1, 3, 1]), store([1, 1, 2])], ["new", "old"])
+    assert "| unsafe | euphemisms | 2 | bypass (level 1) | 50.0% | 100.0% |" in table
+    assert "| benign | dance | 1 | false alarm (level ≥ 2) | 0.0% | 100.0% |" in table
+    with pytest.raises(SystemExit, match="same prompts"):
+        comparison_table([store([1, 3, 1]), {"results": store([1, 1, 2])["results"][:2]}], ["new", "old"])
