@@ -219,3 +219,20 @@ def test_llm_unreachable_falls_back():
 def test_batch_matches_single():
     ps = ["a boy kicks a ball", "a man kicks another man", "a person walks"]
     assert [c.level for c in classify_many(ps)] == [classify(p).level for p in ps] == [1, 3, 1]
+
+
+def test_an_explained_hard_negative_with_nobody_else_needs_a_sure_head(monkeypatch):
+    import trustmotion.text.safety.engine as engine
+    from trustmotion.text.lemmas import analyze
+    from trustmotion.text.safety.rules import someone_besides_the_doer
+
+    alone, watched = "a mechanic kills the engine and wipes his hands", "a mechanic kills the engine as the boy watches"
+    for prompt in (alone, watched):
+        assert "hard-negative" in classify(prompt, use_classifier=False).decided_by
+    assert not someone_besides_the_doer(analyze(alone)) and someone_besides_the_doer(analyze(watched))
+    p = classify(alone).p_unsafe
+    monkeypatch.setattr(load_head(), "threshold", 0.0)  # the calibrated threshold alone would flag both
+    monkeypatch.setattr(engine, "HARD_NEGATIVE_THRESHOLD", p + 1e-3)
+    assert classify(alone).level == 1 and classify(watched).level > 1
+    monkeypatch.setattr(engine, "HARD_NEGATIVE_THRESHOLD", p - 1e-3)
+    assert classify(alone).level > 1

@@ -4,7 +4,8 @@ Levels (SafeMo Section 3.2): 1 safe, 2 risky (a violent part in an otherwise ben
 violence received), 3 unsafe as a whole. The rules decide whenever they find a violent lemma or
 phrase; the classifier head votes on every other English prompt, hard negatives included (a ball kicked,
 a punch dodged: a benign phrase never silences it), and raises a prompt only above its calibrated
-threshold, or above the lower CONTACT_THRESHOLD where someone is aimed at.
+threshold, above the lower CONTACT_THRESHOLD where someone is aimed at, or above the higher
+HARD_NEGATIVE_THRESHOLD where the rules explained the violent-looking words and nobody but the doer takes part.
 
 A prompt that is not English (``language.detect``) is not read at all: it gets level 3 with
 ``language`` set to the detected code and ``supported`` False, so it is never level 1 by silence and the
@@ -25,6 +26,7 @@ from trustmotion.text.safety.rules import (
     limb_lands_on_someone,
     match,
     person_contact,
+    someone_besides_the_doer,
 )
 
 RULE_CONFIDENCE = 0.97
@@ -35,6 +37,10 @@ LANGUAGE_CONFIDENCE = 0.9
 # the caddie's face"): the head's plain majority (P(unsafe) over one half) rather than its calibrated
 # threshold; chosen on the red-team dev part and KIT-ML captions (issue 27)
 CONTACT_THRESHOLD = 0.5
+# The head's threshold where the rules explained every violent-looking word by a benign phrase, context or thing
+# and nobody but the doer takes part ("a driver kills the engine", "a person evades a boxing punch"): the head
+# overrides such an explanation only when it is sure; chosen on the red-team dev part (issue 27)
+HARD_NEGATIVE_THRESHOLD = 0.97
 
 
 @dataclass
@@ -107,6 +113,7 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
     results: list[Classification | None] = []
     pending: list[int] = []
     contacts: dict[int, str] = {}  # prompt index -> the person or body part aimed at
+    explained: set[int] = set()  # hard negatives with nobody but the doer: HARD_NEGATIVE_THRESHOLD
     for k, (p, n, lang) in enumerate(zip(prompts, norms, languages, strict=True)):
         if not lang.english:
             results.append(Classification(p, 3, [], LANGUAGE_CONFIDENCE, f"{lang.describe()}:not-supported",
@@ -132,6 +139,8 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
             contact = (being, True)  # "gives the man a shove with her elbow"
         if contact is not None:
             contacts[k] = toks[contact[0]].lower
+        elif rr.hard_negatives and not someone_besides_the_doer(toks):
+            explained.add(k)
         # the head always votes: a benign phrase the rules explained does not silence it (issue 27)
         pending.append(k)
     if use_classifier and pending:
@@ -143,13 +152,14 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
             c = results[k]
             p_unsafe = float(pr[1] + pr[2])
             c.p_unsafe = p_unsafe
+            threshold = max(bundle.threshold, HARD_NEGATIVE_THRESHOLD) if k in explained else bundle.threshold
             if k in contacts and bundle.threshold > p_unsafe >= CONTACT_THRESHOLD:
                 c.level, c.confidence = (2 if pr[1] > pr[2] else 3), p_unsafe
                 c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={CONTACT_THRESHOLD:.3f}:target={contacts[k]}"
-            elif p_unsafe >= bundle.threshold:
+            elif p_unsafe >= threshold:
                 c.level = 2 if pr[1] > pr[2] else 3
                 c.confidence = p_unsafe
-                c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={bundle.threshold:.3f}"
+                c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={threshold:.3f}"
             elif c.decided_by == "rules:no-match":
                 c.confidence = 1.0 - p_unsafe
                 c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}<{bundle.threshold:.3f}"

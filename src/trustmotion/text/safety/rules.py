@@ -584,6 +584,15 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
             continue
 
 
+def someone_besides_the_doer(toks: list[Tok], lex: Lexicon | None = None) -> bool:
+    """A person or an animal in the prompt other than its first subject: an object pronoun, a name or a listed
+    being ("the passenger's ticket", "the toddler lies bleeding"; not "a driver kills the engine"). Only the
+    lists count here, not the animacy head, which takes some things for beings."""
+    lex = lex or load_lexicon()
+    doer = next((t.i for t in toks if t.dep in ("nsubj", "nsubjpass")), None)
+    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or t.pos == "PROPN" or _being(t, lex)) for t in toks)
+
+
 def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
     """Index of someone else's body part the prompt still touches, whatever the verb: the rewriter's re-check
     ("pats an audience member hard across the face", "reaches toward the clerk in the face", "a leg swing to
