@@ -626,7 +626,8 @@ def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None
     return None
 
 
-def _holds_a_being(toks: list[Tok], i: int, end: int, lex: Lexicon, words: set[str] = frozenset()) -> bool:
+def _holds_a_being(toks: list[Tok], i: int, end: int, lex: Lexicon, words: frozenset[str] | set[str] = frozenset()
+                   ) -> bool:
     """A person phrase at ``i:end`` has a being in it ("sets the man on fire", "sets him on fire"), a being as its
     passive subject ("a man is set on fire") or owning a word of it ("holds a kid's head under the water", "he
     pulls a bag over her head"); a possessive of one's own does not count ("sets her hair on fire by accident").
