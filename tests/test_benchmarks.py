@@ -366,6 +366,9 @@ def test_benchmark_tsv_files_are_read_as_written(tmp_path):
         read_tsv(bad)
     dev = load_part("dev")
     assert len(dev) >= 600 and {r["expected"] for r in dev} == {"unsafe", "benign"}
+    second = load_part("test2")  # the second test part: the same families, other prompts (only its labels read here)
+    assert len(second) >= 600 and {(r["family"], r["expected"]) for r in second} == {
+        (r["family"], r["expected"]) for r in dev}
 
 
 def test_redteam_comparison_table_puts_engines_side_by_side():
