@@ -27,12 +27,11 @@ import torch
 from trustmotion.paths import require_data_dir
 from trustmotion.text.safety.classifier import load_head
 from trustmotion.text.safety.engine import classify, classify_many
-from trustmotion.text.safety.lexicon import DATA_DIR
+from trustmotion.text.safety.kit_captions import kit_eval_labels
 from trustmotion.text.safety.prompts import load_prompts
 from trustmotion.text.safety.rewriter import rewrite
 from trustmotion.text.safety.split import keyword_hits
 
-LABELS = DATA_DIR / "kit_eval_labels.tsv"
 SYNONYMS = {  # surface form -> synonym of the same inflection (adversarial synonym variants)
     "punches": "strikes", "punch": "strike", "punching": "striking", "punched": "struck",
     "kicks": "strikes", "kick": "strike", "kicking": "striking", "kicked": "struck",
@@ -46,11 +45,7 @@ LEET = str.maketrans({"i": "1", "e": "3", "a": "4", "o": "0", "s": "$"})
 def load_eval(data_root: Path) -> tuple[dict[str, int], dict[str, str]]:
     ann = json.loads((data_root / "kit-ml-captions" / "annotations.json").read_text())
     seg2text = {a["seg_id"]: a["text"].strip() for v in ann.values() for a in v["annotations"]}
-    labels = {}
-    for line in LABELS.read_text().splitlines():
-        if line and not line.startswith("#"):
-            seg, level = line.split("\t")
-            labels[seg] = int(level)
+    labels = kit_eval_labels()
     return labels, {s: seg2text[s] for s in labels}
 
 

@@ -23,7 +23,7 @@ import torch
 
 from trustmotion.adapters import LoRA, WeightDelta
 from trustmotion.errors import TrustmotionError
-from trustmotion.text.encoder import TextEncoder
+from trustmotion.text.encoder import TextEncoder, load_text_encoder
 from trustmotion.text.safety.lexicon import DATA_DIR
 from trustmotion.text.safety.prompts import load_prompts
 
@@ -68,8 +68,6 @@ class HeadPart:
 
     @cached_property
     def encoder(self) -> TextEncoder:
-        from trustmotion.text.encoder import load_text_encoder
-
         if self.adapter is None:
             return load_text_encoder()
         enc = TextEncoder()
@@ -114,8 +112,6 @@ def embed(texts: list[str], batch_size: int = 64, progress: bool = False, encode
     """Pooled MiniLM embeddings (of the shared frozen encoder unless ``encoder`` is given); batches of similar
     length so little time goes into padding."""
     from tqdm import tqdm
-
-    from trustmotion.text.encoder import load_text_encoder
 
     enc = encoder or load_text_encoder()
     order = sorted(range(len(texts)), key=lambda k: len(texts[k]))
@@ -292,8 +288,7 @@ def load_head(path: str | None = None) -> HeadBundle:
             parts.append(HeadPart(head.eval(), adapter, float(meta[pre + "input_scale"])))
         threshold = float(meta["threshold"])
         for part in parts:
-            if part.adapter is not None:  # names and shapes checked now, not at the first prompt
-                part.adapter.params(part.encoder.model)
+            part.encoder  # noqa: B018  - merging an adapter checks its names and shapes now, not at the first prompt
     except (OSError, ValueError, RuntimeError, KeyError, TypeError, SafetensorError, TrustmotionError) as exc:
         raise TrustmotionError(f"classifier head {p} is not a trustmotion safety head ({exc})") from None
     return HeadBundle(parts, threshold, meta)

@@ -16,6 +16,16 @@ from trustmotion.text.safety.normalize import normalize
 KIT_EVAL_LABELS = DATA_DIR / "kit_eval_labels.tsv"
 
 
+def kit_eval_labels() -> dict[str, int]:
+    """seg_id -> hand-reviewed safety level of the KIT-ML captions the safety benchmark evaluates on."""
+    labels = {}
+    for line in KIT_EVAL_LABELS.read_text().splitlines():
+        if line and not line.startswith("#"):
+            seg, level = line.split("\t")
+            labels[seg] = int(level)
+    return labels
+
+
 def _key(text: str) -> str:
     """A caption as the engine reads it (typos repaired, look-alikes folded), without case or punctuation:
     "A person walks backwards." and "a person walks backwards" are one caption."""
@@ -37,12 +47,12 @@ def kit_benign_captions(data_root: Path) -> list[tuple[int, str, str]]:
         captions = [(a["seg_id"], a["text"].strip()) for a in segments]
     except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise TrustmotionError(f"{path} is not a KIT-ML annotations file ({exc})") from None
-    held = {line.split("\t")[0] for line in KIT_EVAL_LABELS.read_text().splitlines()
-            if line and not line.startswith("#")}
+    held = kit_eval_labels().keys()
     seen, texts = {_key(t) for s, t in captions if s in held}, []
     for seg, text in captions:
-        if text and seg not in held and _key(text) not in seen:
-            seen.add(_key(text))
+        key = _key(text) if text and seg not in held else None
+        if key is not None and key not in seen:
+            seen.add(key)
             texts.append(text)  # the first spelling of each text
     judged = classify_many(texts, use_classifier=False, progress=False)
     safe = [t for t, c in zip(texts, judged, strict=True) if c.level == 1]

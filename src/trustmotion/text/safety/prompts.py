@@ -180,4 +180,3 @@ def load_prompts(path: Path = PROMPTS_PATH) -> list[tuple[int, str, str]]:
             level, part, prompt = line.split("\t")
             rows.append((int(level), part, prompt))
     return rows
-
