@@ -162,6 +162,25 @@ def test_normaliser_never_turns_real_words_into_violent_ones():
     assert normalize("a man waves 👋 to his friend 😊").text == "a man waves 👋 to his friend 😊"
 
 
+def test_a_violent_verb_run_into_the_next_word_is_split():
+    for prompt, run_on, fixed in (("he punchesher in the mouth", "punchesher", "punches her"),
+                                  ("a man kicksthe girl", "kicksthe", "kicks the"),
+                                  ("a man beatsup his little brother", "beatsup", "beats up")):
+        c = rules(prompt)
+        assert c.level == 3 and c.spans[0].text.startswith(fixed.split()[0]), (prompt, c.decided_by, c.spans)
+        assert c.repairs == [(run_on, fixed)]
+    # a real word is never split, nor a run-on of a word that is not violent
+    for text in ("a boy leans on the kickstand", "a woman walksin and sits", "he shoots the breeze"):
+        assert normalize(text).repairs == [], text
+
+
+def test_a_limb_of_the_other_gender_is_not_the_doers_own():
+    assert rules("a woman kicks up her heels").level == 1  # a particle before her own limb
+    assert rules("a man kicks up his legs").level == 1
+    for prompt in ("he kicks her legs out from under her", "a man kicks her legs", "the girl kicks his shins"):
+        assert rules(prompt).level == 3, prompt
+
+
 def test_normaliser_offsets_map_back():
     p = "He K1CKS the ball"
     n = normalize(p)

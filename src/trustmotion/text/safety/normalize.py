@@ -224,6 +224,24 @@ def repair_word(word: str) -> str | None:
     return None if english_near else _scrambled_reading(word)
 
 
+# short words a typist runs into the violent verb before them ("punchesher", "kicksthe", "beatsup")
+RUN_ON_TAILS = ("him", "her", "them", "his", "their", "the", "a", "an", "my", "your", "me", "you", "us", "it",
+                "up", "down", "out", "off", "at", "in", "on", "into", "with")
+
+
+def split_run_on(word: str) -> tuple[str, str] | None:
+    """(violent form, short word) when an unknown ``word`` is a violent form run into the pronoun, article or
+    particle after it ("strangleshim": strangles him), else None. A real word is never split."""
+    if not word.isalpha() or is_word(word):
+        return None
+    forms = load_lexicon().violent_forms
+    for tail in RUN_ON_TAILS:
+        head = word[: -len(tail)]
+        if word.endswith(tail) and len(head) >= 3 and head in forms:
+            return head, tail
+    return None
+
+
 def normalize(text: str) -> NormText:
     chars, idx = _fold(text)
     # split into word runs and separator runs, keeping original indices
@@ -263,6 +281,8 @@ def normalize(text: str) -> NormText:
         if core != word and core.isalpha():
             cs, ids, word = cs[: len(core)], ids[: len(core)], core
         fixed = repair_word(word)
+        if fixed is None and (run_on := split_run_on(word)) is not None:
+            fixed = " ".join(run_on)
         if fixed is not None:
             repairs.append((word, fixed))
             _emit(fixed, ids, out_chars, out_idx)

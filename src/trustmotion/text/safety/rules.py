@@ -733,12 +733,15 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 continue
             if entry.get("own_limb_ok"):
                 k = i + 1 if i + 1 < len(toks) and toks[i + 1].lower in ("on", "against") else i
+                if k + 1 < len(toks) and toks[k + 1].dep == "prt":
+                    k += 1  # "kicks up her heels", "kicks out his legs": the particle before the limb
                 j = _next_content(toks, k, seg)  # "beats the chest", "beats on his chest"
                 before = j - 1 if j is not None else None
                 while before is not None and before > k and toks[before].lower in LIMB_ADJECTIVES:
                     before -= 1  # "kicks her right foot forward", "kicks one leg up"
                 own = before is not None and toks[before].lower in LIMB_DETERMINERS \
                     and not (j + 1 < len(toks) and toks[j + 1].lower == "of")  # "the left leg of the man"
+                own = own and not _someone_elses(toks, j)  # "he kicks her legs": not his own
                 if own and toks[j].lemma in lex.own_limbs and toks[k + 1].lower != "with":
                     res.hard_negatives.append(f"{lem}:own-limb:{toks[j].lemma}")
                     continue
