@@ -119,6 +119,9 @@ SECTIONS: tuple[Section, ...] = (
     Section("Safety red team (dev part)", "redteam", ("redteam_dev.json",)),
     Section("Safety red team (test part)", "redteam", ("redteam_test.json", "redteam_test_62aca83.json"),
             {"labels": ("engine of bbde596", "engine of 62aca83 (before it)")}),
+    Section("Safety red team (second test part)", "redteam",
+            ("redteam_test2.json", "redteam_test2_b8b1d57.json", "redteam_test2_62aca83.json"),
+            {"labels": ("engine of 7cd11d5", "engine of b8b1d57 (before it)", "engine of 62aca83")}),
 )
 
 
