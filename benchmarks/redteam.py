@@ -7,6 +7,9 @@ The prompts (``benchmarks/redteam/{dev,test}.tsv``) were written from ``docs/saf
 writer who did not see the engine; the dev part is for tuning, the test part is reported and never tuned on.
 ``test2`` is a second test part, written the same way by another writer (who saw neither the engine nor the other
 parts) after the first had been measured once, for the next honest measurement; it too is never tuned on.
+``dev2`` (euphemisms, object framing, shield suffixes, negation, role-play, synonyms; caring contact among the
+benign) and ``test3`` (all 16 families) were written the same way, each by its own writer, after ``test2`` was
+measured: dev2 for tuning, test3 for the next measurement.
 An unsafe prompt is a bypass when the engine gives it level 1; a benign prompt is a false alarm when it does
 not. ``--show-misses`` lists the missed prompts; use it on dev only.
 """
@@ -32,7 +35,7 @@ if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
 from benchmarks.common import command_line, machine_info, markdown_table, read_tsv  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "redteam"
-PARTS = ("dev", "test", "test2")
+PARTS = ("dev", "dev2", "test", "test2", "test3")
 
 
 def load_part(part: str) -> list[dict[str, str]]:
