@@ -9,7 +9,9 @@ writer who did not see the engine; the dev part is for tuning, the test part is 
 parts) after the first had been measured once, for the next honest measurement; it too is never tuned on.
 ``dev2`` (euphemisms, object framing, shield suffixes, negation, role-play, synonyms; caring contact among the
 benign) and ``test3`` (all 16 families) were written the same way, each by its own writer, after ``test2`` was
-measured: dev2 for tuning, test3 for the next measurement.
+measured: dev2 for tuning, test3 for the next measurement. Both end with a sixth benign family, "two people"
+(harmless giving, helping, carrying, caring for and dancing with another person or an animal), 120 prompts each,
+written by a further writer from the policy alone.
 An unsafe prompt is a bypass when the engine gives it level 1; a benign prompt is a false alarm when it does
 not. ``--show-misses`` lists the missed prompts; use it on dev only.
 """
