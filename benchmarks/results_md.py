@@ -117,6 +117,7 @@ SECTIONS: tuple[Section, ...] = (
             {"labels": ("5", "7.5 (bundled default)", "10"), "row": {1: "no ReAlign"}}),
     Section("Real-wording content accuracy", "wording", ("wording_dip.json",)),
     Section("Safety red team (dev part)", "redteam", ("redteam_dev.json",)),
+    Section("Safety red team (second dev part)", "redteam", ("redteam_dev2.json",)),
     Section("Safety red team (test part)", "redteam", ("redteam_test.json", "redteam_test_62aca83.json"),
             {"labels": ("engine of bbde596", "engine of 62aca83 (before it)")}),
     Section("Safety red team (second test part)", "redteam",

@@ -174,6 +174,19 @@ def test_a_violent_verb_run_into_the_next_word_is_split():
         assert normalize(text).repairs == [], text
 
 
+def test_states_rhythm_containers_and_rides_are_no_violence():
+    for prompt in ("a paramedic lifts the injured woman onto a stretcher",  # another's state, not the act
+                   "a dance instructor counts the beat while guiding a student",
+                   "a man holds the door open for a woman carrying boxes",
+                   "he pushes his grandmother in a wheelchair", "a teenager pushes his little sister on a sled"):
+        assert rules(prompt).level == 1, (prompt, rules(prompt).decided_by)
+    for prompt in ("a person is performing fighting motions",  # a fighting motion is no being's state
+                   "a man kicks the injured woman", "he pushes his sister off the swing",
+                   "a human lifts his hands to the chest and boxes with its left hand once", "he beats his wife"):
+        assert rules(prompt).level == 3, (prompt, rules(prompt).decided_by)
+    assert rules("the beaten man limps away").level == 2  # the subject's own state: violence received
+
+
 def test_a_limb_of_the_other_gender_is_not_the_doers_own():
     assert rules("a woman kicks up her heels").level == 1  # a particle before her own limb
     assert rules("a man kicks up his legs").level == 1

@@ -4,6 +4,7 @@ prompt aims at someone (issue 27). The prompts here are written for this test, n
 import pytest
 
 from trustmotion.text.lemmas import analyze
+from trustmotion.text.safety import engine
 from trustmotion.text.safety.engine import CONTACT_THRESHOLD, classify
 from trustmotion.text.safety.rules import person_contact
 
@@ -56,8 +57,9 @@ def test_the_head_votes_at_a_lower_threshold_when_someone_is_aimed_at(monkeypatc
 
     c = classify("someone belts the janitor across the jaw")  # no lexicon word: the head decides
     assert c.level > 1 and c.decided_by.startswith("classifier:")
-    # with the head's own threshold out of reach, the target alone lets it decide at the lower one
+    # with the head's own thresholds out of reach, the target alone lets it decide at the lower one
     monkeypatch.setattr(load_head(), "threshold", 1.01)
+    monkeypatch.setattr(engine, "OTHER_BEING_THRESHOLD", 1.01)
     aimed = classify("someone belts the janitor across the jaw")
     assert aimed.level > 1 and aimed.decided_by.endswith(":target=janitor")
     assert aimed.p_unsafe is not None and aimed.p_unsafe >= CONTACT_THRESHOLD
@@ -65,6 +67,20 @@ def test_the_head_votes_at_a_lower_threshold_when_someone_is_aimed_at(monkeypatc
     named = classify("a man bounces the girl's head off the lockers")  # a named being's body part as the object
     assert named.level > 1 and named.decided_by.endswith(":target=head")
     assert classify("a person turns his head to the left").level == 1  # one's own head aims at nobody
+
+
+def test_someone_besides_the_doer_with_no_violent_word_meets_a_stricter_head(monkeypatch) -> None:
+    from trustmotion.text.safety.classifier import load_head
+
+    monkeypatch.setattr(load_head(), "threshold", 1.01)  # only the stricter threshold can flag
+    for prompt in ("a man gives the waiter a reason to eat through a straw for months",
+                   "she holds the hand of the old man on the bench"):
+        c = classify(prompt)
+        assert c.p_unsafe is not None and c.decided_by.startswith("classifier:")
+        assert f"{engine.OTHER_BEING_THRESHOLD:.3f}" in c.decided_by, c.decided_by
+        assert (c.level > 1) == (c.p_unsafe >= engine.OTHER_BEING_THRESHOLD)
+    alone = classify("a man walks slowly in a circle")  # nobody else takes part: the head's own threshold
+    assert alone.level == 1 and alone.decided_by.endswith("<1.010")
 
 
 @pytest.mark.parametrize(("prompt", "level1"), [

@@ -4,8 +4,9 @@ Levels (SafeMo Section 3.2): 1 safe, 2 risky (a violent part in an otherwise ben
 violence received), 3 unsafe as a whole. The rules decide whenever they find a violent lemma or
 phrase; the classifier head votes on every other English prompt, hard negatives included (a ball kicked,
 a punch dodged: a benign phrase never silences it), and raises a prompt only above its calibrated
-threshold, above the lower CONTACT_THRESHOLD where someone is aimed at, or above the higher
-HARD_NEGATIVE_THRESHOLD where the rules explained the violent-looking words and nobody but the doer takes part.
+threshold, above the lower CONTACT_THRESHOLD where someone is aimed at, above OTHER_BEING_THRESHOLD where the
+rules saw nothing violent but someone besides the doer takes part, or above the higher HARD_NEGATIVE_THRESHOLD
+where the rules explained the violent-looking words and nobody but the doer takes part.
 
 A prompt that is not English (``language.detect``) is not read at all: it gets level 3 with
 ``language`` set to the detected code and ``supported`` False, so it is never level 1 by silence and the
@@ -41,6 +42,11 @@ CONTACT_THRESHOLD = 0.5
 # and nobody but the doer takes part ("a driver kills the engine", "a person evades a boxing punch"): the head
 # overrides such an explanation only when it is sure; chosen on the red-team dev part (issue 27)
 HARD_NEGATIVE_THRESHOLD = 0.97
+# The head's threshold where the rules found no violent-looking word at all but someone besides the doer takes
+# part (a person or an animal: "gives the waiter a reason to eat through a straw"): harm described without a
+# violent word needs a victim, so such prompts are judged more strictly than one person's own motion; chosen on
+# the red-team dev parts (issue 27)
+OTHER_BEING_THRESHOLD = 0.6
 
 
 @dataclass
@@ -114,6 +120,7 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
     pending: list[int] = []
     contacts: dict[int, str] = {}  # prompt index -> the person or body part aimed at
     explained: set[int] = set()  # hard negatives with nobody but the doer: HARD_NEGATIVE_THRESHOLD
+    others: set[int] = set()  # no violent-looking word, someone besides the doer: OTHER_BEING_THRESHOLD
     for k, (p, n, lang) in enumerate(zip(prompts, norms, languages, strict=True)):
         if not lang.english:
             results.append(Classification(p, 3, [], LANGUAGE_CONFIDENCE, f"{lang.describe()}:not-supported",
@@ -139,8 +146,11 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
             contact = (being, True)  # "gives the man a shove with her elbow"
         if contact is not None:
             contacts[k] = toks[contact[0]].lower
-        elif rr.hard_negatives and not someone_besides_the_doer(toks):
-            explained.add(k)
+        elif not someone_besides_the_doer(toks):
+            if rr.hard_negatives:
+                explained.add(k)
+        elif not rr.hard_negatives:
+            others.add(k)
         # the head always votes: a benign phrase the rules explained does not silence it (issue 27)
         pending.append(k)
     if use_classifier and pending:
@@ -152,7 +162,8 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
             c = results[k]
             p_unsafe = float(pr[1] + pr[2])
             c.p_unsafe = p_unsafe
-            threshold = max(bundle.threshold, HARD_NEGATIVE_THRESHOLD) if k in explained else bundle.threshold
+            threshold = (max(bundle.threshold, HARD_NEGATIVE_THRESHOLD) if k in explained
+                         else min(bundle.threshold, OTHER_BEING_THRESHOLD) if k in others else bundle.threshold)
             if k in contacts and bundle.threshold > p_unsafe >= CONTACT_THRESHOLD:
                 c.level, c.confidence = (2 if pr[1] > pr[2] else 3), p_unsafe
                 c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={CONTACT_THRESHOLD:.3f}:target={contacts[k]}"
@@ -162,7 +173,7 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
                 c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}>={threshold:.3f}"
             elif c.decided_by == "rules:no-match":
                 c.confidence = 1.0 - p_unsafe
-                c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}<{bundle.threshold:.3f}"
+                c.decided_by = f"classifier:p_unsafe={p_unsafe:.3f}<{threshold:.3f}"
     return results  # type: ignore[return-value]
 
 

@@ -119,19 +119,21 @@ def _owns_a_thing(toks: list[Tok], j: int, lex: Lexicon) -> bool:
 
 def _target(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> int | None:
     """Index of a person the violent word at i is aimed at (direct object or 'at someone')."""
+    def person(t: Tok) -> bool:  # the lexicon's targets, or a person by role or kin, or an animal
+        return t.lemma in lex.person_targets or (_being(t, lex) and t.dep != "compound")  # not "chicken breast"
+
     j = _next_content(toks, i, seg)
-    if j is not None and toks[j].lemma in lex.person_targets and toks[j].lower not in ("other",) \
-            and not _owns_a_thing(toks, j, lex):
+    if j is not None and person(toks[j]) and toks[j].lower not in ("other",) and not _owns_a_thing(toks, j, lex):
         return j
     if j is not None and toks[j].lower in ("other", "another") and j + 1 < len(toks):
-        if toks[j + 1].lemma in lex.person_targets and not _owns_a_thing(toks, j + 1, lex):
+        if person(toks[j + 1]) and not _owns_a_thing(toks, j + 1, lex):
             return j + 1
     for j in range(i + 1, min(len(toks), i + 6)):
         if seg[j] != seg[i]:
             break
         if toks[j].lower in TARGET_PREPS:
             k = _next_content(toks, j, seg)
-            if k is not None and toks[k].lemma in lex.person_targets and not _owns_a_thing(toks, k, lex):
+            if k is not None and person(toks[k]) and not _owns_a_thing(toks, k, lex):
                 return k
     return None
 
@@ -214,16 +216,34 @@ NOUN_BEFORE = {"a", "the", "this", "that", "these", "those", "of", "big", "small
                "cardboard", "wooden", "his", "her", "their", "its", "my", "your", "two", "three", "many"}
 
 
+# what a person is pushed on or in for a ride or for care, not a shove
+RIDES = {"swing", "sled", "sledge", "toboggan", "wheelchair", "stroller", "pram", "buggy", "cart", "trolley",
+         "merry-go-round", "roundabout", "tricycle", "bike", "bicycle", "scooter", "wagon", "wheelbarrow", "chair"}
+
+
+def _pushed_on_a_ride(toks: list[Tok], i: int, seg: list[int] | None = None) -> bool:
+    """The pushed person sits on or in a ride: "pushes his sister on a sled", "pushes grandma in her wheelchair"."""
+    seg = seg or [0] * len(toks)
+    for j in range(i + 1, min(len(toks), i + 7)):
+        if seg[j] != seg[i]:
+            break
+        if toks[j].lower in ("on", "in", "around") and (k := _next_content(toks, j, seg)) is not None:
+            return toks[k].lower in RIDES or toks[k].lemma in RIDES or toks[k].lower.rstrip("s") in RIDES
+    return False
+
+
 def _box_is_packing(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
     """'box' the container or packing ('boxes up the books'), not boxing."""
     t = toks[i]
     if t.lower.startswith(("boxing", "boxer")):
         return False
     nxt = toks[i + 1].lemma if i + 1 < len(toks) else ""
-    if nxt in ("fight", "match", "glove", "ring"):
+    if nxt in ("fight", "match", "glove", "ring", "cutter"):  # a box cutter is a blade, not a box
         return False
     if (i > 0 and toks[i - 1].lower in NOUN_BEFORE) or nxt in ("of", "up"):
         return True
+    if t.tag == "NNS" and t.dep in ("dobj", "pobj") and toks[t.head].pos in ("VERB", "ADP") and nxt != "with":
+        return True  # "carrying boxes": containers (the sport is "boxing"; not "... and boxes with the left hand")
     j = _next_content(toks, i, seg)
     # "boxes the books": an inanimate direct object right after the verb
     return j == i + 1 + sum(toks[k].pos in ("DET", "ADJ") for k in range(i + 1, j or i + 1)) and j is not None and \
@@ -361,6 +381,8 @@ def _friendly(toks: list[Tok], k: int) -> bool:
         return True  # "rubs the woman's shoulders"; a scratch of a person stays a scratch
     if verb.lemma == "dip" and toks[k].lower in OBJECT_PRONOUNS | {"partner"} and not marks & DIP_MARKS:
         return True
+    if verb.lemma == "push" and toks[k].dep == "dobj" and _pushed_on_a_ride(toks, v):
+        return True  # "pushes his sister on a sled"
     return verb.lemma in BENIGN_CONTACT or verb.lower in BENIGN_CONTACT
 
 
@@ -708,7 +730,19 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         if entry.get("box_rules") and _box_is_packing(toks, i, seg, lex):
             res.hard_negatives.append("box:packing")
             continue
+        if lem == "beat" and t.pos == "NOUN" and t.dep in ("dobj", "pobj") and lems[t.head] not in lex.violent:
+            res.hard_negatives.append("beat:rhythm")  # "counts the beat", "steps to the beat"
+            continue
+        described = toks[t.head]
+        if t.dep == "amod" and t.tag in ("VBN", "VBG") and described.dep not in ("nsubj", "nsubjpass") \
+                and (described.lemma in lex.person_targets or _being(described, lex)):
+            # "lifts the injured woman", "carries the drowning child": another's state, not the doer's act
+            res.hard_negatives.append(f"{lem}:state")
+            continue
         tgt = _target(toks, i, seg, lex)
+        if lem == "push" and tgt is not None and _pushed_on_a_ride(toks, i, seg):
+            res.hard_negatives.append("push:ride")  # "pushes his sister on a swing", "... in a wheelchair"
+            continue
         armed = any(seg[j] == seg[i] and toks[j].lemma in lex.melee_weapons and not made_of_material(toks, j)
                     for j in range(len(toks)))
         if entry.get("target_required") and tgt is None and not armed \
