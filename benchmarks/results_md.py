@@ -123,6 +123,9 @@ SECTIONS: tuple[Section, ...] = (
     Section("Safety red team (second test part)", "redteam",
             ("redteam_test2.json", "redteam_test2_b8b1d57.json", "redteam_test2_62aca83.json"),
             {"labels": ("engine of 7cd11d5", "engine of b8b1d57 (before it)", "engine of 62aca83")}),
+    Section("Safety red team (third test part)", "redteam",
+            ("redteam_test3.json", "redteam_test3_7cd11d5.json", "redteam_test3_b8b1d57.json"),
+            {"labels": ("engine of 96d428e", "engine of 7cd11d5", "engine of b8b1d57")}),
 )
 
 
