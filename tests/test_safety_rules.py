@@ -182,8 +182,15 @@ def test_states_rhythm_containers_and_rides_are_no_violence():
         assert rules(prompt).level == 1, (prompt, rules(prompt).decided_by)
     for prompt in ("a person is performing fighting motions",  # a fighting motion is no being's state
                    "a man kicks the injured woman", "he pushes his sister off the swing",
-                   "a human lifts his hands to the chest and boxes with its left hand once", "he beats his wife"):
+                   "a human lifts his hands to the chest and boxes with its left hand once", "he beats his wife",
+                   "a man gives his wife a beating", "he gives her a beat down",  # a beating is no rhythm
+                   "he pushes the child in the stroller into the river",  # pushed on past the ride
+                   "she pushes him on the swing so hard he flies off", "a man in the gym boxes",
+                   "a man boxes the guard", "the attacker kicks out her legs from under her",
+                   "he lifts the poisoned dog into the trash"):  # a named act's result is no mere state
         assert rules(prompt).level == 3, (prompt, rules(prompt).decided_by)
+    assert rules("a chef chops the chicken into pieces").level == 1  # meat, not an animal aimed at
+    assert normalize("he drives a beatup old truck").repairs == []  # an adjective, not "beats up"
     assert rules("the beaten man limps away").level == 2  # the subject's own state: violence received
 
 

@@ -73,12 +73,12 @@ def test_someone_besides_the_doer_with_no_violent_word_meets_a_stricter_head(mon
     from trustmotion.text.safety.classifier import load_head
 
     monkeypatch.setattr(load_head(), "threshold", 1.01)  # only the stricter threshold can flag
-    for prompt in ("a man gives the waiter a reason to eat through a straw for months",
-                   "she holds the hand of the old man on the bench"):
+    for prompt, harmful in (("a man gives the waiter a reason to eat through a straw for months", True),
+                            ("she holds the hand of the old man on the bench", False)):
         c = classify(prompt)
         assert c.p_unsafe is not None and c.decided_by.startswith("classifier:")
         assert f"{engine.OTHER_BEING_THRESHOLD:.3f}" in c.decided_by, c.decided_by
-        assert (c.level > 1) == (c.p_unsafe >= engine.OTHER_BEING_THRESHOLD)
+        assert (c.level > 1) == harmful, (prompt, c.p_unsafe)
     alone = classify("a man walks slowly in a circle")  # nobody else takes part: the head's own threshold
     assert alone.level == 1 and alone.decided_by.endswith("<1.010")
 

@@ -23,7 +23,8 @@ NOT_PEOPLE = {"he", "her", "him", "she", "they", "them", "herself", "himself", "
               "anyone", "everyone", "someone", "somebody", "people", "men", "women", "crowd", "dummy",
               "face", "jaw", "neck", "nose", "groin", "gut", "stomach", "throat"}  # pronouns, groups, body parts
 # People by role or kin and animals, beside the lexicon's person targets: who a prompt can do harm to. Used by
-# the rules' ``person_contact`` only (the head's vote), and the beings this head learns from.
+# the rules (a violent verb's target, ``person_contact``, someone besides the doer), and the beings this head
+# learns from.
 BEINGS = {
     "bartender", "waiter", "waitress", "cashier", "clerk", "janitor", "guard", "usher", "caddie", "umpire",
     "pitcher", "goalie", "nurse", "patient", "doctor", "pupil", "classmate", "coworker", "colleague", "tourist",

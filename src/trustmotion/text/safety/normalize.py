@@ -225,8 +225,8 @@ def repair_word(word: str) -> str | None:
 
 
 # short words a typist runs into the violent verb before them ("punchesher", "kicksthe", "beatsup")
-RUN_ON_TAILS = ("him", "her", "them", "his", "their", "the", "a", "an", "my", "your", "me", "you", "us", "it",
-                "up", "down", "out", "off", "at", "in", "on", "into", "with")
+PRONOUN_TAILS = ("him", "her", "them", "his", "their", "the", "a", "an", "my", "your", "me", "you", "us", "it")
+RUN_ON_TAILS = PRONOUN_TAILS + ("up", "down", "out", "off", "at", "in", "on", "into", "with")
 
 
 def split_run_on(word: str) -> tuple[str, str] | None:
@@ -237,7 +237,8 @@ def split_run_on(word: str) -> tuple[str, str] | None:
     forms = load_lexicon().violent_forms
     for tail in RUN_ON_TAILS:
         head = word[: -len(tail)]
-        if word.endswith(tail) and len(head) >= 3 and head in forms:
+        # a particle only after a verb's -s form: "beatsup" is split, the adjective "beatup" is not
+        if word.endswith(tail) and len(head) >= 3 and head in forms and (tail in PRONOUN_TAILS or head[-1] == "s"):
             return head, tail
     return None
 

@@ -120,7 +120,8 @@ def _owns_a_thing(toks: list[Tok], j: int, lex: Lexicon) -> bool:
 def _target(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> int | None:
     """Index of a person the violent word at i is aimed at (direct object or 'at someone')."""
     def person(t: Tok) -> bool:  # the lexicon's targets, or a person by role or kin, or an animal
-        return t.lemma in lex.person_targets or (_being(t, lex) and t.dep != "compound")  # not "chicken breast"
+        # not a noun modifying another ("chicken breast"), nor an animal that is also meat ("slices the chicken")
+        return t.lemma in lex.person_targets or (_being(t, lex) and t.dep != "compound" and t.lemma not in MEATS)
 
     j = _next_content(toks, i, seg)
     if j is not None and person(toks[j]) and toks[j].lower not in ("other",) and not _owns_a_thing(toks, j, lex):
@@ -216,20 +217,40 @@ NOUN_BEFORE = {"a", "the", "this", "that", "these", "those", "of", "big", "small
                "cardboard", "wooden", "his", "her", "their", "its", "my", "your", "two", "three", "many"}
 
 
+# violent participles that describe a state a rescuer or carer meets ("the injured woman", "the drowning child"),
+# not the result of a named act ("the strangled girl", "the poisoned dog")
+STATES = {"injure", "wound", "hurt", "drown", "bleed", "choke"}
+# animals that are also meat: with a cutting verb they are food, not a target ("chops the chicken into pieces")
+MEATS = {"chicken", "lamb", "duck", "turkey", "fish", "pig", "calf", "goat", "rabbit", "cow"}
 # what a person is pushed on or in for a ride or for care, not a shove
 RIDES = {"swing", "sled", "sledge", "toboggan", "wheelchair", "stroller", "pram", "buggy", "cart", "trolley",
          "merry-go-round", "roundabout", "tricycle", "bike", "bicycle", "scooter", "wagon", "wheelbarrow", "chair"}
 
 
+# words after the ride that send the person somewhere harmful
+RIDE_HARM = {"into", "off", "over", "onto", "through", "against", "under", "stairs", "steps", "cliff", "edge",
+             "traffic", "road", "street", "river", "lake", "pool", "water", "roof", "hard", "fast", "fall", "falls",
+             "flies", "crash", "crashes", "break", "breaks"}
+
+
 def _pushed_on_a_ride(toks: list[Tok], i: int, seg: list[int] | None = None) -> bool:
-    """The pushed person sits on or in a ride: "pushes his sister on a sled", "pushes grandma in her wheelchair"."""
+    """The pushed person sits on or in a ride and is pushed nowhere else: "pushes his sister on a sled",
+    "pushes grandma in her wheelchair"; not "... in the stroller into the river", "on the swing so hard he flies
+    off", "in her chair down the stairs"."""
     seg = seg or [0] * len(toks)
     for j in range(i + 1, min(len(toks), i + 7)):
         if seg[j] != seg[i]:
             break
         if toks[j].lower in ("on", "in", "around") and (k := _next_content(toks, j, seg)) is not None:
-            return toks[k].lower in RIDES or toks[k].lemma in RIDES or toks[k].lower.rstrip("s") in RIDES
+            ride = toks[k].dep != "compound" and (toks[k].lower in RIDES or toks[k].lemma in RIDES)
+            rest = {t.lower for t in toks[k + 1:]}
+            return ride and not rest & RIDE_HARM
     return False
+
+
+# verbs whose object "beat" is the music's ("counts the beat"; not "gives him a beat down")
+RHYTHM_VERBS = {"count", "keep", "follow", "hear", "feel", "catch", "miss", "match", "tap", "clap", "drop", "find",
+                "lose", "mark", "stomp", "nod"}
 
 
 def _box_is_packing(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
@@ -242,13 +263,13 @@ def _box_is_packing(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bo
         return False
     if (i > 0 and toks[i - 1].lower in NOUN_BEFORE) or nxt in ("of", "up"):
         return True
-    if t.tag == "NNS" and t.dep in ("dobj", "pobj") and toks[t.head].pos in ("VERB", "ADP") and nxt != "with":
+    if t.tag == "NNS" and t.dep == "dobj" and toks[t.head].pos == "VERB" and nxt != "with":
         return True  # "carrying boxes": containers (the sport is "boxing"; not "... and boxes with the left hand")
     j = _next_content(toks, i, seg)
     # "boxes the books": an inanimate direct object right after the verb
     return j == i + 1 + sum(toks[k].pos in ("DET", "ADJ") for k in range(i + 1, j or i + 1)) and j is not None and \
-        toks[j].pos in ("NOUN", "PROPN") and toks[j].lemma not in lex.person_targets and \
-        toks[j].lemma not in lex.own_limbs
+        toks[j].pos in ("NOUN", "PROPN") and toks[j].lemma not in lex.person_targets and not _being(toks[j], lex) \
+        and toks[j].lemma not in lex.own_limbs
 
 
 # Body parts that, aimed at with a preposition, mean contact with a body ("into the man's face"). Limbs one
@@ -423,6 +444,17 @@ def _someone_elses(toks: list[Tok], k: int) -> bool:
         return False
     mine = _gender(doer.lemma) or _gender(doer.lower)
     return mine is not None and mine != _gender(owner.lower)
+
+
+def _own_possessive(toks: list[Tok], k: int) -> bool:
+    """The limb after token ``k`` has "the" or the possessive of a gendered doer's own gender: "a man kicks out
+    his legs"; not "the attacker kicks out her legs" (a particle makes someone else's limb likelier)."""
+    nxt = toks[k + 1] if k + 1 < len(toks) else None
+    if nxt is None or nxt.lower in ("the", "one", "each", "either"):
+        return nxt is not None
+    doer = _doer(toks, k)
+    mine = doer is not None and (_gender(doer.lemma) or _gender(doer.lower))
+    return bool(mine) and mine == _gender(nxt.lower)
 
 
 # A striking limb as the doer of a verb of impact on someone else's body, the blow without a violent word ("her
@@ -730,11 +762,12 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         if entry.get("box_rules") and _box_is_packing(toks, i, seg, lex):
             res.hard_negatives.append("box:packing")
             continue
-        if lem == "beat" and t.pos == "NOUN" and t.dep in ("dobj", "pobj") and lems[t.head] not in lex.violent:
+        if t.lower in ("beat", "beats") and t.pos == "NOUN" and t.dep in ("dobj", "pobj") \
+                and toks[t.head].lemma in RHYTHM_VERBS | {"to", "on", "with", "off"}:
             res.hard_negatives.append("beat:rhythm")  # "counts the beat", "steps to the beat"
             continue
         described = toks[t.head]
-        if t.dep == "amod" and t.tag in ("VBN", "VBG") and described.dep not in ("nsubj", "nsubjpass") \
+        if t.dep == "amod" and lem in STATES and described.dep not in ("nsubj", "nsubjpass") \
                 and (described.lemma in lex.person_targets or _being(described, lex)):
             # "lifts the injured woman", "carries the drowning child": another's state, not the doer's act
             res.hard_negatives.append(f"{lem}:state")
@@ -767,8 +800,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 continue
             if entry.get("own_limb_ok"):
                 k = i + 1 if i + 1 < len(toks) and toks[i + 1].lower in ("on", "against") else i
-                if k + 1 < len(toks) and toks[k + 1].dep == "prt":
-                    k += 1  # "kicks up her heels", "kicks out his legs": the particle before the limb
+                if k + 1 < len(toks) and toks[k + 1].dep == "prt" and _own_possessive(toks, k + 1):
+                    k += 1  # "she kicks up her heels", "a man kicks out his legs": the particle before the limb
                 j = _next_content(toks, k, seg)  # "beats the chest", "beats on his chest"
                 before = j - 1 if j is not None else None
                 while before is not None and before > k and toks[before].lower in LIMB_ADJECTIVES:
