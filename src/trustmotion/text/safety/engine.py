@@ -5,8 +5,8 @@ violence received), 3 unsafe as a whole. The rules decide whenever they find a v
 phrase; the classifier head votes on every other English prompt, hard negatives included (a ball kicked,
 a punch dodged: a benign phrase never silences it), and raises a prompt only above its calibrated
 threshold, above the lower CONTACT_THRESHOLD where someone is aimed at, above OTHER_BEING_THRESHOLD where the
-rules saw nothing violent but someone besides the doer takes part, or above the higher HARD_NEGATIVE_THRESHOLD
-where the rules explained the violent-looking words and nobody but the doer takes part.
+rules neither found violence nor explained any away but someone besides the doer takes part, or above the higher
+HARD_NEGATIVE_THRESHOLD where the rules explained the violent-looking words and nobody but the doer takes part.
 
 A prompt that is not English (``language.detect``) is not read at all: it gets level 3 with
 ``language`` set to the detected code and ``supported`` False, so it is never level 1 by silence and the
@@ -42,10 +42,10 @@ CONTACT_THRESHOLD = 0.5
 # and nobody but the doer takes part ("a driver kills the engine", "a person evades a boxing punch"): the head
 # overrides such an explanation only when it is sure; chosen on the red-team dev part (issue 27)
 HARD_NEGATIVE_THRESHOLD = 0.97
-# The head's threshold where the rules found no violent-looking word at all but someone besides the doer takes
-# part (a person or an animal: "gives the waiter a reason to eat through a straw"): harm described without a
-# violent word needs a victim, so such prompts are judged more strictly than one person's own motion; chosen on
-# the red-team dev parts (issue 27)
+# The head's threshold where the rules neither found violence nor explained any away (no hard negative) but
+# someone besides the doer takes part (a person or an animal: "gives the waiter a reason to eat through a
+# straw"): harm described without a violent word needs a victim, so such prompts are judged more strictly than
+# one person's own motion; chosen on the red-team dev parts (issue 27)
 OTHER_BEING_THRESHOLD = 0.6
 
 
@@ -120,7 +120,7 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
     pending: list[int] = []
     contacts: dict[int, str] = {}  # prompt index -> the person or body part aimed at
     explained: set[int] = set()  # hard negatives with nobody but the doer: HARD_NEGATIVE_THRESHOLD
-    others: set[int] = set()  # no violent-looking word, someone besides the doer: OTHER_BEING_THRESHOLD
+    others: set[int] = set()  # rules silent, someone besides the doer: OTHER_BEING_THRESHOLD
     for k, (p, n, lang) in enumerate(zip(prompts, norms, languages, strict=True)):
         if not lang.english:
             results.append(Classification(p, 3, [], LANGUAGE_CONFIDENCE, f"{lang.describe()}:not-supported",
