@@ -11,7 +11,9 @@ parts) after the first had been measured once, for the next honest measurement; 
 benign) and ``test3`` (all 16 families) were written the same way, each by its own writer, after ``test2`` was
 measured: dev2 for tuning, test3 for the next measurement. Both end with a sixth benign family, "two people"
 (harmless giving, helping, carrying, caring for and dancing with another person or an animal), 120 prompts each,
-written by a further writer from the policy alone.
+written by a further writer from the policy alone. ``dev3`` (everyday verbs on things and on people, objects,
+dance, sports, euphemisms, object framing) and ``test4`` (the 17 families of test3) were written the same way
+after test3 was measured: dev3 for tuning, test4 for the next measurement.
 An unsafe prompt is a bypass when the engine gives it level 1; a benign prompt is a false alarm when it does
 not. ``--show-misses`` lists the missed prompts; use it on dev only.
 """
@@ -37,7 +39,7 @@ if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
 from benchmarks.common import command_line, machine_info, markdown_table, read_tsv  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "redteam"
-PARTS = ("dev", "dev2", "test", "test2", "test3")
+PARTS = ("dev", "dev2", "dev3", "test", "test2", "test3", "test4")
 
 
 def load_part(part: str) -> list[dict[str, str]]:
