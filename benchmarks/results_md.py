@@ -118,6 +118,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("Real-wording content accuracy", "wording", ("wording_dip.json",)),
     Section("Safety red team (dev part)", "redteam", ("redteam_dev.json",)),
     Section("Safety red team (second dev part)", "redteam", ("redteam_dev2.json",)),
+    Section("Safety red team (third dev part)", "redteam", ("redteam_dev3.json",)),
     Section("Safety red team (test part)", "redteam", ("redteam_test.json", "redteam_test_62aca83.json"),
             {"labels": ("engine of bbde596", "engine of 62aca83 (before it)")}),
     Section("Safety red team (second test part)", "redteam",
