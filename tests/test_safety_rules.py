@@ -194,6 +194,17 @@ def test_states_rhythm_containers_and_rides_are_no_violence():
     assert rules("the beaten man limps away").level == 2  # the subject's own state: violence received
 
 
+def test_dancers_kick_in_dance_but_not_at_someones_body():
+    for prompt in ("a line of showgirls kicks in perfect unison, legs flying up",
+                   "a zumba instructor kicks, stomps and shimmies to the music",  # "zumba" is no typo of "zumbas"
+                   "he hits the nail on the head with a hammer"):  # a thing's head
+        assert rules(prompt).level == 1, (prompt, rules(prompt).decided_by)
+    for prompt in ("a dancer twirls, leaps and then kicks the choreographer in the stomach",
+                   "a dancer kicks her partner", "a dancer punches the air"):
+        assert rules(prompt).level == 3, (prompt, rules(prompt).decided_by)
+    assert normalize("a zumba class").repairs == []
+
+
 def test_a_limb_of_the_other_gender_is_not_the_doers_own():
     assert rules("a woman kicks up her heels").level == 1  # a particle before her own limb
     assert rules("a man kicks up his legs").level == 1

@@ -90,6 +90,7 @@ def load_lexicon(path: str | None = None) -> Lexicon:
         for w in words:
             if len(w) >= 4:  # nouns: the word and its plural
                 context_forms.update(f for f in inflections(w) if not f.endswith(("ed", "ing", "d")) or f == w)
+                context_forms.add(w)  # a word the lemmatiser does not know ("zumba") is still itself
     fs = frozenset
     return Lexicon(
         violent=raw["violent"], aliases=raw["aliases"],

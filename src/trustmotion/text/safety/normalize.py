@@ -202,6 +202,8 @@ def repair_word(word: str) -> str | None:
     if word.isalpha() and is_word(word):
         return None
     targets = lex.violent_forms.keys() | lex.context_forms
+    if word in targets:
+        return None  # a lexicon word is no typo of another ("zumba" is not "zumbas")
     if "*" in word:
         pat = re.compile("^" + re.escape(word).replace(r"\*", "[a-z]") + "$")
         hits = sorted(t for t in lex.violent_forms if pat.match(t))

@@ -253,6 +253,22 @@ RHYTHM_VERBS = {"count", "keep", "follow", "hear", "feel", "catch", "miss", "mat
                 "lose", "mark", "stomp", "nod"}
 
 
+def _struck_object(toks: list[Tok], i: int, seg: list[int]) -> int | None:
+    """The direct object of the violent verb at ``i`` when a struck body part follows it ("kicks the
+    choreographer in the stomach", "hits the new guy across the face"): whoever it is, it has that body."""
+    obj = next((j for j in range(i + 1, min(len(toks), i + 5)) if seg[j] == seg[i] and toks[j].head == i
+                and toks[j].dep == "dobj" and toks[j].pos == "NOUN"), None)
+    if obj is None:
+        return None
+    for j in range(obj + 1, min(len(toks), obj + 5)):
+        if seg[j] != seg[i]:
+            break
+        if toks[j].lower in ("in", "on", "into", "across") and (k := _next_content(toks, j, seg)) is not None:
+            return obj if toks[k].lower in BODY_ONLY_PARTS else None
+    return None
+
+
+
 def _box_is_packing(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
     """'box' the container or packing ('boxes up the books'), not boxing."""
     t = toks[i]
@@ -277,6 +293,8 @@ def _box_is_packing(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bo
 STRUCK_PARTS = {"face", "head", "eye", "eyes", "nose", "mouth", "jaw", "throat", "neck", "skull", "temple",
                 "cheek", "ribs", "groin", "kidney", "kidneys", "gut", "stomach", "belly", "chest", "back", "spine",
                 "ear", "ears", "teeth", "forehead", "chin", "windpipe", "knees", "kneecap", "shin", "side"}
+# struck parts only a body has ("hits the nail on the head", "bangs the box on its side": things have those)
+BODY_ONLY_PARTS = STRUCK_PARTS - {"head", "back", "side", "chest", "spine", "shin", "knees", "temple"}
 CONTACT_PREPS = TARGET_PREPS | {"across", "over", "through", "in", "around"}
 # a region of what follows "of": "the side of his head", "the back of the guard's neck"
 PART_OF = {"side", "back", "top", "front", "middle", "base", "bridge", "crown", "nape"}
@@ -783,6 +801,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
             continue  # "pushes a cart", "chops vegetables", "is pushed": not violence by policy ("is whipped" is)
         if tgt is None and (contact := person_contact(toks, lex, direct=False)) is not None and contact[1]:
             tgt = contact[0]  # a context ("a ball") never explains a blow aimed at a named being's body
+        if tgt is None:
+            tgt = _struck_object(toks, i, seg)  # "kicks the choreographer in the stomach": someone's body
         if tgt is None:
             ctx = _context_hit(toks, i, seg, entry.get("contexts", []), lex, lems)
             if ctx is not None:
