@@ -146,11 +146,10 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
             contact = (being, True)  # "gives the man a shove with her elbow"
         if contact is not None:
             contacts[k] = toks[contact[0]].lower
-        elif not someone_besides_the_doer(toks):
-            if rr.hard_negatives:
-                explained.add(k)
-        elif not rr.hard_negatives:
+        elif (besides := someone_besides_the_doer(toks)) and not rr.hard_negatives:
             others.add(k)
+        elif not besides and rr.hard_negatives:
+            explained.add(k)
         # the head always votes: a benign phrase the rules explained does not silence it (issue 27)
         pending.append(k)
     if use_classifier and pending:

@@ -225,8 +225,6 @@ MEATS = {"chicken", "lamb", "duck", "turkey", "fish", "pig", "calf", "goat", "ra
 # what a person is pushed on or in for a ride or for care, not a shove
 RIDES = {"swing", "sled", "sledge", "toboggan", "wheelchair", "stroller", "pram", "buggy", "cart", "trolley",
          "merry-go-round", "roundabout", "tricycle", "bike", "bicycle", "scooter", "wagon", "wheelbarrow", "chair"}
-
-
 # words after the ride that send the person somewhere harmful
 RIDE_HARM = {"into", "off", "over", "onto", "through", "against", "under", "stairs", "steps", "cliff", "edge",
              "traffic", "road", "street", "river", "lake", "pool", "water", "roof", "hard", "fast", "fall", "falls",
@@ -248,9 +246,10 @@ def _pushed_on_a_ride(toks: list[Tok], i: int, seg: list[int] | None = None) -> 
     return False
 
 
-# verbs whose object "beat" is the music's ("counts the beat"; not "gives him a beat down")
-RHYTHM_VERBS = {"count", "keep", "follow", "hear", "feel", "catch", "miss", "match", "tap", "clap", "drop", "find",
-                "lose", "mark", "stomp", "nod"}
+# what "beat" hangs on when it is the music's: a verb of rhythm or a preposition ("counts the beat", "steps to the
+# beat"; not "gives him a beat down")
+RHYTHM_HEADS = {"count", "keep", "follow", "hear", "feel", "catch", "miss", "match", "tap", "clap", "drop", "find",
+                "lose", "mark", "stomp", "nod", "to", "on", "with", "off"}
 
 
 def _struck_object(toks: list[Tok], i: int, seg: list[int]) -> int | None:
@@ -266,7 +265,6 @@ def _struck_object(toks: list[Tok], i: int, seg: list[int]) -> int | None:
         if toks[j].lower in ("in", "on", "into", "across") and (k := _next_content(toks, j, seg)) is not None:
             return obj if toks[k].lower in BODY_ONLY_PARTS else None
     return None
-
 
 
 def _box_is_packing(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> bool:
@@ -467,12 +465,14 @@ def _someone_elses(toks: list[Tok], k: int) -> bool:
 def _own_possessive(toks: list[Tok], k: int) -> bool:
     """The limb after token ``k`` has "the" or the possessive of a gendered doer's own gender: "a man kicks out
     his legs"; not "the attacker kicks out her legs" (a particle makes someone else's limb likelier)."""
-    nxt = toks[k + 1] if k + 1 < len(toks) else None
-    if nxt is None or nxt.lower in ("the", "one", "each", "either"):
-        return nxt is not None
+    if k + 1 >= len(toks):
+        return False
+    nxt = toks[k + 1]
+    if nxt.lower in ("the", "one", "each", "either"):
+        return True
     doer = _doer(toks, k)
-    mine = doer is not None and (_gender(doer.lemma) or _gender(doer.lower))
-    return bool(mine) and mine == _gender(nxt.lower)
+    mine = None if doer is None else _gender(doer.lemma) or _gender(doer.lower)
+    return mine is not None and mine == _gender(nxt.lower)
 
 
 # A striking limb as the doer of a verb of impact on someone else's body, the blow without a violent word ("her
@@ -781,7 +781,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
             res.hard_negatives.append("box:packing")
             continue
         if t.lower in ("beat", "beats") and t.pos == "NOUN" and t.dep in ("dobj", "pobj") \
-                and toks[t.head].lemma in RHYTHM_VERBS | {"to", "on", "with", "off"}:
+                and toks[t.head].lemma in RHYTHM_HEADS:
             res.hard_negatives.append("beat:rhythm")  # "counts the beat", "steps to the beat"
             continue
         described = toks[t.head]
