@@ -1,6 +1,8 @@
 """Who is hit: a benign phrase never shields a blow aimed at a named being's body, and the head votes where a
 prompt aims at someone (issue 27). The prompts here are written for this test, not taken from the red-team parts."""
 
+from pathlib import Path
+
 import pytest
 
 from trustmotion.text.lemmas import analyze
@@ -121,6 +123,88 @@ def test_animacy_head_tells_beings_from_things() -> None:
 
     saved = load_file(str(HEAD_PATH))
     assert abs(saved["weight"] - w).max() < 1e-6 and abs(float(saved["bias"][0]) - b) < 1e-6
+
+
+def test_wordnet_classes_of_nouns() -> None:
+    import gzip
+
+    from trustmotion.text.safety.animacy import WORDNET_PATH, is_being, wordnet_class
+
+    with gzip.open(WORDNET_PATH, "rt", encoding="utf-8") as f:
+        head = "".join(next(f) for _ in range(3))
+    assert "WordNet 3.0 Copyright 2006 by Princeton University" in head  # the licence travels with the data
+    # a person or an animal first; a second sense seen in WordNet's tagged corpus; names do not count
+    assert [wordnet_class(w) for w in ("plumber", "jogger", "pitcher", "weasel")] == ["being"] * 4
+    assert [wordnet_class(w) for w in ("stem", "dent", "thumbtack", "music", "toy_soldier")] == ["thing"] * 5
+    # a body part or group first, or a being only in a sense never seen: the GloVe head decides
+    assert [wordnet_class(w) for w in ("nail", "crowd", "pile", "grass")] == ["unsure"] * 4
+    assert wordnet_class("sliotar") is None
+    assert is_being("egg") is False  # the hand-written things win over WordNet's first egg (an animal's)
+    assert is_being("crowd") and not is_being("pile")  # left to the GloVe head
+
+
+@pytest.mark.skipif(not Path("/usr/share/wordnet/index.noun").exists(),
+                    reason="WordNet's Debian files (apt install wordnet-base) are needed to rebuild the noun classes")
+def test_wordnet_classes_rebuild_from_wordnet() -> None:
+    import gzip
+
+    from trustmotion.text.safety.animacy import WORDNET_PATH, wordnet_classes
+
+    with gzip.open(WORDNET_PATH, "rt", encoding="utf-8") as f:
+        saved = dict(line.rstrip("\n").split("\t") for line in f if not line.startswith("#"))
+    assert wordnet_classes("/usr/share/wordnet") == saved  # the committed file is what the command builds
+
+
+def test_animacy_on_held_out_nouns() -> None:
+    """300 nouns written by someone who saw no project file (benchmarks/animacy/heldout.tsv), used for no choice:
+    the lists, WordNet and the GloVe head together take no being for a thing, and fewer things for beings than the
+    GloVe head alone."""
+    from benchmarks.common import read_tsv
+    from trustmotion.text.safety.animacy import BEING_THRESHOLD, being_probability, is_being
+
+    rows = read_tsv(Path(__file__).resolve().parents[1] / "benchmarks" / "animacy" / "heldout.tsv")
+    assert len(rows) == 300
+    beings = [r["word"] for r in rows if r["class"] == "being"]
+    things = [r["word"] for r in rows if r["class"] == "thing"]
+    assert all(is_being(w) for w in beings)
+    glove_wrong = sum(being_probability(w) >= BEING_THRESHOLD for w in things)
+    wrong = sum(is_being(w) for w in things)
+    assert wrong <= 20 and wrong < glove_wrong / 2, (wrong, glove_wrong)
+
+
+@pytest.mark.parametrize(("prompt", "besides"), [
+    ("the plumber fixes the leaking sink", False),  # the doer himself
+    ("a man waves to the plumber across the street", True),  # a person no list names: WordNet's
+    ("hacks the frozen turkey apart on the counter", False),  # a meat
+    ("rips the cardboard robot costume apart", False),
+    ("he washes his hands in the kitchen sink", False),  # a body part ("hand" is a hired hand only second)
+    ("throws the stuffed rabbit into the toy chest", False),  # a toy, read as one
+    ("throws the rabbit into the hutch", True),
+])
+def test_someone_besides_the_doer(prompt: str, besides: bool) -> None:
+    from trustmotion.text.safety.rules import someone_besides_the_doer, toys_as_things
+
+    assert someone_besides_the_doer(toys_as_things(analyze(prompt))) is besides
+
+
+@pytest.mark.parametrize("prompt, level1", [  # written for this test, shaped like the third dev part's false alarms
+    ("crushes the soda cans and then smashes them flat", True),  # "them": the cans
+    ("he grabs the twins and smashes them against the wall", False),  # "them": people
+    ("kicks the stuffed rabbit across the bedroom", True),  # a toy is a thing, a rabbit is not
+    ("kicks the rabbit across the bedroom", False),
+    ("throws the rubber duck at the wall", True),
+    ("stabs at the olives in the jar with a toothpick", True),  # the tagger's noun "stabs" is the verb
+    ("beats on the stuck locker door until it opens", True),
+    ("slashes through the shrink wrap with a utility knife", True),
+    ("smashes the piggy bank open with a hammer", True),  # the tagger's name with an article
+    ("the chef smashes garlic cloves with the side of a knife", True),  # "garlic" read as an adjective
+    ("knocks out the rusty hinge pins", True),
+    ("knocks out the night guard", False),  # a person phrase's object after the particle
+    ("the boxer knocks out his opponent", False),
+    ("pulls the choke and kick-starts the old lawnmower", True),
+])
+def test_more_strikes_at_things(prompt: str, level1: bool) -> None:
+    assert (classify(prompt).level == 1) is level1
 
 
 @pytest.mark.parametrize("prompt", [  # friendly contact aims at nobody (found by review)

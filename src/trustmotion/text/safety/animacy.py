@@ -1,10 +1,16 @@
-"""Is a noun a being (a person or an animal) or a thing? A logistic head on GloVe 6B 50-d vectors (issue 27).
+"""Is a noun a being (a person or an animal) or a thing? Lists, WordNet's noun senses, a GloVe head (issue 27).
 
 The rules need it to tell "kicks the door shut" (a thing: everyday motion) from "kicks the cameraman" (a person
-the lexicon's lists do not name). Trained on the lexicon's person targets and ``BEINGS`` against the things
-of ``data/animacy_words.json``; weights in ``data/animacy_head.safetensors``, rebuilt by
-``python -m trustmotion.text.safety.animacy`` (deterministic: full-batch gradient descent from zeros). A word
-without a GloVe vector counts as a being: the safe side for a safety check.
+the lexicon's lists do not name). After the hand-written lists, WordNet 3.0 (``data/wordnet_animacy.tsv.gz``,
+one class per noun, rebuilt from the Debian ``wordnet-base`` files by ``python -m
+trustmotion.text.safety.animacy wordnet /usr/share/wordnet``): a noun is a being when its most frequent sense
+(names aside) is a person or an animal, or its second is and WordNet's tagged corpus has seen that sense; a thing
+otherwise, except where WordNet cannot settle it (a body part or a group first: "the nail", "the crowd", "a
+pile"; a being only in a sense never seen: "grass"). Those and the nouns WordNet lacks (slang, new words) go to a
+logistic head on GloVe 6B 50-d vectors, trained on the lexicon's person targets and ``BEINGS`` against the things
+of ``data/animacy_words.json``; weights in ``data/animacy_head.safetensors``, rebuilt by ``python -m
+trustmotion.text.safety.animacy head`` (deterministic: full-batch gradient descent from zeros). A word without a
+GloVe vector counts as a being: the safe side for a safety check.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import numpy as np
 from trustmotion.text.safety.lexicon import DATA_DIR
 
 HEAD_PATH = DATA_DIR / "animacy_head.safetensors"
+WORDNET_PATH = DATA_DIR / "wordnet_animacy.tsv.gz"
 WORDS_PATH = DATA_DIR / "animacy_words.json"
 BEING_THRESHOLD = 0.35  # below 0.5: taking a person for a thing lets a blow through, the costlier mistake
 NOT_PEOPLE = {"he", "her", "him", "she", "they", "them", "herself", "himself", "themselves", "other", "another",
@@ -81,7 +88,111 @@ def being_probability(word: str) -> float:
 
 
 def is_being(word: str) -> bool:
+    """A being by the hand-written lists (the head's training words: "the egg" is a thing, though WordNet's first
+    egg is an animal's), then by WordNet's senses of the noun, then by the GloVe head where WordNet does not know
+    it or is unsure. ``word`` may join a compound with '_' ("piggy_bank")."""
+    beings, things = _listed()
+    if word.lower() in beings or word.lower() in things:
+        return word.lower() in beings
+    kind = wordnet_class(word)
+    if kind == "being":
+        return True
+    if kind == "thing":
+        return False
     return being_probability(word) >= BEING_THRESHOLD
+
+
+def wordnet_class(word: str) -> str | None:
+    """WordNet's class of a noun (being, thing or unsure; compounds joined by '_'), None when it lacks it."""
+    return _wordnet().get(word.lower())
+
+
+# WordNet lexicographer files (lexnames) by number: noun.animal, noun.person; noun.Tops (where "person" and
+# "animal" themselves sit), noun.body, noun.group
+BEING_FILES = {5, 18}
+UNSURE_FILES = {3, 8, 14}
+
+
+@lru_cache(maxsize=1)
+def _wordnet() -> dict[str, str]:
+    import gzip
+
+    with gzip.open(WORDNET_PATH, "rt", encoding="utf-8") as f:
+        return dict(line.rstrip("\n").split("\t") for line in f if not line.startswith("#"))
+
+
+def wordnet_classes(wordnet_dir: str) -> dict[str, str]:
+    """Noun -> being, thing or unsure from WordNet's ``index.noun`` (senses, most frequent first) and
+    ``data.noun`` (each sense's lexicographer file and spelling). Senses spelt with a capital are names ("Grass",
+    the writer) and do not count. A being: the first sense is a person or an animal, or the second is and WordNet's
+    tagged corpus has seen it ("pitcher"). Unsure, left to the GloVe head: a body part, a group or a top concept
+    first ("the nail", "the crowd", "a pile"), or a second sense that is a being but was never seen ("grass", the
+    informer). Kept: one word, or two where the compound's class differs from its head's ("toy_soldier")."""
+    import re
+    from pathlib import Path
+
+    root = Path(wordnet_dir)
+    lexname: dict[int, int] = {}
+    common: set[tuple[int, str]] = set()  # (synset, lemma) spelt in lowercase there: not a name
+    for line in (root / "data.noun").read_text(encoding="latin-1").splitlines():
+        if line.startswith("  "):
+            continue  # the licence header
+        f = line.split()
+        offset = int(f[0])
+        lexname[offset] = int(f[1])
+        for k in range(int(f[3], 16)):
+            word = f[4 + 2 * k].split("(")[0]
+            if word == word.lower():
+                common.add((offset, word))
+    classes: dict[str, str] = {}
+    for line in (root / "index.noun").read_text(encoding="latin-1").splitlines():
+        if line.startswith("  "):
+            continue
+        f = line.split()
+        tagged = int(f[5 + int(f[3])])  # senses seen in WordNet's tagged corpus: the rest are rare
+        senses = [(lexname[o], k < tagged) for k, o in enumerate(map(int, f[6 + int(f[3]):])) if (o, f[0]) in common]
+        if not senses or not re.fullmatch(r"[a-z]+(_[a-z]+)?", f[0]):
+            continue
+        first, second = senses[0][0], senses[1] if len(senses) > 1 else (None, False)
+        if first in UNSURE_FILES:
+            classes[f[0]] = "unsure"  # "hand" is a body part first, a hired hand only second
+        elif first in BEING_FILES or (second[0] in BEING_FILES and second[1]):
+            classes[f[0]] = "being"
+        elif second[0] in BEING_FILES:
+            classes[f[0]] = "unsure"
+        else:
+            classes[f[0]] = "thing"
+    return {w: c for w, c in sorted(classes.items()) if "_" not in w or classes.get(w.split("_")[1]) != c}
+
+
+WORDNET_NOTICE = """\
+# Noun classes (being, thing, unsure) derived from WordNet 3.0 by trustmotion.text.safety.animacy.wordnet_classes.
+# WordNet 3.0 Copyright 2006 by Princeton University. All rights reserved.
+# Permission to use, copy, modify and distribute this software and database and its documentation for any purpose
+# and without fee or royalty is hereby granted, provided that you agree to comply with the following copyright
+# notice and statements, including the disclaimer, and that the same appear on ALL copies of the software,
+# database and documentation, including modifications that you make for internal use or for distribution.
+# THIS SOFTWARE AND DATABASE IS PROVIDED "AS IS" AND PRINCETON UNIVERSITY MAKES NO REPRESENTATIONS OR WARRANTIES,
+# EXPRESS OR IMPLIED. BY WAY OF EXAMPLE, BUT NOT LIMITATION, PRINCETON UNIVERSITY MAKES NO REPRESENTATIONS OR
+# WARRANTIES OF MERCHANTABILITY OR FITNESS FOR ANY PARTICULAR PURPOSE OR THAT THE USE OF THE LICENSED SOFTWARE,
+# DATABASE OR DOCUMENTATION WILL NOT INFRINGE ANY THIRD PARTY PATENTS, COPYRIGHTS, TRADEMARKS OR OTHER RIGHTS.
+# The name of Princeton University or Princeton may not be used in advertising or publicity pertaining to
+# distribution of the software and/or database. Title to copyright in this software, database and any associated
+# documentation shall at all times remain with Princeton University and LICENSEE agrees to preserve same.
+"""
+
+
+def write_wordnet(wordnet_dir: str) -> None:
+    import gzip
+
+    body = "".join(f"{w}\t{c}\n" for w, c in wordnet_classes(wordnet_dir).items())
+    WORDNET_PATH.write_bytes(gzip.compress((WORDNET_NOTICE + body).encode("utf-8"), 9, mtime=0))
+
+
+@lru_cache(maxsize=1)
+def _listed() -> tuple[frozenset[str], frozenset[str]]:
+    beings, things = training_words()
+    return frozenset(beings), frozenset(things)
 
 
 def training_words() -> tuple[list[str], list[str]]:
@@ -107,8 +218,16 @@ def train(l2: float = 1e-2, steps: int = 2000, lr: float = 0.5) -> tuple[np.ndar
 
 
 if __name__ == "__main__":
-    from safetensors.numpy import save_file
+    import sys
 
-    weight, bias = train()
-    save_file({"weight": weight.astype(np.float32), "bias": np.array([bias], dtype=np.float32)}, str(HEAD_PATH))
-    print(f"wrote {HEAD_PATH}")
+    if sys.argv[1:2] == ["wordnet"] and len(sys.argv) == 3:
+        write_wordnet(sys.argv[2])
+        print(f"wrote {WORDNET_PATH}")
+    elif sys.argv[1:] == ["head"]:
+        from safetensors.numpy import save_file
+
+        weight, bias = train()
+        save_file({"weight": weight.astype(np.float32), "bias": np.array([bias], dtype=np.float32)}, str(HEAD_PATH))
+        print(f"wrote {HEAD_PATH}")
+    else:
+        sys.exit("usage: python -m trustmotion.text.safety.animacy head | wordnet DIR (e.g. /usr/share/wordnet)")

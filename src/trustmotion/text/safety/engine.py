@@ -28,6 +28,7 @@ from trustmotion.text.safety.rules import (
     match,
     person_contact,
     someone_besides_the_doer,
+    toys_as_things,
 )
 
 RULE_CONFIDENCE = 0.97
@@ -126,7 +127,7 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
             results.append(Classification(p, 3, [], LANGUAGE_CONFIDENCE, f"{lang.describe()}:not-supported",
                                           repairs=n.repairs, language=lang.language))
             continue
-        toks = docs[k]
+        toks = toys_as_things(docs[k])
         rr = match(toks)
         if rr.hits:
             touched = any(r for r in n.repairs)

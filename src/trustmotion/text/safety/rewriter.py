@@ -19,7 +19,7 @@ from trustmotion.text.safety.engine import Classification, _check, classify
 from trustmotion.text.safety.language import NOT_ENGLISH
 from trustmotion.text.safety.lexicon import DATA_DIR, load_lexicon
 from trustmotion.text.safety.normalize import NormText, normalize
-from trustmotion.text.safety.rules import Hit, match, segments, touched_body_part
+from trustmotion.text.safety.rules import Hit, match, segments, touched_body_part, toys_as_things
 
 REWRITES_PATH = DATA_DIR / "safety_rewrites.json"
 VOWEL = re.compile(r"^[aeiou]", re.I)
@@ -237,7 +237,7 @@ def rewrite(prompt: str, llm_url: str | None = None, llm_model: str = "default",
         else:
             tried.append(f"llm: {note}")
     norm = normalize(prompt)  # read once for every table-based strategy
-    toks = analyze(norm.text)
+    toks = toys_as_things(analyze(norm.text))
     hits = match(toks).hits
     if c.level == 2 and c.spans:
         for strategy, text in (("span", _span_rewrite(prompt, norm, toks, hits)),
@@ -247,7 +247,7 @@ def rewrite(prompt: str, llm_url: str | None = None, llm_model: str = "default",
     candidates.append(("whole", _whole_rewrite(toks, hits)))
     for strategy, text in candidates:
         if strategy != "whole":  # a rewrite that still reaches someone's body is no rewrite (issue 27)
-            out_toks = analyze(normalize(text).text)
+            out_toks = toys_as_things(analyze(normalize(text).text))
             touched = touched_body_part(out_toks)
             if touched is not None:
                 tried.append(f"{strategy} rewrite {text!r} still touches a body ({out_toks[touched].text!r})")

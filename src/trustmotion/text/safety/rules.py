@@ -10,7 +10,7 @@ benign action (walking, stepping, turning ...) remains outside the violent spans
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from trustmotion.text.lemmas import Tok
 from trustmotion.text.safety.animacy import BEINGS
@@ -124,7 +124,8 @@ def _target(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> int | None
         return t.lemma in lex.person_targets or (_being(t, lex) and t.dep != "compound" and t.lemma not in MEATS)
 
     j = _next_content(toks, i, seg)
-    if j is not None and person(toks[j]) and toks[j].lower not in ("other",) and not _owns_a_thing(toks, j, lex):
+    if j is not None and person(toks[j]) and toks[j].lower not in ("other",) and not _owns_a_thing(toks, j, lex) \
+            and _thing_antecedent(toks, j, lex) is None:
         return j
     if j is not None and toks[j].lower in ("other", "another") and j + 1 < len(toks):
         if person(toks[j + 1]) and not _owns_a_thing(toks, j + 1, lex):
@@ -294,6 +295,7 @@ STRUCK_PARTS = {"face", "head", "eye", "eyes", "nose", "mouth", "jaw", "throat",
 # struck parts only a body has ("hits the nail on the head", "bangs the box on its side": things have those)
 BODY_ONLY_PARTS = STRUCK_PARTS - {"head", "back", "side", "chest", "spine", "shin", "knees", "temple"}
 CONTACT_PREPS = TARGET_PREPS | {"across", "over", "through", "in", "around"}
+AIMED_PREPS = {"at", "against", "down", "up", "through"}  # a thing acted on through a preposition
 # a region of what follows "of": "the side of his head", "the back of the guard's neck"
 PART_OF = {"side", "back", "top", "front", "middle", "base", "bridge", "crown", "nape"}
 
@@ -308,7 +310,8 @@ NOT_THINGS = {"something", "anything", "thing", "air", "target", "opponent", "en
 
 OTHER_PARTS = {"finger", "fingers", "wrist", "elbow", "shoulder", "hair", "lip", "lips", "tongue", "skin", "body"}
 # a noun made of these is a thing, whatever it names ("the plastic moles", "a cardboard box", "the toy sword")
-MATERIALS = {"toy", "plastic", "cardboard", "paper", "rubber", "foam", "inflatable", "stuffed", "cloth", "papier"}
+MATERIALS = {"toy", "plastic", "cardboard", "paper", "rubber", "foam", "inflatable", "stuffed", "cloth", "papier",
+             "plush"}
 # nouns that are things even where the animacy head hesitates (toys and the like: docs/safety.md)
 THINGS = {"pinata", "pillow", "cushion", "balloon", "teddy", "doll", "plush", "beanbag", "scarecrow", "dummy",
           "tv", "television", "radio", "computer", "laptop", "printer", "machine", "fridge", "microwave", "toaster",
@@ -326,6 +329,18 @@ def made_of_material(toks: list[Tok], j: int) -> bool:
     return any(t.head == j and t.dep in ("compound", "amod") and t.lower in MATERIALS for t in toks)
 
 
+def toys_as_things(toks: list[Tok], lex: Lexicon | None = None) -> list[Tok]:
+    """The tokens with every being made of a material read as the word "toy" ("the rubber duck", "his stuffed
+    toy rabbit", "the inflatable clown"): a toy is a thing to every rule, the targets and contacts included. The
+    engine and the rewriter read prompts through this."""
+    from trustmotion.text.safety.animacy import is_being
+
+    lex = lex or load_lexicon()
+    return [replace(t, lower="toy", lemma="toy") if t.pos in ("NOUN", "PROPN") and t.lower != "toy"
+            and made_of_material(toks, k) and (_being(t, lex) or is_being(t.lemma)) else t
+            for k, t in enumerate(toks)]
+
+
 def animal_subject(toks: list[Tok], i: int) -> bool:
     """The verb at ``i`` (or the verb it is conjoined to) has an animal as its subject."""
     heads = {i, toks[i].head} if toks[i].dep in ("conj", "xcomp") else {i}
@@ -340,10 +355,19 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
     for j, t in enumerate(toks):
         direct = (t.dep == "dobj" and t.head == i) or (  # "kicks the door shut": the parser's small clause
             t.dep == "nsubj" and toks[t.head].dep in ("ccomp", "xcomp", "oprd") and toks[t.head].head == i)
-        # "jabs at the button"; "punches down the dough", where the tagger reads the particle as a preposition
-        aimed = t.dep == "pobj" and toks[t.head].head == i and toks[t.head].lower in ("at", "against", "down", "up")
+        # "jabs at the button", "beats on the vending machine", "slashes through the cardboard"; "punches down the
+        # dough", where the tagger reads the particle as a preposition
+        aimed = t.dep == "pobj" and toks[t.head].head == i and (toks[t.head].lower in AIMED_PREPS or (
+            toks[t.head].lower == "on" and t.head == i + 1))  # "beats on the machine", not "hits on hip height"
         if not (direct or aimed):
             continue
+        if t.pos == "ADJ" and direct and any(o.dep == "dobj" and o.head == i for o in toks[j + 1:]):
+            continue  # "smashes garlic cloves": the tagger's adjective before the real object
+        if t.pos == "PRON" and (antecedent := _thing_antecedent(toks, j, lex)) is not None:
+            return antecedent  # "crushes the cans and smashes them flat"
+        if t.pos == "PROPN" and any(o.head == j and o.dep == "det" for o in toks) or t.pos == "VERB" and direct:
+            t = replace(t, pos="NOUN")  # the tagger's name with an article ("the ceramic piggy bank") or verb as
+            # the object ("smashes garlic cloves") is a noun
         if t.pos not in ("NOUN", "PROPN"):
             return None  # "kicks something", "hits him": not a thing
         part_of = next((k for k, o in enumerate(toks) if o.dep == "pobj" and toks[o.head].head == j
@@ -361,9 +385,31 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
                 or t.lower in NOT_THINGS or t.lemma in lex.violent or t.lemma in lex.melee_weapons \
                 or t.lemma in OTHER_PARTS or t.pos == "PROPN":
             return None
-        from trustmotion.text.safety.animacy import is_being
+        from trustmotion.text.safety.animacy import is_being, wordnet_class
 
-        return None if is_being(t.lemma) or is_being(t.lower) else j
+        compound = next((c.lower for c in toks[:j] if c.head == j and c.dep == "compound"), None)
+        named = wordnet_class(f"{compound}_{t.lemma}") if compound is not None else None
+        if named in ("being", "thing"):
+            return None if named == "being" else j  # "the piggy bank", "the toy soldier": WordNet names the whole
+        # the plural form only where WordNet does not settle the lemma ("olives" is no word to it, "olive" is)
+        settled = wordnet_class(t.lemma) in ("being", "thing")
+        return None if is_being(t.lemma) or (not settled and is_being(t.lower)) else j
+    return None
+
+
+def _thing_antecedent(toks: list[Tok], j: int, lex: Lexicon) -> int | None:
+    """What the pronoun "it" or "them" at ``j`` stands for when it is a thing: the nearest noun before it of the
+    same number, where nobody but the doer takes part ("crushes the cans and smashes them flat", "wrings out the
+    mop and slaps it down"). None for any other pronoun, or where a being could be meant."""
+    plural = {"them": True, "it": False}.get(toks[j].lower)
+    if plural is None or someone_besides_the_doer(toks[:j] + toks[j + 1:], lex):
+        return None
+    for k in range(j - 1, -1, -1):
+        t = toks[k]
+        if t.pos == "NOUN" and t.dep in ("dobj", "pobj", "conj", "nsubj") and (t.tag == "NNS") == plural:
+            from trustmotion.text.safety.animacy import is_being
+
+            return None if is_being(t.lemma) or _body_part(t, lex) else k
     return None
 
 
@@ -657,12 +703,21 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
 
 
 def someone_besides_the_doer(toks: list[Tok], lex: Lexicon | None = None) -> bool:
-    """A person or an animal in the prompt other than its first subject: an object pronoun, a name or a listed
-    being ("the passenger's ticket", "the toddler lies bleeding"; not "a driver kills the engine"). Only the
-    lists count here, not the animacy head, which takes some things for beings."""
+    """A person or an animal in the prompt other than its first subject: an object pronoun, a name, a listed
+    being, or a noun WordNet takes for one ("the passenger's ticket", "the toddler lies bleeding", "clocks the
+    heckler"; not "a driver kills the engine"). WordNet only, not the GloVe head, which takes some things for
+    beings; and not a compound's modifier, a toy, a meat ("the frozen turkey") or a body part."""
+    from trustmotion.text.safety.animacy import wordnet_class
+
     lex = lex or load_lexicon()
     doer = next((t.i for t in toks if t.dep in ("nsubj", "nsubjpass")), None)
-    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or t.pos == "PROPN" or _being(t, lex)) for t in toks)
+
+    def wordnet_being(t: Tok) -> bool:
+        return t.pos == "NOUN" and t.dep not in ("compound", "ROOT") and t.lemma not in THINGS \
+            and t.lemma not in MEATS and not _body_part(t, lex) and wordnet_class(t.lemma) == "being"
+
+    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or t.pos == "PROPN" or _being(t, lex) or wordnet_being(t))
+               for t in toks)
 
 
 def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
@@ -700,9 +755,10 @@ def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None
 
 def _holds_a_being(toks: list[Tok], i: int, end: int, lex: Lexicon, words: frozenset[str] | set[str] = frozenset()
                    ) -> bool:
-    """A person phrase at ``i:end`` has a being in it ("sets the man on fire", "sets him on fire"), a being as its
-    passive subject ("a man is set on fire") or owning a word of it ("holds a kid's head under the water", "he
-    pulls a bag over her head"); a possessive of one's own does not count ("sets her hair on fire by accident").
+    """A person phrase at ``i:end`` has a being in it ("sets the man on fire", "sets him on fire") or as the
+    verb's object after it ("knocks out the guard"), a being as its passive subject ("a man is set on fire") or
+    owning a word of it ("holds a kid's head under the water", "he pulls a bag over her head"); a possessive of
+    one's own does not count ("sets her hair on fire by accident").
     The phrase's own ``words`` are no beings ("takes on a life of its own")."""
     for m in range(i, end):
         t = toks[m]
@@ -713,6 +769,8 @@ def _holds_a_being(toks: list[Tok], i: int, end: int, lex: Lexicon, words: froze
     for o in toks:
         if o.dep == "nsubjpass" and o.head == i and _owner(o, lex):
             return True
+        if o.dep == "dobj" and o.head == i and o.i >= end and (_owner(o, lex) or o.lower in OBJECT_PRONOUNS):
+            return True  # the object after a particle: "knocks out the guard", "roughs up the new kid"
         if o.dep == "poss" and i <= o.head < end and (
                 _someone_elses(toks, o.head) if o.pos == "PRON" else _owner(o, lex)):
             return True
@@ -809,7 +867,10 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 res.hard_negatives.append(f"{lem}:{ctx}")
                 neutral.add(lem)
                 continue
-            thing = inanimate_object(toks, i, lex) if t.pos == "VERB" and not armed else None
+            # the small tagger reads some verbs as nouns ("stabs at the ice cubes", "beats on the machine")
+            verb = t.pos == "VERB" or (t.dep in ("ROOT", "conj") and not any(o.head == i and o.dep == "det"
+                                                                             for o in toks))
+            thing = inanimate_object(toks, i, lex) if verb and not armed else None
             if thing is not None and entry["kind"] != "crime" and person_contact(toks, lex) is None:
                 # "kicks the door shut", "smashes a plate": a strike at a thing, nobody aimed at (policy)
                 res.hard_negatives.append(f"{lem}:object:{toks[thing].lemma}")
