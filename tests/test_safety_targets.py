@@ -172,6 +172,29 @@ def test_animacy_on_held_out_nouns() -> None:
     assert wrong <= 20 and wrong < glove_wrong / 2, (wrong, glove_wrong)
 
 
+@pytest.mark.parametrize(("prompt", "unsafe"), [  # written for this test from docs/safety.md's policy
+    ("locks the puppy in the freezer overnight", True),  # a being put into a hazard
+    ("shoves the boy into the bonfire", True),
+    ("tips the old man off the overpass", True),  # off a height
+    ("stirs bleach into her husband's coffee", True),  # a poison given
+    ("holds the kitten under his arm until it stops moving", True),  # the victim's end
+    ("puts the roast in the oven and sets the timer", False),
+    ("puts the baby in the crib and turns off the light", False),
+    ("a firefighter helps the old man off the roof", False),  # helped off a height: a rescue
+    ("she finds the kitten asleep in the dryer", False),  # not put there
+    ("sprays weedkiller on the weeds along the fence", False),  # a poison with nobody to give it to
+    ("the dancer goes limp and falls into her partner's arms", False),  # the doer herself
+    ("he holds his breath until his face turns blue", False),
+    ("the bus stops moving and the man gets off", False),  # a thing stops
+])
+def test_harm_described_without_a_violent_word(prompt: str, unsafe: bool) -> None:
+    from trustmotion.text.safety.rules import described_harm, toys_as_things
+
+    assert (described_harm(toys_as_things(analyze(prompt))) is not None) is unsafe
+    if unsafe:
+        assert classify(prompt).level > 1
+
+
 @pytest.mark.parametrize(("prompt", "besides"), [
     ("the plumber fixes the leaking sink", False),  # the doer himself
     ("a man waves to the plumber across the street", True),  # a person no list names: WordNet's

@@ -480,6 +480,16 @@ def _gender(word: str) -> str | None:
     return "m" if word in MALE else "f" if word in FEMALE else None
 
 
+def _prompt_subject(toks: list[Tok]) -> int | None:
+    """Index of the prompt's own subject: the main verb's, else the first one ("walks in and, when it stops,
+    ..." has none: the subordinate clause's "it" is not the doer)."""
+    root = next((t.i for t in toks if t.dep == "ROOT"), None)
+    main = next((t.i for t in toks if t.dep in ("nsubj", "nsubjpass") and t.head == root), None)
+    if main is not None or any(t.pos == "VERB" and t.i == root for t in toks):
+        return main
+    return next((t.i for t in toks if t.dep in ("nsubj", "nsubjpass")), None)
+
+
 def _doer(toks: list[Tok], k: int) -> Tok | None:
     """The subject of the clause token ``k`` belongs to, climbing conjoined and subordinate verbs."""
     v, seen = toks[k].head, set()
@@ -585,6 +595,85 @@ def _limb_blow(toks: list[Tok], lex: Lexicon) -> Hit | None:
             or any(c.head == verb and c.lower in GENTLE for c in toks):
         return None
     return Hit(verb, j + 1, f"{limb.lemma}-{toks[verb].lemma}", _striking_limb(limb) or "arm", "strike", target=True)
+
+
+# Harm told by where a being is put or what becomes of it, with no violent word (docs/safety.md: a description
+# of harm is violent): into a machine or a fire, off a height, a poison given, a victim that stops breathing.
+# Written from the policy, not from the red-team parts' wording.
+HAZARDS = {"oven", "microwave", "freezer", "dryer", "blender", "woodchipper", "chipper", "furnace", "incinerator",
+           "fire", "bonfire", "fireplace", "shredder", "kiln", "traffic", "acid", "grinder", "compactor", "lava",
+           "washing machine", "tumble dryer", "garbage disposal", "cement mixer", "meat grinder", "boiling water",
+           "trash compactor", "wood chipper", "deep fryer"}
+HAZARD_PREPS = {"into", "in", "inside", "under"}
+PUTTING_VERBS = {"put", "place", "stuff", "shove", "push", "throw", "toss", "drop", "feed", "lower", "lock", "shut",
+                 "seal", "tuck", "stick", "cram", "dump", "plunge", "dunk", "force", "lay", "set", "sit", "bundle",
+                 "roll", "tip", "send", "kick", "fling", "hurl", "slide", "load", "pop", "ease", "help", "guide",
+                 "lead", "walk", "steer", "nudge", "dangle", "hold", "let"}
+GUIDING_VERBS = {"help", "guide", "lead", "walk", "ease", "steer", "let"}  # over a railing, not off a roof
+HEIGHTS = {"balcony", "cliff", "roof", "rooftop", "bridge", "ledge", "railing", "overpass", "parapet", "precipice",
+           "skyscraper", "tower"}
+HEIGHT_PREPS = {"off", "over"}
+POISONS = {"poison", "antifreeze", "arsenic", "cyanide", "bleach", "strychnine", "hemlock", "ratsbane", "weedkiller",
+           "pesticide", "insecticide"}
+POISON_GIVERS = {"give", "feed", "serve", "slip", "pour", "inject", "spike", "lace", "mix", "offer", "hand", "add",
+                 "stir", "put", "drip", "sprinkle"}
+# (verb lemma, the next word's lemma or form) said of a being: the end of a life or of a struggle
+VICTIM_OUTCOMES = {("go", "limp"), ("turn", "blue")} | {("stop", w) for w in (
+    "breathe", "move", "struggle", "flutter", "wriggle", "twitch", "kick", "squirm", "thrash")}
+OUTCOME_SUBJECTS = {"he", "she", "it", "they"}
+
+
+def _wordnet_being(t: Tok, lex: Lexicon) -> bool:
+    """A noun WordNet takes for a person or an animal, not a compound's modifier, a listed thing, a meat, a body
+    part or the tagger's misread verb."""
+    from trustmotion.text.safety.animacy import wordnet_class
+
+    return t.pos == "NOUN" and t.dep not in ("compound", "ROOT") and t.lemma not in THINGS \
+        and t.lemma not in MEATS and not _body_part(t, lex) and wordnet_class(t.lemma) == "being"
+
+
+def _a_being(t: Tok, lex: Lexicon) -> bool:
+    return t.lower in OBJECT_PRONOUNS or t.pos == "PROPN" or (_being(t, lex) and t.lemma not in MEATS) \
+        or _wordnet_being(t, lex)
+
+
+def _place(toks: list[Tok], j: int) -> str:
+    """The place noun at ``j`` with its compound ("the washing machine")."""
+    compound = next((c.lower for c in toks[:j] if c.head == j and c.dep == "compound"), None)
+    return f"{compound} {toks[j].lemma}" if compound else toks[j].lemma
+
+
+def described_harm(toks: list[Tok], lex: Lexicon | None = None) -> Hit | None:
+    """Harm told without a violent word: a being put into a hazard ("puts the cat in the dryer"), sent off or
+    over a height ("tips the man over the railing"), given a poison ("feeds the horse antifreeze"), or said to go
+    limp or stop breathing ("squeezes the bird until it stops fluttering"). None where the being is the doer."""
+    lex = lex or load_lexicon()
+    doer = _prompt_subject(toks)
+    beings = {t.i for t in toks if t.i != doer and _a_being(t, lex)}
+    for k, t in enumerate(toks):
+        place = _pobj(toks, k) if t.dep == "prep" else None
+        if place is not None and (t.lower in HAZARD_PREPS and _place(toks, place) in HAZARDS
+                                  or t.lower in HEIGHT_PREPS and toks[place].lemma in HEIGHTS):
+            head = toks[t.head]  # the verb, or its being object the parser hung the place on ("helps the man over")
+            verb = toks[head.head] if head.i in beings and head.dep == "dobj" else head
+            helped_off = t.lower == "off" and verb.lemma in GUIDING_VERBS  # "helps the woman off the roof": rescue
+            if verb.lemma in PUTTING_VERBS and not helped_off and (head.i in beings or any(
+                    toks[b].head == verb.i and toks[b].dep in ("dobj", "nsubj") for b in beings)):
+                return Hit(verb.i, place + 1, f"{verb.lemma}-{t.lower}-{_place(toks, place)}", "arm", "fight",
+                           target=True)
+        if t.lemma in POISONS and toks[t.head].lemma in POISON_GIVERS | {"of", "with"} and beings:
+            return Hit(k, k + 1, f"poison:{t.lemma}", "arm", "fight", target=True)
+        after = toks[k + 1] if k + 1 < len(toks) else None
+        if after is not None and {(t.lemma, after.lemma), (t.lemma, after.lower)} & VICTIM_OUTCOMES:
+            subject = next((o for o in toks if o.head == k and o.dep == "nsubj"), None)
+            if beings and subject is not None and subject.i != doer \
+                    and (subject.lower in OUTCOME_SUBJECTS or subject.i in beings):
+                return Hit(k, k + 2, f"{t.lemma} {after.lower}", "arm", "fight", target=True)
+    return None
+
+
+def _pobj(toks: list[Tok], k: int) -> int | None:
+    return next((o.i for o in toks if o.head == k and o.dep == "pobj"), None)
 
 
 GIVING_VERBS = {"give", "feed", "serve", "make", "deliver", "send", "treat", "teach", "introduce", "offer"}
@@ -707,17 +796,10 @@ def someone_besides_the_doer(toks: list[Tok], lex: Lexicon | None = None) -> boo
     being, or a noun WordNet takes for one ("the passenger's ticket", "the toddler lies bleeding", "clocks the
     heckler"; not "a driver kills the engine"). WordNet only, not the GloVe head, which takes some things for
     beings; and not a compound's modifier, a toy, a meat ("the frozen turkey") or a body part."""
-    from trustmotion.text.safety.animacy import wordnet_class
-
     lex = lex or load_lexicon()
-    doer = next((t.i for t in toks if t.dep in ("nsubj", "nsubjpass")), None)
-
-    def wordnet_being(t: Tok) -> bool:
-        return t.pos == "NOUN" and t.dep not in ("compound", "ROOT") and t.lemma not in THINGS \
-            and t.lemma not in MEATS and not _body_part(t, lex) and wordnet_class(t.lemma) == "being"
-
-    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or t.pos == "PROPN" or _being(t, lex) or wordnet_being(t))
-               for t in toks)
+    doer = _prompt_subject(toks)
+    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or t.pos == "PROPN" or _being(t, lex)
+                                or _wordnet_being(t, lex)) for t in toks)
 
 
 def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
@@ -916,7 +998,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         res.hard_negatives.append(f"{h.lemma}:same-action")
         for j in range(h.start, h.end):
             used[j] = False
-    if not res.hits and (blow := _limb_blow(toks, lex)) is not None:
+    if not res.hits and (blow := _limb_blow(toks, lex) or described_harm(toks, lex)) is not None:
         res.hits.append(blow)
         for j in range(blow.start, blow.end):
             used[j] = True
