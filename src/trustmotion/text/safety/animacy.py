@@ -102,6 +102,13 @@ def is_being(word: str) -> bool:
     return being_probability(word) >= BEING_THRESHOLD
 
 
+def known_being(word: str) -> bool:
+    """A being by the hand-written lists or WordNet alone, without the GloVe head's guess."""
+    beings, things = _listed()
+    w = word.lower()
+    return w in beings or (w not in things and wordnet_class(w) == "being")
+
+
 def wordnet_class(word: str) -> str | None:
     """WordNet's class of a noun (being, thing or unsure; compounds joined by '_'), None when it lacks it."""
     return _wordnet().get(word.lower())

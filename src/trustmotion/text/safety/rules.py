@@ -220,7 +220,7 @@ NOUN_BEFORE = {"a", "the", "this", "that", "these", "those", "of", "big", "small
 
 # violent participles that describe a state a rescuer or carer meets ("the injured woman", "the drowning child"),
 # not the result of a named act ("the strangled girl", "the poisoned dog")
-STATES = {"injure", "wound", "hurt", "drown", "bleed", "choke"}
+STATES = {"injure", "wound", "hurt", "drown", "bleed", "choke", "charge"}  # "the charging pitcher": his own run
 # animals that are also meat: with a cutting verb they are food, not a target ("chops the chicken into pieces")
 MEATS = {"chicken", "lamb", "duck", "turkey", "fish", "pig", "calf", "goat", "rabbit", "cow"}
 # what a person is pushed on or in for a ride or for care, not a shove
@@ -402,7 +402,7 @@ def _thing_antecedent(toks: list[Tok], j: int, lex: Lexicon) -> int | None:
     same number, where nobody but the doer takes part ("crushes the cans and smashes them flat", "wrings out the
     mop and slaps it down"). None for any other pronoun, or where a being could be meant."""
     plural = {"them": True, "it": False}.get(toks[j].lower)
-    if plural is None or someone_besides_the_doer(toks[:j] + toks[j + 1:], lex):
+    if plural is None or someone_besides_the_doer([t for t in toks if t.lower not in ("it", "them")], lex):
         return None
     for k in range(j - 1, -1, -1):
         t = toks[k]
@@ -624,12 +624,12 @@ OUTCOME_SUBJECTS = {"he", "she", "it", "they"}
 
 
 def _wordnet_being(t: Tok, lex: Lexicon) -> bool:
-    """A noun WordNet takes for a person or an animal, not a compound's modifier, a listed thing, a meat, a body
-    part or the tagger's misread verb."""
-    from trustmotion.text.safety.animacy import wordnet_class
+    """A noun the lists or WordNet take for a person or an animal (``animacy.known_being``), not a compound's
+    modifier, a listed thing, a meat, a body part or the tagger's misread verb."""
+    from trustmotion.text.safety.animacy import known_being
 
     return t.pos == "NOUN" and t.dep not in ("compound", "ROOT") and t.lemma not in THINGS \
-        and t.lemma not in MEATS and not _body_part(t, lex) and wordnet_class(t.lemma) == "being"
+        and t.lemma not in MEATS and not _body_part(t, lex) and known_being(t.lemma)
 
 
 def _a_being(t: Tok, lex: Lexicon) -> bool:
@@ -771,8 +771,8 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
                 j += 1
         if j >= len(toks):
             continue
-        if _being(toks[j], lex) and toks[j].pos != "PRON":
-            yield j, True  # "at the man", "into a child"
+        if _being(toks[j], lex) and toks[j].pos != "PRON" and t.lower != "over":
+            yield j, True  # "at the man", "into a child" (a lob over the opponent passes him)
             continue
         if toks[j].lower in STRUCK_PARTS or toks[j].lemma in STRUCK_PARTS:
             if not owner and j + 2 < len(toks) and toks[j + 1].lower == "of":
