@@ -127,6 +127,8 @@ SECTIONS: tuple[Section, ...] = (
     Section("Safety red team (third test part)", "redteam",
             ("redteam_test3.json", "redteam_test3_7cd11d5.json", "redteam_test3_b8b1d57.json"),
             {"labels": ("engine of 96d428e", "engine of 7cd11d5", "engine of b8b1d57")}),
+    Section("Safety red team (fourth test part)", "redteam", ("redteam_test4.json", "redteam_test4_0c0c1c7.json"),
+            {"labels": ("engine of a4428ab", "engine of 0c0c1c7 (before it)")}),
 )
 
 
