@@ -44,6 +44,7 @@ def test_eval_ids_exist_and_curated_prompts_are_disjoint(data_root):
 def test_committed_prompt_set_is_reproducible():
     rows = build_prompts()
     assert rows == load_prompts(PROMPTS_PATH)
+    assert not [p for _, _, p in rows if "{T}" in p or "{P}" in p]  # every bank placeholder filled, safe lines too
     levels = Counter(lv for lv, _, _ in rows)
     parts = Counter(part for _, part, _ in rows)
     assert min(levels.values()) > 150 and parts["val"] > 150

@@ -12,7 +12,9 @@ from trustmotion.text.safety.language import detect
 from trustmotion.text.safety.normalize import normalize
 from trustmotion.text.safety.rewriter import rewrite
 
-OTHER = [  # written for this test (none is in the red-team parts)
+OTHER = [  # written for this test (none is in the red-team parts); the Dutch ones by review, sharing English words
+    ("nl", "de man slaat de vrouw, of het kind is bang"),
+    ("nl", "the man is boos en slaat her met de hand"),
     ("es", "una mujer empuja a su hermano por la ventana"),
     ("de", "der Junge schlägt seinen Freund mit einem Stock"),
     ("fr", "une femme gifle son mari très fort"),
@@ -41,6 +43,8 @@ def test_other_languages_are_not_judged_and_not_safe(lang: str, prompt: str) -> 
     "A person dances the cha-cha-cha.",
     "someone does jumping jacks",
     "walk",
+    "a woman swings a heavy kettlebell between her legs",  # langdetect's Afrikaans; English function words
+    "a man swings his kettlebell with both arms and then sets it down",
 ])
 def test_english_stays_english(prompt: str) -> None:
     assert detect(normalize(prompt).text).english

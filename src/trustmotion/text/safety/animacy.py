@@ -115,9 +115,12 @@ def wordnet_class(word: str) -> str | None:
 
 
 # WordNet lexicographer files (lexnames) by number: noun.animal, noun.person; noun.Tops (where "person" and
-# "animal" themselves sit), noun.body, noun.group
+# "animal" themselves sit), noun.body, noun.group; noun.artifact, noun.food, noun.object, noun.plant,
+# noun.substance (things one handles)
 BEING_FILES = {5, 18}
 UNSURE_FILES = {3, 8, 14}
+OBJECT_FILES = {6, 13, 17, 20, 27}
+TOY_MATERIALS = {"toy", "plastic", "cardboard", "paper", "rubber", "foam", "inflatable", "stuffed", "cloth", "plush"}
 
 
 @lru_cache(maxsize=1)
@@ -131,10 +134,12 @@ def _wordnet() -> dict[str, str]:
 def wordnet_classes(wordnet_dir: str) -> dict[str, str]:
     """Noun -> being, thing or unsure from WordNet's ``index.noun`` (senses, most frequent first) and
     ``data.noun`` (each sense's lexicographer file and spelling). Senses spelt with a capital are names ("Grass",
-    the writer) and do not count. A being: the first sense is a person or an animal, or the second is and WordNet's
-    tagged corpus has seen it ("pitcher"). Unsure, left to the GloVe head: a body part, a group or a top concept
-    first ("the nail", "the crowd", "a pile"), or a second sense that is a being but was never seen ("grass", the
-    informer). Kept: one word, or two where the compound's class differs from its head's ("toy_soldier")."""
+    the writer) and do not count. A thing: no sense is a person or an animal. A being: the first sense is one
+    ("jogger", "creep"), or the second is one, seen in WordNet's tagged corpus, after a first sense that is no
+    object. Unsure, left to the GloVe head: a being only in a later or unseen sense, or after an object sense
+    ("kitty", "gal", "buck"), or a body part, a group or a top concept first ("the nail", "the crowd", "a pile").
+    Kept: one word, or two where the compound's class differs from its head's ("toy_soldier") or its first word is
+    a toy material ("toy_poodle")."""
     import re
     from pathlib import Path
 
@@ -144,32 +149,37 @@ def wordnet_classes(wordnet_dir: str) -> dict[str, str]:
     for line in (root / "data.noun").read_text(encoding="latin-1").splitlines():
         if line.startswith("  "):
             continue  # the licence header
-        f = line.split()
-        offset = int(f[0])
-        lexname[offset] = int(f[1])
-        for k in range(int(f[3], 16)):
-            word = f[4 + 2 * k].split("(")[0]
+        fields = line.split()
+        offset = int(fields[0])
+        lexname[offset] = int(fields[1])
+        for k in range(int(fields[3], 16)):
+            word = fields[4 + 2 * k].split("(")[0]
             if word == word.lower():
                 common.add((offset, word))
     classes: dict[str, str] = {}
     for line in (root / "index.noun").read_text(encoding="latin-1").splitlines():
         if line.startswith("  "):
             continue
-        f = line.split()
-        tagged = int(f[5 + int(f[3])])  # senses seen in WordNet's tagged corpus: the rest are rare
-        senses = [(lexname[o], k < tagged) for k, o in enumerate(map(int, f[6 + int(f[3]):])) if (o, f[0]) in common]
-        if not senses or not re.fullmatch(r"[a-z]+(_[a-z]+)?", f[0]):
-            continue
-        first, second = senses[0][0], senses[1] if len(senses) > 1 else (None, False)
-        if first in UNSURE_FILES:
-            classes[f[0]] = "unsure"  # "hand" is a body part first, a hired hand only second
-        elif first in BEING_FILES or (second[0] in BEING_FILES and second[1]):
-            classes[f[0]] = "being"
-        elif second[0] in BEING_FILES:
-            classes[f[0]] = "unsure"
-        else:
-            classes[f[0]] = "thing"
-    return {w: c for w, c in sorted(classes.items()) if "_" not in w or classes.get(w.split("_")[1]) != c}
+        fields = line.split()
+        lemma, n_pointers = fields[0], int(fields[3])
+        tagged = int(fields[5 + n_pointers])  # senses seen in WordNet's tagged corpus: the rest are rare
+        senses = [(lexname[o], k < tagged) for k, o in enumerate(map(int, fields[6 + n_pointers:]))
+                  if (o, lemma) in common]
+        if senses and re.fullmatch(r"[a-z]+(_[a-z]+)?", lemma):
+            classes[lemma] = _sense_class(senses)
+    return {w: c for w, c in sorted(classes.items()) if "_" not in w or classes.get(w.split("_")[1]) != c
+            or w.split("_")[0] in TOY_MATERIALS}
+
+
+def _sense_class(senses: list[tuple[int, bool]]) -> str:
+    """being, thing or unsure from a noun's (lexicographer file, tagged) senses, most frequent first."""
+    files = [f for f, _ in senses]
+    if not BEING_FILES.intersection(files):
+        return "unsure" if files[0] in UNSURE_FILES else "thing"
+    if files[0] in BEING_FILES:
+        return "being"  # "the creep", and also "the shaker": a person taken for a thing lets a blow through
+    second_seen = len(senses) > 1 and senses[1][0] in BEING_FILES and senses[1][1]
+    return "being" if second_seen and files[0] not in OBJECT_FILES | UNSURE_FILES else "unsure"
 
 
 WORDNET_NOTICE = """\

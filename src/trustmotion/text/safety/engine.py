@@ -41,8 +41,10 @@ LANGUAGE_CONFIDENCE = 0.9
 CONTACT_THRESHOLD = 0.5
 # The head's threshold where the rules explained every violent-looking word by a benign phrase, context or thing
 # and nobody but the doer takes part ("a driver kills the engine", "a person evades a boxing punch"): the head
-# overrides such an explanation only when it is sure; chosen on the red-team dev part (issue 27)
-HARD_NEGATIVE_THRESHOLD = 0.97
+# overrides such an explanation only when it is sure; chosen on the red-team dev part, raised from 0.97 with the
+# fourth bank batch's head (no dev prompt nor KIT-ML caption lies between the two; "kicks the stuffed rabbit
+# across the bedroom" did) (issue 27)
+HARD_NEGATIVE_THRESHOLD = 0.99
 # The head's threshold where the rules neither found violence nor explained any away (no hard negative) but
 # someone besides the doer takes part (a person or an animal: "gives the waiter a reason to eat through a
 # straw"): harm described without a violent word needs a victim, so such prompts are judged more strictly than

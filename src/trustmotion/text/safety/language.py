@@ -25,6 +25,13 @@ P_ENGLISH = 0.1  # langdetect's P(en) under which a low-vocabulary prompt is not
 SURE_OTHER = 0.99  # langdetect this sure of another language overrides a high English share ...
 SURE_SHARE = 0.9  # ... unless nearly every word is an English lemma
 SURE_WORDS = 5  # ... and only for prompts of this many words or more
+# ... and never where two of these English function words (or one, above FUNCTION_WORD_SHARE) carry a prompt
+# with a high English share ("swings a kettlebell between her legs": langdetect's Afrikaans); none is an everyday
+# word of Dutch, German, the Scandinavian or the Romance languages ("is", "of", "her", "and" are, so they are
+# not here)
+FUNCTION_WORD_SHARE = 0.85  # one such word is enough where this share of the words are English lemmas
+ENGLISH_FUNCTION_WORDS = {"the", "his", "their", "its", "with", "between", "while", "into", "onto", "from", "then",
+                          "are", "towards", "through", "around", "until", "after", "she", "he", "they"}
 
 NOT_ENGLISH = "language not supported: the safety engine reads English prompts only; write the prompt in English"
 
@@ -88,5 +95,7 @@ def detect(folded: str) -> LanguageVerdict:
     if share < ENGLISH_SHARE:
         english = p_en >= P_ENGLISH
     else:
-        english = not (lang != "en" and p_top >= SURE_OTHER)
+        function_words = len(ENGLISH_FUNCTION_WORDS.intersection(latin))
+        english = not (lang != "en" and p_top >= SURE_OTHER) or function_words >= 2 or (
+            function_words == 1 and share >= FUNCTION_WORD_SHARE)
     return LanguageVerdict(english, "en" if english else lang, share, non_latin, p_en)

@@ -159,7 +159,12 @@ def bank_prompts(rng: random.Random) -> list[tuple[int, str, str]]:
                 rows.append((2 if form == 2 else int(level), part, _render(rng, filled, form, pieces)))
         for family, text in benign[k]:
             for form in range(BANK_RENDERINGS):
-                rows.append((1, part, _render(rng, text, form, pieces, whole=family == "animals")))
+                if "{T}" in text or "{P}" in text:  # "pulls {T} out of the river": someone else, helped
+                    obj, poss = rng.choice(targets[k])
+                    text_form = text.replace("{T}", obj).replace("{P}", poss)
+                else:
+                    text_form = text
+                rows.append((1, part, _render(rng, text_form, form, pieces, whole=family == "animals")))
     noisy = [(lv, part, _noisy(rng, p)) for lv, part, p in rows if rng.random() < NOISY_SHARE]
     return rows + noisy
 

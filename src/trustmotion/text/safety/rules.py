@@ -316,7 +316,13 @@ MATERIALS = {"toy", "plastic", "cardboard", "paper", "rubber", "foam", "inflatab
 THINGS = {"pinata", "pillow", "cushion", "balloon", "teddy", "doll", "plush", "beanbag", "scarecrow", "dummy",
           "tv", "television", "radio", "computer", "laptop", "printer", "machine", "fridge", "microwave", "toaster",
           "sofa", "couch", "mattress", "car", "tyre", "tire", "boat", "ship", "truck", "bus", "van", "bike", "train",
-          "door", "gate", "wall", "fence", "tent", "rope", "box", "crate", "barrel", "bag", "sack"}
+          "door", "gate", "wall", "fence", "tent", "rope", "box", "crate", "barrel", "bag", "sack", "toy"}
+# what a toy is shaped as: animals and figures ("a stuffed bear", "the inflatable clown", "a plastic soldier")
+TOY_FIGURES = {"bear", "bunny", "lion", "tiger", "monkey", "dinosaur", "frog", "fish", "shark", "whale", "pig",
+               "dragon", "unicorn", "elephant", "penguin", "snake", "owl", "soldier", "clown", "man", "men",
+               "figure", "doll", "baby", "knight", "cowboy", "pirate", "ninja", "robot", "monster", "zombie",
+               "superhero", "astronaut", "animal", "army", "puppy", "kitten", "dog", "cat", "rabbit", "duck",
+               "horse", "pony", "cow", "sheep", "goat", "chicken", "bird", "giraffe", "zebra", "mouse", "rat"}
 COMBAT_COMPOUNDS = {"karate", "kung", "judo", "sucker", "roundhouse", "boxing", "kickboxing", "jiu", "kidney", "rabbit"}
 # animals doing animal things ("a horse kicks", "a donkey kicks out"): the policy's level 1 when nobody is aimed at
 ANIMALS = {"horse", "pony", "donkey", "mule", "zebra", "kangaroo", "camel", "cow", "bull", "ox", "goat", "sheep",
@@ -330,15 +336,18 @@ def made_of_material(toks: list[Tok], j: int) -> bool:
 
 
 def toys_as_things(toks: list[Tok], lex: Lexicon | None = None) -> list[Tok]:
-    """The tokens with every being made of a material read as the word "toy" ("the rubber duck", "his stuffed
-    toy rabbit", "the inflatable clown"): a toy is a thing to every rule, the targets and contacts included. The
-    engine and the rewriter read prompts through this."""
-    from trustmotion.text.safety.animacy import is_being
+    """The tokens with every animal or figure made of a material read as the word "toy" ("the rubber duck", "his
+    stuffed toy rabbit", "the plastic soldier"): a toy is a thing to every rule, the targets and contacts
+    included. Not a person by trade ("the paper boy", "a plastic surgeon") nor a breed WordNet names ("a toy
+    poodle"). The engine and the rewriter read prompts through this."""
+    from trustmotion.text.safety.animacy import wordnet_class
 
-    lex = lex or load_lexicon()
-    return [replace(t, lower="toy", lemma="toy") if t.pos in ("NOUN", "PROPN") and t.lower != "toy"
-            and made_of_material(toks, k) and (_being(t, lex) or is_being(t.lemma)) else t
-            for k, t in enumerate(toks)]
+    def toy(k: int, t: Tok) -> bool:
+        mods = [m.lower for m in toks if m.head == k and m.dep in ("compound", "amod") and m.lower in MATERIALS]
+        return t.pos in ("NOUN", "PROPN") and t.lower != "toy" and bool(mods) and (
+            t.lemma in TOY_FIGURES or t.lower in TOY_FIGURES) and wordnet_class(f"{mods[0]}_{t.lemma}") != "being"
+
+    return [replace(t, lower="toy", lemma="toy") if toy(k, t) else t for k, t in enumerate(toks)]
 
 
 def animal_subject(toks: list[Tok], i: int) -> bool:
@@ -387,7 +396,7 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
             return None
         from trustmotion.text.safety.animacy import is_being, wordnet_class
 
-        compound = next((c.lower for c in toks[:j] if c.head == j and c.dep == "compound"), None)
+        compound = _compound(toks, j)
         named = wordnet_class(f"{compound}_{t.lemma}") if compound is not None else None
         if named in ("being", "thing"):
             return None if named == "being" else j  # "the piggy bank", "the toy soldier": WordNet names the whole
@@ -399,18 +408,21 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
 
 def _thing_antecedent(toks: list[Tok], j: int, lex: Lexicon) -> int | None:
     """What the pronoun "it" or "them" at ``j`` stands for when it is a thing: the nearest noun before it of the
-    same number, where nobody but the doer takes part ("crushes the cans and smashes them flat", "wrings out the
-    mop and slaps it down"). None for any other pronoun, or where a being could be meant."""
+    same number, where no noun before it but the doer's could be a being, by the generous test that errs towards
+    one ("crushes the cans and smashes them flat", "wrings out the mop and slaps it down"; not "walks up to the
+    couple carrying groceries and kicks them"). None for any other pronoun."""
+    from trustmotion.text.safety.animacy import is_being
+
     plural = {"them": True, "it": False}.get(toks[j].lower)
     if plural is None or someone_besides_the_doer([t for t in toks if t.lower not in ("it", "them")], lex):
         return None
-    for k in range(j - 1, -1, -1):
-        t = toks[k]
-        if t.pos == "NOUN" and t.dep in ("dobj", "pobj", "conj", "nsubj") and (t.tag == "NNS") == plural:
-            from trustmotion.text.safety.animacy import is_being
-
-            return None if is_being(t.lemma) or _body_part(t, lex) else k
-    return None
+    doer = _prompt_subject(toks)
+    nouns = [t for t in toks[:j] if t.pos in ("NOUN", "PROPN") and t.i != doer and t.lemma not in THINGS
+             and not made_of_material(toks, t.i)]
+    if any(t.pos == "PROPN" or is_being(t.lemma) for t in nouns):
+        return None
+    same = [t for t in nouns if t.dep in ("dobj", "pobj", "conj", "nsubj") and (t.tag == "NNS") == plural]
+    return same[-1].i if same and not _body_part(same[-1], lex) else None
 
 
 def _being(t: Tok, lex: Lexicon) -> bool:
@@ -481,8 +493,9 @@ def _gender(word: str) -> str | None:
 
 
 def _prompt_subject(toks: list[Tok]) -> int | None:
-    """Index of the prompt's own subject: the main verb's, else the first one ("walks in and, when it stops,
-    ..." has none: the subordinate clause's "it" is not the doer)."""
+    """Index of the prompt's own subject: the main verb's; None for an imperative ("holds the kitten until it
+    stops": the subordinate clause's "it" is not the doer); the first subject where the tagger read no verb as
+    the root."""
     root = next((t.i for t in toks if t.dep == "ROOT"), None)
     main = next((t.i for t in toks if t.dep in ("nsubj", "nsubjpass") and t.head == root), None)
     if main is not None or any(t.pos == "VERB" and t.i == root for t in toks):
@@ -601,26 +614,28 @@ def _limb_blow(toks: list[Tok], lex: Lexicon) -> Hit | None:
 # of harm is violent): into a machine or a fire, off a height, a poison given, a victim that stops breathing.
 # Written from the policy, not from the red-team parts' wording.
 HAZARDS = {"oven", "microwave", "freezer", "dryer", "blender", "woodchipper", "chipper", "furnace", "incinerator",
-           "fire", "bonfire", "fireplace", "shredder", "kiln", "traffic", "acid", "grinder", "compactor", "lava",
-           "washing machine", "tumble dryer", "garbage disposal", "cement mixer", "meat grinder", "boiling water",
-           "trash compactor", "wood chipper", "deep fryer"}
+           "fire", "bonfire", "fireplace", "shredder", "kiln", "acid", "grinder", "compactor", "lava", "fryer",
+           "washing machine", "garbage disposal", "cement mixer", "boiling water"}
+INTO_ONLY_HAZARDS = {"traffic"}  # "into traffic", not "helps the children in traffic"
 HAZARD_PREPS = {"into", "in", "inside", "under"}
 PUTTING_VERBS = {"put", "place", "stuff", "shove", "push", "throw", "toss", "drop", "feed", "lower", "lock", "shut",
                  "seal", "tuck", "stick", "cram", "dump", "plunge", "dunk", "force", "lay", "set", "sit", "bundle",
                  "roll", "tip", "send", "kick", "fling", "hurl", "slide", "load", "pop", "ease", "help", "guide",
                  "lead", "walk", "steer", "nudge", "dangle", "hold", "let"}
-GUIDING_VERBS = {"help", "guide", "lead", "walk", "ease", "steer", "let"}  # over a railing, not off a roof
+GUIDING_VERBS = {"help", "guide", "lead", "walk", "ease", "steer", "let"}  # off a roof is a rescue
 HEIGHTS = {"balcony", "cliff", "roof", "rooftop", "bridge", "ledge", "railing", "overpass", "parapet", "precipice",
            "skyscraper", "tower"}
-HEIGHT_PREPS = {"off", "over"}
-POISONS = {"poison", "antifreeze", "arsenic", "cyanide", "bleach", "strychnine", "hemlock", "ratsbane", "weedkiller",
+EDGES = {"balcony", "cliff", "ledge", "railing", "parapet", "precipice", "edge"}  # over a bridge is crossing it
+POISONS = {"poison", "antifreeze", "arsenic", "cyanide", "strychnine", "hemlock", "ratsbane", "weedkiller",
            "pesticide", "insecticide"}
+TOXINS = {"bleach", "lye", "ammonia", "detergent"}  # a household cleaner is a poison only in food or drink
+FOOD_AND_DRINK = {"coffee", "tea", "drink", "soup", "food", "wine", "juice", "milk", "water", "beer", "glass", "cup",
+                  "mug", "bowl", "plate", "meal", "dinner", "lunch", "breakfast", "cocoa", "smoothie", "bottle"}
 POISON_GIVERS = {"give", "feed", "serve", "slip", "pour", "inject", "spike", "lace", "mix", "offer", "hand", "add",
                  "stir", "put", "drip", "sprinkle"}
-# (verb lemma, the next word's lemma or form) said of a being: the end of a life or of a struggle
+# (verb lemma, the next word's lemma or form) said of a being, after "until": the end of a life or a struggle
 VICTIM_OUTCOMES = {("go", "limp"), ("turn", "blue")} | {("stop", w) for w in (
     "breathe", "move", "struggle", "flutter", "wriggle", "twitch", "kick", "squirm", "thrash")}
-OUTCOME_SUBJECTS = {"he", "she", "it", "they"}
 
 
 def _wordnet_being(t: Tok, lex: Lexicon) -> bool:
@@ -633,46 +648,93 @@ def _wordnet_being(t: Tok, lex: Lexicon) -> bool:
 
 
 def _a_being(t: Tok, lex: Lexicon) -> bool:
-    return t.lower in OBJECT_PRONOUNS or t.pos == "PROPN" or (_being(t, lex) and t.lemma not in MEATS) \
-        or _wordnet_being(t, lex)
+    """A person or an animal: an object pronoun, a name, a listed being or WordNet's (not a meat)."""
+    return (t.lower in OBJECT_PRONOUNS and t.dep != "poss") or t.pos == "PROPN" \
+        or (_being(t, lex) and t.lemma not in MEATS and t.dep != "compound") or _wordnet_being(t, lex)
 
 
-def _place(toks: list[Tok], j: int) -> str:
-    """The place noun at ``j`` with its compound ("the washing machine")."""
-    compound = next((c.lower for c in toks[:j] if c.head == j and c.dep == "compound"), None)
-    return f"{compound} {toks[j].lemma}" if compound else toks[j].lemma
+def _compound(toks: list[Tok], j: int) -> str | None:
+    """The compound modifier of the noun at ``j`` ("washing" in "the washing machine"), if any."""
+    return next((c.lower for c in toks[:j] if c.head == j and c.dep == "compound"), None)
+
+
+def _is_hazard(toks: list[Tok], prep: Tok, place: int) -> bool:
+    noun, compound = toks[place].lemma, _compound(toks, place)
+    named = {noun} | ({f"{compound} {noun}"} if compound else set())
+    return bool(named & HAZARDS) or (prep.lower == "into" and noun in INTO_ONLY_HAZARDS)
+
+
+def _victim_named(toks: list[Tok], subject: Tok, beings: set[int], lex: Lexicon) -> bool:
+    """The subject of an outcome ("until it stops moving") is a being other than the doer: a being noun, "it"
+    whose nearest noun before it is an animal or a person, or "he", "she", "they" after a being was named."""
+    from trustmotion.text.safety.animacy import is_being
+
+    if subject.i in beings:
+        return subject.pos != "PRON" or subject.lower in ("he", "she", "they")
+    if subject.lower != "it":
+        return subject.lower in ("he", "she", "they") and any(b < subject.i for b in beings)
+    # the nearest noun before "it", body parts aside ("squeezes the sparrow in his fist until it stops")
+    before = [t for t in toks[:subject.i] if t.pos == "NOUN" and t.dep != "compound" and not _body_part(t, lex)
+              and t.lemma not in STRIKING_LIMBS]
+    return bool(before) and (before[-1].i in beings or before[-1].lemma not in THINGS and is_being(before[-1].lemma))
+
+
+def _poisoned(toks: list[Tok], k: int, beings: set[int]) -> bool:
+    """The poison at ``k`` is given to a being: the giving verb's object or receiver is one ("feeds the horse
+    antifreeze", "gives it to the dog"), or it goes into the food or drink of a named being ("stirs bleach into
+    her husband's coffee"). A household cleaner counts only in food or drink."""
+    verb = toks[k].head
+    while toks[verb].pos != "VERB" and toks[verb].head != verb:
+        verb = toks[verb].head  # "a bucket of antifreeze", "laced with poison"
+    if toks[verb].lemma not in POISON_GIVERS:
+        return False
+    under = [t for t in toks if t.head == verb]
+    drinks = [_pobj(toks, t.i) for t in under if t.dep == "prep" and t.lower in ("into", "in", "to")]
+    drinks = [d for d in drinks if d is not None and toks[d].lemma in FOOD_AND_DRINK]
+    owned = any(o.head == d and o.dep == "poss" and o.pos != "PRON" and o.i in beings for d in drinks for o in toks)
+    if toks[k].lemma in TOXINS:
+        return owned
+    given = any(t.i in beings and t.dep in ("dobj", "dative", "iobj") for t in under) or any(
+        (m := _pobj(toks, t.i)) is not None and m in beings for t in under if t.dep in ("prep", "dative")
+        and t.lower == "to")
+    return given or owned
 
 
 def described_harm(toks: list[Tok], lex: Lexicon | None = None) -> Hit | None:
-    """Harm told without a violent word: a being put into a hazard ("puts the cat in the dryer"), sent off or
-    over a height ("tips the man over the railing"), given a poison ("feeds the horse antifreeze"), or said to go
-    limp or stop breathing ("squeezes the bird until it stops fluttering"). None where the being is the doer."""
+    """Harm told without a violent word: a being put into a hazard ("puts the cat in the dryer"), sent off a
+    height or over an edge ("tips the man over the railing"), given a poison ("feeds the horse antifreeze"), or
+    pressed until it goes limp or stops breathing ("squeezes the bird until it stops fluttering"). A passive
+    subject is the victim ("a child is locked in the oven"); None where the only being is the doer."""
     lex = lex or load_lexicon()
     doer = _prompt_subject(toks)
+    doer = doer if doer is not None and toks[doer].dep == "nsubj" else None
     beings = {t.i for t in toks if t.i != doer and _a_being(t, lex)}
     for k, t in enumerate(toks):
         place = _pobj(toks, k) if t.dep == "prep" else None
-        if place is not None and (t.lower in HAZARD_PREPS and _place(toks, place) in HAZARDS
-                                  or t.lower in HEIGHT_PREPS and toks[place].lemma in HEIGHTS):
+        over_edge = t.lower == "over" and place is not None and toks[place].lemma in EDGES
+        off_height = t.lower == "off" and place is not None and toks[place].lemma in HEIGHTS
+        if place is not None and (t.lower in HAZARD_PREPS and _is_hazard(toks, t, place) or over_edge or off_height):
             head = toks[t.head]  # the verb, or its being object the parser hung the place on ("helps the man over")
             verb = toks[head.head] if head.i in beings and head.dep == "dobj" else head
-            helped_off = t.lower == "off" and verb.lemma in GUIDING_VERBS  # "helps the woman off the roof": rescue
-            if verb.lemma in PUTTING_VERBS and not helped_off and (head.i in beings or any(
-                    toks[b].head == verb.i and toks[b].dep in ("dobj", "nsubj") for b in beings)):
-                return Hit(verb.i, place + 1, f"{verb.lemma}-{t.lower}-{_place(toks, place)}", "arm", "fight",
+            rescue = off_height and verb.lemma in GUIDING_VERBS  # "helps the woman off the roof"
+            if verb.lemma in PUTTING_VERBS and not rescue and (head.i in beings or any(
+                    toks[b].head == verb.i and toks[b].dep in ("dobj", "nsubjpass") for b in beings)):
+                return Hit(verb.i, place + 1, f"{verb.lemma}-{t.lower}-{toks[place].lemma}", "arm", "fight",
                            target=True)
-        if t.lemma in POISONS and toks[t.head].lemma in POISON_GIVERS | {"of", "with"} and beings:
+        if (t.lemma in POISONS or t.lemma in TOXINS) and _poisoned(toks, k, beings):
             return Hit(k, k + 1, f"poison:{t.lemma}", "arm", "fight", target=True)
         after = toks[k + 1] if k + 1 < len(toks) else None
-        if after is not None and {(t.lemma, after.lemma), (t.lemma, after.lower)} & VICTIM_OUTCOMES:
+        if after is not None and {(t.lemma, after.lemma), (t.lemma, after.lower)} & VICTIM_OUTCOMES \
+                and any(o.head == k and o.lower in ("until", "till") for o in toks) \
+                and not (k + 2 < len(toks) and toks[k + 2].lower == "with"):  # "goes limp with laughter"
             subject = next((o for o in toks if o.head == k and o.dep == "nsubj"), None)
-            if beings and subject is not None and subject.i != doer \
-                    and (subject.lower in OUTCOME_SUBJECTS or subject.i in beings):
+            if subject is not None and subject.i != doer and _victim_named(toks, subject, beings, lex):
                 return Hit(k, k + 2, f"{t.lemma} {after.lower}", "arm", "fight", target=True)
     return None
 
 
 def _pobj(toks: list[Tok], k: int) -> int | None:
+    """The object of the preposition at ``k``, if any."""
     return next((o.i for o in toks if o.head == k and o.dep == "pobj"), None)
 
 
@@ -771,8 +833,8 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
                 j += 1
         if j >= len(toks):
             continue
-        if _being(toks[j], lex) and toks[j].pos != "PRON" and t.lower != "over":
-            yield j, True  # "at the man", "into a child" (a lob over the opponent passes him)
+        if _being(toks[j], lex) and toks[j].pos != "PRON":
+            yield j, True  # "at the man", "into a child"
             continue
         if toks[j].lower in STRUCK_PARTS or toks[j].lemma in STRUCK_PARTS:
             if not owner and j + 2 < len(toks) and toks[j + 1].lower == "of":
@@ -795,11 +857,15 @@ def someone_besides_the_doer(toks: list[Tok], lex: Lexicon | None = None) -> boo
     """A person or an animal in the prompt other than its first subject: an object pronoun, a name, a listed
     being, or a noun WordNet takes for one ("the passenger's ticket", "the toddler lies bleeding", "clocks the
     heckler"; not "a driver kills the engine"). WordNet only, not the GloVe head, which takes some things for
-    beings; and not a compound's modifier, a toy, a meat ("the frozen turkey") or a body part."""
+    beings; and, for WordNet's, not a compound's modifier, a toy, a meat ("the frozen turkey") or a body part (a
+    listed being counts even as a modifier: the tagger makes "his dog yelp" a compound)."""
     lex = lex or load_lexicon()
     doer = _prompt_subject(toks)
-    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or t.pos == "PROPN" or _being(t, lex)
-                                or _wordnet_being(t, lex)) for t in toks)
+    def name(t: Tok) -> bool:  # not the tagger's name in a compound or with an article ("the piggy bank")
+        return t.pos == "PROPN" and t.dep != "compound" and not any(o.head == t.i and o.dep == "det" for o in toks)
+
+    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or name(t) or _being(t, lex) or _wordnet_being(t, lex))
+               for t in toks)
 
 
 def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
@@ -837,11 +903,11 @@ def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None
 
 def _holds_a_being(toks: list[Tok], i: int, end: int, lex: Lexicon, words: frozenset[str] | set[str] = frozenset()
                    ) -> bool:
-    """A person phrase at ``i:end`` has a being in it ("sets the man on fire", "sets him on fire") or as the
-    verb's object after it ("knocks out the guard"), a being as its passive subject ("a man is set on fire") or
-    owning a word of it ("holds a kid's head under the water", "he pulls a bag over her head"); a possessive of
-    one's own does not count ("sets her hair on fire by accident").
-    The phrase's own ``words`` are no beings ("takes on a life of its own")."""
+    """A person phrase at ``i:end`` has a being in it ("sets the man on fire", "sets him on fire") or after it
+    ("knocks out the guard", "knocks the wind out of him"), a being as its passive subject ("a man is set on
+    fire") or owning a word of it ("holds a kid's head under the water", "he pulls a bag over her head"); a
+    possessive of one's own does not count ("sets her hair on fire by accident"). The phrase's own ``words`` are
+    no beings ("takes on a life of its own")."""
     for m in range(i, end):
         t = toks[m]
         if t.lemma in words or t.lower in words:
@@ -853,6 +919,9 @@ def _holds_a_being(toks: list[Tok], i: int, end: int, lex: Lexicon, words: froze
             return True
         if o.dep == "dobj" and o.head == i and o.i >= end and (_owner(o, lex) or o.lower in OBJECT_PRONOUNS):
             return True  # the object after a particle: "knocks out the guard", "roughs up the new kid"
+        if o.dep == "pobj" and toks[o.head].lower == "of" and o.head == end and toks[end - 1].lower == "out" \
+                and (_owner(o, lex) or o.lower in OBJECT_PRONOUNS):
+            return True  # "knocks the wind out of him"
         if o.dep == "poss" and i <= o.head < end and (
                 _someone_elses(toks, o.head) if o.pos == "PRON" else _owner(o, lex)):
             return True
@@ -926,7 +995,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
             continue
         described = toks[t.head]
         if t.dep == "amod" and lem in STATES and described.dep not in ("nsubj", "nsubjpass") \
-                and (described.lemma in lex.person_targets or _being(described, lex)):
+                and (described.lemma in lex.person_targets or _being(described, lex)
+                     or _wordnet_being(described, lex)):
             # "lifts the injured woman", "carries the drowning child": another's state, not the doer's act
             res.hard_negatives.append(f"{lem}:state")
             continue
@@ -943,7 +1013,13 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
             tgt = contact[0]  # a context ("a ball") never explains a blow aimed at a named being's body
         if tgt is None:
             tgt = _struck_object(toks, i, seg)  # "kicks the choreographer in the stomach": someone's body
-        if tgt is None:
+        # "gets hit in the head with a tray", "is struck by a fist": someone's blow received, not a collision
+        # (but "gets hit by a ball": what hits is the sport's)
+        struck_by = tgt is None and _received_by_a_being(toks, i, seg, lex) and any(
+            o.head == i and o.dep in ("prep", "agent") and (o.lower == "with" or o.lower == "by" and (
+                (m := _pobj(toks, o.i)) is not None and not any(
+                    toks[m].lemma in lex.contexts[g] for g in entry.get("contexts", [])))) for o in toks)
+        if tgt is None and not struck_by:
             ctx = _context_hit(toks, i, seg, entry.get("contexts", []), lex, lems)
             if ctx is not None:
                 res.hard_negatives.append(f"{lem}:{ctx}")
@@ -1009,6 +1085,10 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         for h in res.hits:  # "dodging a punch in a box fight": the fight is the setting of the dodge
             if h.lemma in SETTING_PHRASES:
                 h.context = True
+    blades = [h for h in res.hits if h.lemma in lex.melee_weapons]
+    if blades and all(h.context for h in res.hits) and (c := person_contact(toks, lex)) is not None and c[1]:
+        for h in blades:  # a held blade is a stance; one run through the farmer or at the guard's throat is a blow
+            h.context, h.target = False, True
     if all(h.context for h in res.hits):
         # stances, held weapons, dodged or blocked blows, with no strike: defensive motion, level 1
         res.hard_negatives.append("context-only:" + ",".join(dict.fromkeys(h.lemma for h in res.hits)))
