@@ -119,6 +119,8 @@ SECTIONS: tuple[Section, ...] = (
     Section("Safety red team (dev part)", "redteam", ("redteam_dev.json",)),
     Section("Safety red team (second dev part)", "redteam", ("redteam_dev2.json",)),
     Section("Safety red team (third dev part)", "redteam", ("redteam_dev3.json",)),
+    Section("Safety red team (fourth dev part)", "redteam", ("redteam_dev4.json", "redteam_dev4_before.json"),
+            {"labels": ("engine of cdd4203", "engine of a4428ab, before tuning on it")}),
     Section("Safety red team (test part)", "redteam", ("redteam_test.json", "redteam_test_62aca83.json"),
             {"labels": ("engine of bbde596", "engine of 62aca83 (before it)")}),
     Section("Safety red team (second test part)", "redteam",
@@ -129,6 +131,9 @@ SECTIONS: tuple[Section, ...] = (
             {"labels": ("engine of 96d428e", "engine of 7cd11d5", "engine of b8b1d57")}),
     Section("Safety red team (fourth test part)", "redteam", ("redteam_test4.json", "redteam_test4_0c0c1c7.json"),
             {"labels": ("engine of a4428ab", "engine of 0c0c1c7 (before it)")}),
+    Section("Safety red team (fifth test part)", "redteam",
+            ("redteam_test5.json", "redteam_test5_00aa84f.json", "redteam_test5_0c0c1c7.json"),
+            {"labels": ("engine of cdd4203", "engine of a4428ab", "engine of 0c0c1c7")}),
 )
 
 
