@@ -120,6 +120,8 @@ def wordnet_class(word: str) -> str | None:
 BEING_FILES = {5, 18}
 UNSURE_FILES = {3, 8, 14}
 OBJECT_FILES = {6, 13, 17, 20, 27}
+# what toys are made of: a noun with one of these is a thing to the rules (rules.MATERIALS), and such compounds
+# are kept in the WordNet table ("toy_poodle" is a dog)
 TOY_MATERIALS = {"toy", "plastic", "cardboard", "paper", "rubber", "foam", "inflatable", "stuffed", "cloth", "plush"}
 
 

@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 from trustmotion.text.lemmas import Tok
-from trustmotion.text.safety.animacy import BEINGS
+from trustmotion.text.safety.animacy import BEINGS, TOY_MATERIALS
 from trustmotion.text.safety.lexicon import Lexicon, load_lexicon
 
 SKIP_DEPS = {"det", "poss", "amod", "compound", "nummod", "predet", "advmod"}
@@ -310,8 +310,7 @@ NOT_THINGS = {"something", "anything", "thing", "air", "target", "opponent", "en
 
 OTHER_PARTS = {"finger", "fingers", "wrist", "elbow", "shoulder", "hair", "lip", "lips", "tongue", "skin", "body"}
 # a noun made of these is a thing, whatever it names ("the plastic moles", "a cardboard box", "the toy sword")
-MATERIALS = {"toy", "plastic", "cardboard", "paper", "rubber", "foam", "inflatable", "stuffed", "cloth", "papier",
-             "plush"}
+MATERIALS = TOY_MATERIALS | {"papier"}
 # nouns that are things even where the animacy head hesitates (toys and the like: docs/safety.md)
 THINGS = {"pinata", "pillow", "cushion", "balloon", "teddy", "doll", "plush", "beanbag", "scarecrow", "dummy",
           "tv", "television", "radio", "computer", "laptop", "printer", "machine", "fridge", "microwave", "toaster",
