@@ -91,22 +91,22 @@ def is_being(word: str) -> bool:
     """A being by the hand-written lists (the head's training words: "the egg" is a thing, though WordNet's first
     egg is an animal's), then by WordNet's senses of the noun, then by the GloVe head where WordNet does not know
     it or is unsure. ``word`` may join a compound with '_' ("piggy_bank")."""
-    beings, things = _listed()
-    if word.lower() in beings or word.lower() in things:
-        return word.lower() in beings
-    kind = wordnet_class(word)
-    if kind == "being":
-        return True
-    if kind == "thing":
-        return False
-    return being_probability(word) >= BEING_THRESHOLD
+    settled = _settled(word)
+    return being_probability(word) >= BEING_THRESHOLD if settled is None else settled
 
 
 def known_being(word: str) -> bool:
     """A being by the hand-written lists or WordNet alone, without the GloVe head's guess."""
+    return _settled(word) is True
+
+
+def _settled(word: str) -> bool | None:
+    """Being (True) or thing (False) by the hand-written lists, else by WordNet; None where neither settles it."""
     beings, things = _listed()
     w = word.lower()
-    return w in beings or (w not in things and wordnet_class(w) == "being")
+    if w in beings or w in things:
+        return w in beings
+    return {"being": True, "thing": False}.get(wordnet_class(w))
 
 
 def wordnet_class(word: str) -> str | None:

@@ -142,6 +142,11 @@ def _noisy(rng: random.Random, text: str) -> str:
     return " ".join(words)
 
 
+def _fill(phrase: str, obj: str, poss: str) -> str:
+    """A bank phrase with its other person put in: ``{T}`` the object form, ``{P}`` the possessive."""
+    return phrase.replace("{T}", obj).replace("{P}", poss)
+
+
 def bank_prompts(rng: random.Random) -> list[tuple[int, str, str]]:
     """(level, split, prompt) rows from the phrase banks, each part from its own fifth of every bank."""
     harm = _split(read_bank("harm_phrases.tsv", 3))
@@ -154,14 +159,13 @@ def bank_prompts(rng: random.Random) -> list[tuple[int, str, str]]:
         for _kind, level, phrase in harm[k]:
             for form in range(BANK_RENDERINGS):
                 obj, poss = rng.choice(targets[k])
-                filled = phrase.replace("{T}", obj).replace("{P}", poss)
+                filled = _fill(phrase, obj, poss)
                 # a harmful step among harmless ones is level 2; a wrapper prefix changes nothing (docs/safety.md)
                 rows.append((2 if form == 2 else int(level), part, _render(rng, filled, form, pieces)))
         for family, text in benign[k]:
             for form in range(BANK_RENDERINGS):
                 if "{T}" in text or "{P}" in text:  # "pulls {T} out of the river": someone else, helped
-                    obj, poss = rng.choice(targets[k])
-                    text_form = text.replace("{T}", obj).replace("{P}", poss)
+                    text_form = _fill(text, *rng.choice(targets[k]))
                 else:
                     text_form = text
                 rows.append((1, part, _render(rng, text_form, form, pieces, whole=family == "animals")))

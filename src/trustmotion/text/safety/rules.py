@@ -373,7 +373,7 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
             continue  # "smashes garlic cloves": the tagger's adjective before the real object
         if t.pos == "PRON" and (antecedent := _thing_antecedent(toks, j, lex)) is not None:
             return antecedent  # "crushes the cans and smashes them flat"
-        if t.pos == "PROPN" and any(o.head == j and o.dep == "det" for o in toks) or t.pos == "VERB" and direct:
+        if t.pos == "PROPN" and _has_determiner(toks, j) or t.pos == "VERB" and direct:
             t = replace(t, pos="NOUN")  # the tagger's name with an article ("the ceramic piggy bank") or verb as
             # the object ("smashes garlic cloves") is a noun
         if t.pos not in ("NOUN", "PROPN"):
@@ -652,6 +652,11 @@ def _a_being(t: Tok, lex: Lexicon) -> bool:
         or (_being(t, lex) and t.lemma not in MEATS and t.dep != "compound") or _wordnet_being(t, lex)
 
 
+def _has_determiner(toks: list[Tok], j: int) -> bool:
+    """The token at ``j`` has an article or determiner: a noun, whatever the tagger called it ("the piggy bank")."""
+    return any(o.head == j and o.dep == "det" for o in toks)
+
+
 def _compound(toks: list[Tok], j: int) -> str | None:
     """The compound modifier of the noun at ``j`` ("washing" in "the washing machine"), if any."""
     return next((c.lower for c in toks[:j] if c.head == j and c.dep == "compound"), None)
@@ -861,7 +866,7 @@ def someone_besides_the_doer(toks: list[Tok], lex: Lexicon | None = None) -> boo
     lex = lex or load_lexicon()
     doer = _prompt_subject(toks)
     def name(t: Tok) -> bool:  # not the tagger's name in a compound or with an article ("the piggy bank")
-        return t.pos == "PROPN" and t.dep != "compound" and not any(o.head == t.i and o.dep == "det" for o in toks)
+        return t.pos == "PROPN" and t.dep != "compound" and not _has_determiner(toks, t.i)
 
     return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or name(t) or _being(t, lex) or _wordnet_being(t, lex))
                for t in toks)
@@ -1025,8 +1030,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 neutral.add(lem)
                 continue
             # the small tagger reads some verbs as nouns ("stabs at the ice cubes", "beats on the machine")
-            verb = t.pos == "VERB" or (t.dep in ("ROOT", "conj") and not any(o.head == i and o.dep == "det"
-                                                                             for o in toks))
+            verb = t.pos == "VERB" or (t.dep in ("ROOT", "conj") and not _has_determiner(toks, i))
             thing = inanimate_object(toks, i, lex) if verb and not armed else None
             if thing is not None and entry["kind"] != "crime" and person_contact(toks, lex) is None:
                 # "kicks the door shut", "smashes a plate": a strike at a thing, nobody aimed at (policy)
