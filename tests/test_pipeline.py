@@ -73,6 +73,32 @@ def test_generate_shapes_seeding_and_denormalisation(arch, request):
     assert np.abs(x).max() < 50 and abs(float(np.mean(x))) < 5
 
 
+@pytest.mark.parametrize("arch", ["dip", "mdm"])
+def test_stacked_requests_get_the_motions_they_get_alone(arch, request):
+    """A service batches independent requests; each keeps its own seed and length, so its motion is the one it
+    gets generated alone (up to float rounding), whatever it was batched with."""
+    gen: Generator = request.getfixturevalue(arch)
+    prompts = ["a person walks forward", "a person walks forward", "someone waves", "a person bows"]
+    lengths = [90, 90, 45, 130]  # DiP: 3, 3, 2 and 4 chunks
+    steps: list[tuple[int, int]] = []
+    batch = gen.generate(prompts, lengths, seed=[5, 9, 11], rows_per_seed=[2, 1, 1],
+                         progress=lambda k, n: steps.append((k, n)))
+    alone = [*gen.generate(prompts[:2], lengths[:2], seed=5).features,
+             gen.generate(prompts[2:3], lengths[2:3], seed=9).features[0],
+             gen.generate(prompts[3:], lengths[3:], seed=11).features[0]]
+    assert batch.lengths == lengths
+    for got, want in zip(batch.features, alone, strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-4, rtol=0)
+    assert not np.allclose(batch.features[0], batch.features[1])  # two motions of one request differ
+    # progress counts denoising steps over every sampler call: DiP's 4 chunks x 4 steps, MDM's 4
+    total = 16 if arch == "dip" else 4
+    assert steps == [(k, total) for k in range(1, total + 1)]
+    with pytest.raises(TrustmotionError, match="row count per seed"):
+        gen.generate(prompts, lengths, seed=[1, 2], rows_per_seed=[2, 1])
+    with pytest.raises(TrustmotionError, match="needs a list of seeds"):
+        gen.generate(prompts, lengths, seed=1, rows_per_seed=[4])
+
+
 def test_dip_per_chunk_prompts_and_long_rollout(dip):
     batch = dip.generate([["walk forward", "wave with the right hand", "bow"]], [130], seed=0)
     assert batch.lengths == [130] and batch.texts == ["walk forward / wave with the right hand / bow"]

@@ -79,11 +79,7 @@ def _classify(args: argparse.Namespace) -> int:
     _threads(len(prompts))
     results = classify_many(prompts, use_classifier=not args.no_classifier)
     if args.json:
-        print_json([
-            {"prompt": c.prompt, "level": c.level, "spans": [[s.start, s.end, s.text] for s in c.spans],
-             "confidence": round(c.confidence, 4), "decided_by": c.decided_by, "language": c.language}
-            for c in results
-        ])
+        print_json([c.brief() for c in results])
         return 0
     for c in results:
         if not c.supported:

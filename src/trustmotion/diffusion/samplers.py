@@ -16,6 +16,7 @@ Hooks:
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -29,9 +30,42 @@ StepHook = Callable[[Tensor, Tensor, int, Tensor], Tensor]
 Callback = Callable[[int, int], None]
 
 
-def _randn(shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device) -> Tensor:
+@dataclass(frozen=True)
+class NoiseGroups:
+    """Noise for a batch that stacks independent requests (a service's dynamic batch): group ``g`` has
+    ``rows[g]`` consecutive rows drawn by ``generators[g]`` with ``frames[g]`` frames (None: the batch's),
+    exactly as that request sampled alone would draw them, then zero-padded to the batch's frames. A request's
+    motion then does not depend on what it was batched with (up to float rounding)."""
+
+    generators: tuple[torch.Generator, ...]
+    rows: tuple[int, ...]
+    frames: tuple[int | None, ...]
+
+    def __post_init__(self) -> None:
+        if not (len(self.generators) == len(self.rows) == len(self.frames)) or not self.rows:
+            raise TrustmotionError("NoiseGroups: need one generator, row count and frame count per group")
+
+    def draw(self, shape: tuple[int, ...], device: torch.device) -> Tensor:
+        if sum(self.rows) != shape[0]:
+            raise TrustmotionError(f"NoiseGroups: groups cover {sum(self.rows)} rows, the batch has {shape[0]}")
+        parts = []
+        for gen, rows, frames in zip(self.generators, self.rows, self.frames, strict=True):
+            n = shape[1] if frames is None else min(int(frames), shape[1])
+            x = torch.randn((rows, n, *shape[2:]), generator=gen, device=gen.device).to(device)
+            if n < shape[1]:
+                x = torch.cat([x, x.new_zeros((rows, shape[1] - n, *shape[2:]))], 1)
+            parts.append(x)
+        return torch.cat(parts, 0)
+
+
+Noise = torch.Generator | NoiseGroups
+
+
+def _randn(shape: tuple[int, ...], generator: Noise | None, device: torch.device) -> Tensor:
     """Noise drawn by ``generator`` on its own device, then moved: a CPU generator's seed gives the same
     noise whatever device the model runs on (a generator on the model's device avoids the copy)."""
+    if isinstance(generator, NoiseGroups):
+        return generator.draw(shape, device)
     src = generator.device if generator is not None else device
     return torch.randn(shape, generator=generator, device=src).to(device)
 
@@ -63,7 +97,7 @@ def _loop(
     schedule: Schedule,
     cond: Any,
     mask: Tensor | None,
-    generator: torch.Generator | None,
+    generator: Noise | None,
     step_hook: StepHook | None,
     callback: Callback | None,
     x_init: Tensor | None,
@@ -96,7 +130,7 @@ def sample_ddpm(
     cond: Any,
     *,
     mask: Tensor | None = None,
-    generator: torch.Generator | None = None,
+    generator: Noise | None = None,
     step_hook: StepHook | None = None,
     callback: Callback | None = None,
     x_init: Tensor | None = None,
@@ -120,7 +154,7 @@ def sample_ddim(
     *,
     eta: float = 0.0,
     mask: Tensor | None = None,
-    generator: torch.Generator | None = None,
+    generator: Noise | None = None,
     step_hook: StepHook | None = None,
     callback: Callback | None = None,
     x_init: Tensor | None = None,

@@ -235,6 +235,28 @@ class Generator:
                     f"{self.max_frames} frames ({self.max_frames / FPS:.1f} s)"
                 )
 
+    def _noise(self, seed: int | Sequence[int], rows_per_seed: Sequence[int] | None, lengths: list[int]) -> Any:
+        """The sampling noise: one generator for the batch, or ``NoiseGroups`` for stacked requests. Drawn on
+        the model's device (a CPU generator would draw every step's noise on the CPU and copy it over), so a
+        seed means the same motion on one device, not across devices."""
+        from trustmotion.diffusion.samplers import NoiseGroups
+
+        if isinstance(seed, int | np.integer):
+            if rows_per_seed is not None:
+                raise TrustmotionError("rows_per_seed needs a list of seeds")
+            return torch.Generator(device=self.device).manual_seed(int(seed))
+        seeds = [int(s) for s in seed]
+        rows = [1] * len(seeds) if rows_per_seed is None else [int(r) for r in rows_per_seed]
+        if len(rows) != len(seeds) or min(rows, default=0) < 1 or sum(rows) != len(lengths):
+            raise TrustmotionError(f"need one positive row count per seed covering the {len(lengths)} prompts, "
+                                   f"got {rows} for {len(seeds)} seeds")
+        starts = np.cumsum([0, *rows])
+        # MDM draws a request's noise with its own longest length (DiP's chunks are all one shape)
+        frames = [None if self.arch == "dip" else max(lengths[a:b]) for a, b in zip(starts[:-1], starts[1:],
+                                                                                    strict=True)]
+        gens = [torch.Generator(device=self.device).manual_seed(s) for s in seeds]
+        return NoiseGroups(tuple(gens), tuple(rows), tuple(frames))
+
     def denormalise(self, x: torch.Tensor) -> torch.Tensor:
         return x * self.std + self.mean
 
@@ -243,7 +265,8 @@ class Generator:
         prompts: Sequence[str | Sequence[str]],
         lengths: Sequence[int],
         *,
-        seed: int = 0,
+        seed: int | Sequence[int] = 0,
+        rows_per_seed: Sequence[int] | None = None,
         guidance: float | None = None,
         steps: int | None = None,
         sampler: str = "ddpm",
@@ -251,6 +274,11 @@ class Generator:
         progress: Callable[[int, int], None] | None = None,
     ) -> MotionBatch:
         """One motion per prompt; a prompt may be a list (one per 40-frame chunk, DiP only).
+
+        ``seed`` a list: the batch stacks independent requests, request ``g`` being the next ``rows_per_seed[g]``
+        prompts (default one each) with seed ``seed[g]``; each gets the motions it would get generated alone
+        (``diffusion.samplers.NoiseGroups``; up to float rounding). ``progress(k, n)``: ``k`` of ``n`` denoising
+        steps done (DiP: over all its chunks).
 
         The generator itself, without the prompt gate: the evaluation protocol measures it on corpus captions
         (unsafe contents included). User-facing generation (``trustmotion.generate``, the CLI) gates first.
@@ -279,9 +307,17 @@ class Generator:
         if step_hook is not None:
             kwargs["step_hook"] = step_hook
         sample = make_sampler(sampler, schedule, steps)
-        # noise drawn on the model's device (a CPU generator would draw every step's noise on the CPU and
-        # copy it over); a seed therefore means the same motion on one device, not across devices
-        gen = torch.Generator(device=self.device).manual_seed(int(seed))
+        gen = self._noise(seed, rows_per_seed, [int(n) for n in lengths])
+        if progress is not None:  # steps of every sampler call (DiP: one call per chunk)
+            n_chunks = math.ceil(max(int(n) for n in lengths) / self.model.chunk_len) if self.arch == "dip" else 1
+            finished = [0]  # sampler calls finished
+
+            def step_done(k: int, n: int) -> None:
+                progress(finished[0] * n + k, n * n_chunks)
+                if k == n:
+                    finished[0] += 1
+
+            kwargs["callback"] = step_done
         t0 = time.perf_counter()
         with torch.inference_mode(step_hook is None):
             if self.arch == "dip":
@@ -290,7 +326,7 @@ class Generator:
                 x = dip_generate(
                     self.model, sample, clean, max(int(n) for n in lengths), encode=self.encoder.encode,
                     rest_pose=self.rest_pose, guidance=guidance, generator=gen,
-                    precision=self.precision, chunk_callback=progress, **kwargs,
+                    precision=self.precision, **kwargs,
                 )
             else:
                 from trustmotion.generation.rollout import mdm_generate

@@ -5,12 +5,14 @@ network; the network is `text.minilm` (plain PyTorch) and the tokenizer the pack
 through `tokenizers`, which together start ~2 s faster than loading it through transformers.
 `pooled` is mean-pooled over real tokens and L2-normalised, exactly as sentence-transformers does for
 this model; `tokens` are the last hidden states for cross-attention conditioning. When frozen, each
-distinct caption is encoded once per process (per-caption cache).
+distinct caption is encoded once per process (per-caption cache; ``cache_size`` bounds it, least recently used
+first out, where a long-running process such as the service meets unbounded new prompts).
 """
 
 from __future__ import annotations
 
 import os
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -56,7 +58,8 @@ class TextEncoder(torch.nn.Module):
         self.model = load_minilm(path).to(device)
         self.max_length = max_length
         self.trainable = trainable
-        self._cache: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+        self._cache: OrderedDict[str, tuple[torch.Tensor, torch.Tensor]] = OrderedDict()
+        self.cache_size: int | None = None  # None: every distinct text is kept
         self.model.requires_grad_(trainable)
         self.train(trainable)
 
@@ -114,6 +117,11 @@ class TextEncoder(torch.nn.Module):
                 n = int(enc.mask[i].sum())
                 self._cache[t] = (enc.pooled[i].clone(), enc.tokens[i, :n].clone())
         items = [self._cache[t] for t in texts]
+        if self.cache_size is not None:
+            for t in texts:
+                self._cache.move_to_end(t)
+            while len(self._cache) > self.cache_size:
+                self._cache.popitem(last=False)
         length = max(tok.shape[0] for _, tok in items)
         tokens = torch.zeros(len(texts), length, self.dim, device=self.device)
         mask = torch.zeros(len(texts), length, dtype=torch.bool, device=self.device)

@@ -81,6 +81,11 @@ class Classification:
     def supported(self) -> bool:
         return self.language == "en"
 
+    def brief(self) -> dict:
+        """What ``trustmotion safety classify --json`` prints and the service's /v1/safety/classify answers."""
+        return {"prompt": self.prompt, "level": self.level, "spans": [[s.start, s.end, s.text] for s in self.spans],
+                "confidence": round(self.confidence, 4), "decided_by": self.decided_by, "language": self.language}
+
     def to_json(self) -> dict:
         d = asdict(self)
         d["spans"] = [[s.start, s.end, s.text] for s in self.spans]
