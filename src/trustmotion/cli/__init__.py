@@ -20,7 +20,7 @@ from trustmotion.runtime import keep_freed_memory  # importing the package chose
 COMMAND = sys.argv[1] if len(sys.argv) > 1 else ""
 # generation reuses its freed activation buffers instead of faulting fresh pages in per forward (batched
 # generation up to 1.2x faster, batch 1 unchanged: benchmarks/RESULTS.md); MALLOC_* settings of the user win
-if COMMAND in ("generate", "evaluate"):
+if COMMAND in ("generate", "evaluate", "serve"):
     keep_freed_memory()
 
 from trustmotion import __version__  # noqa: E402
@@ -38,6 +38,7 @@ COMMAND_MODULES = [
     "trustmotion.cli.generate",
     "trustmotion.cli.render",
     "trustmotion.cli.reward",
+    "trustmotion.cli.serve",
 ]
 
 

@@ -1,0 +1,281 @@
+"""The HTTP API of ``trustmotion serve`` (FastAPI) over a ``serve.service.Service``.
+
+Routes are versioned under ``/v1``; the schema is at ``/openapi.json`` and its pages at ``/docs``. Every error
+is a JSON body ``{"error": "<one line>", ...}`` with a 4xx status (503 with ``Retry-After`` when the queue is
+full); no request can make the server answer 5xx with a traceback.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import secrets
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fastapi import Depends, FastAPI, Query, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, StreamingResponse
+from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel, ConfigDict, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from trustmotion import __version__
+from trustmotion.errors import TrustmotionError
+from trustmotion.generation.pipeline import FPS
+from trustmotion.motion.skeleton import JOINT_NAMES, PARENTS
+from trustmotion.serve.service import MotionRequest, QueueFull, Service, owner_of
+
+MAX_BODY_BYTES = 64 * 1024
+log = logging.getLogger("trustmotion.serve")
+VIEWER_DIR = Path(__file__).parent / "viewer"  # the page at / (three.js vendored, no build step)
+
+
+class MotionBody(BaseModel):
+    """A generation request."""
+
+    model_config = ConfigDict(extra="forbid")
+    prompt: str | None = Field(None, description="the motion to generate, in English",
+                               examples=["a person waves with both hands"])
+    prompts: list[str] | None = Field(None, description="DiP only: one prompt per 2-second chunk, instead of prompt")
+    seconds: float = Field(6.0, gt=0, description="motion length in seconds")
+    seed: int = Field(0, ge=0, lt=2**63, description="the same seed, prompt and settings give the same motion")
+    num_samples: int = Field(1, ge=1, description="motions for this prompt, each with its own noise")
+    model: str | None = Field(None, description="a served model (GET /v1/models); default: the first")
+    guidance: float | None = Field(None, description="classifier-free guidance scale; default: the model's")
+    realign: bool = Field(False, description="ReAlign's reward guidance with the bundled reward model")
+    rewrite_unsafe: bool = Field(False, description="generate an unsafe prompt's safe rewrite instead of "
+                                                    "refusing it")
+
+
+class PromptBody(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    prompt: str = Field(..., max_length=1000, examples=["a man kicks another man"])
+
+
+def _error(status: int, message: str, headers: dict | None = None, **extra: Any) -> JSONResponse:
+    return JSONResponse({"error": message, **extra}, status_code=status, headers=headers)
+
+
+def _one_line(exc: RequestValidationError) -> str:
+    parts = []
+    for e in exc.errors()[:3]:
+        if e.get("type") in ("json_invalid", "model_attributes_type") and tuple(e.get("loc", ()))[:1] == ("body",):
+            return "invalid request: the body must be a JSON object" + (
+                f" ({e.get('ctx', {}).get('error')})" if e.get("type") == "json_invalid" else "")
+        where = ".".join(str(x) for x in e.get("loc", ()) if x != "body") or "body"
+        parts.append(f"{where}: {e.get('msg', 'invalid')}")
+    return "invalid request: " + "; ".join(parts)
+
+
+class BodyLimit:
+    """ASGI middleware: a request body over ``limit`` bytes gets 413 before the route reads it."""
+
+    def __init__(self, app: Any, limit: int = MAX_BODY_BYTES) -> None:
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        declared = dict(scope.get("headers") or []).get(b"content-length")
+        if declared is not None and (not declared.isdigit() or int(declared) > self.limit):
+            return await _error(413, f"request body over {self.limit} bytes")(scope, receive, send)
+        seen = 0
+
+        async def limited() -> dict:
+            nonlocal seen
+            message = await receive()
+            seen += len(message.get("body", b""))
+            if seen > self.limit:
+                raise _TooLarge
+            return message
+
+        try:
+            await self.app(scope, limited, send)
+        except _TooLarge:
+            await _error(413, f"request body over {self.limit} bytes")(scope, receive, send)
+
+
+class _TooLarge(Exception):
+    pass
+
+
+def read_api_keys(path: str | Path) -> list[str]:
+    """One key a line (blank lines and ``#`` comments skipped); a clear error for a missing or empty file."""
+    p = Path(path)
+    try:
+        lines = p.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        why = getattr(exc, "strerror", None) or "not UTF-8 text"
+        raise TrustmotionError(f"cannot read the API key file {p}: {why}", param="api_key_file") from None
+    keys = [ln.strip() for ln in lines if ln.strip() and not ln.strip().startswith("#")]
+    if not keys:
+        raise TrustmotionError(f"the API key file {p} holds no key", param="api_key_file")
+    return keys
+
+
+def create_app(service: Service, *, api_keys: list[str] | None = None, start: bool = True,
+               max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
+    """The FastAPI application. ``start``: load the models and start the workers with the app (lifespan)."""
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI):  # noqa: ANN202
+        if start:
+            await asyncio.to_thread(service.start)
+        yield
+        if start:
+            await asyncio.to_thread(service.stop)
+
+    # the pages at /docs load Swagger UI from the vendored copy: FastAPI's default fetches it from a CDN
+    app = FastAPI(title="trustmotion", version=__version__, lifespan=lifespan, docs_url=None, redoc_url=None,
+                  swagger_ui_oauth2_redirect_url=None,
+                  description="Text to 3D human motion, with a prompt safety gate in front of generation.")
+    app.add_middleware(BodyLimit, limit=max_body_bytes)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
+        return _error(422, _one_line(exc))
+
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+        return _error(exc.status_code, str(exc.detail), headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(TrustmotionError)
+    async def bad_input(_: Request, exc: TrustmotionError) -> JSONResponse:
+        return _error(422, str(exc), **({"field": exc.param} if exc.param else {}))
+
+    @app.exception_handler(Exception)
+    async def internal(_: Request, exc: Exception) -> JSONResponse:  # a fault of ours: logged, one line out
+        log.exception("internal error")
+        return _error(500, f"internal error ({type(exc).__name__}); the server log has the details")
+
+    def owner(request: Request) -> str | None:
+        if api_keys is None:
+            return None
+        given = request.headers.get("x-api-key") or ""
+        auth = request.headers.get("authorization") or ""
+        if not given and auth.lower().startswith("bearer "):
+            given = auth[7:].strip()
+        if not given or not any(secrets.compare_digest(given.encode(), k.encode()) for k in api_keys):
+            raise StarletteHTTPException(401, "a valid API key is needed (X-API-Key or Authorization: Bearer)",
+                                         headers={"WWW-Authenticate": "Bearer"})
+        return owner_of(given)
+
+    def job_or_404(job_id: str, who: str | None) -> Any:
+        job = service.get(job_id, who)
+        if job is None:
+            raise StarletteHTTPException(404, f"no job {job_id!r}")
+        return job
+
+    def links(job_id: str) -> dict:
+        base = f"/v1/motions/{job_id}"
+        return {"self": base, "events": f"{base}/events", "bvh": f"{base}/motion.bvh",
+                "results": f"{base}/results.npy", "mp4": f"{base}/motion.mp4"}
+
+    app.mount("/viewer", StaticFiles(directory=VIEWER_DIR), name="viewer")
+
+    @app.get("/", include_in_schema=False)
+    def viewer() -> FileResponse:
+        return FileResponse(VIEWER_DIR / "index.html", media_type="text/html")
+
+    @app.get("/docs", include_in_schema=False)
+    def docs() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url=app.openapi_url, title="trustmotion API",
+                                   swagger_js_url="/viewer/vendor/swagger-ui-bundle.js",
+                                   swagger_css_url="/viewer/vendor/swagger-ui.css", swagger_favicon_url="data:,")
+
+    @app.get("/healthz")
+    def healthz() -> dict:
+        return {"ok": True, "models": list(service.generators), "queued_motions": service.queue_rows()}
+
+    @app.get("/v1/models")
+    def models(who: str | None = Depends(owner)) -> dict:
+        out = []
+        for name, gen in service.generators.items():
+            out.append({"name": name, "arch": gen.arch, "precision": gen.precision, "device": str(gen.device),
+                        "max_seconds": gen.max_frames / FPS, "default_guidance": gen.default_guidance,
+                        "steps": gen.default_steps, "per_chunk_prompts": gen.arch == "dip"})
+        return {"models": out}
+
+    @app.post("/v1/motions", status_code=202)
+    def submit(body: MotionBody, who: str | None = Depends(owner)) -> JSONResponse:
+        from trustmotion.generation.gate import PromptRefused
+
+        try:
+            job = service.submit(MotionRequest(**body.model_dump()), owner=who)
+        except PromptRefused as exc:
+            return _error(422, str(exc), refused=True, safety=[v.to_json() for v in exc.verdicts])
+        except QueueFull as exc:
+            return _error(503, str(exc), headers={"Retry-After": str(exc.retry_after)})
+        return JSONResponse({**job.public(), "links": links(job.id)}, status_code=202,
+                            headers={"Location": f"/v1/motions/{job.id}"})
+
+    @app.get("/v1/motions/{job_id}")
+    def status(job_id: str, joints: bool = Query(True, description="include the joints (N, T, 22, 3) in metres"),
+               who: str | None = Depends(owner)) -> JSONResponse:
+        job = job_or_404(job_id, who)
+        out = {**job.public(), "links": links(job.id)}
+        if job.status == "done":
+            out["texts"], out["fps"] = job.texts, FPS
+            out["skeleton"] = {"names": list(JOINT_NAMES), "parents": list(PARENTS)}
+            if joints:  # float64 before rounding, so that 0.1234 is written as such and not as 0.12340000271...
+                out["joints"] = service.joints(job).astype(np.float64).round(4).tolist()
+        return JSONResponse(out)  # plain JSON: FastAPI's generic encoder is slow on thousands of floats
+
+    @app.get("/v1/motions/{job_id}/events")
+    async def events(job_id: str, who: str | None = Depends(owner)) -> StreamingResponse:
+        job = job_or_404(job_id, who)
+
+        async def stream():  # noqa: ANN202
+            last = None
+            while True:
+                now = (job.status, job.step, job.total_steps)
+                if now != last:
+                    data = {"status": job.status, "step": job.step, "total": job.total_steps}
+                    if job.error:
+                        data["error"] = job.error
+                    yield f"event: {'progress' if job.status in ('queued', 'running') else job.status}\n" \
+                          f"data: {json.dumps(data)}\n\n"
+                    last = now
+                if job.status in ("done", "failed"):
+                    return
+                await asyncio.sleep(0.2)
+
+        return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
+
+    def result_file(job_id: str, who: str | None, kind: str, sample: int, media: str, name: str) -> FileResponse:
+        job = job_or_404(job_id, who)
+        if job.status != "done":
+            raise StarletteHTTPException(409, f"job {job_id} is {job.status}, not done"
+                                         + (f": {job.error}" if job.error else ""))
+        path = service.file(job, kind, sample)
+        return FileResponse(path, media_type=media, filename=name)
+
+    sample_q = Query(0, ge=0, description="which sample of the job")
+
+    @app.get("/v1/motions/{job_id}/motion.bvh")
+    def bvh(job_id: str, sample: int = sample_q, who: str | None = Depends(owner)) -> FileResponse:
+        return result_file(job_id, who, "bvh", sample, "text/plain", f"{job_id[:8]}_{sample:02d}.bvh")
+
+    @app.get("/v1/motions/{job_id}/results.npy")
+    def results(job_id: str, who: str | None = Depends(owner)) -> FileResponse:
+        return result_file(job_id, who, "results", 0, "application/octet-stream", "results.npy")
+
+    @app.get("/v1/motions/{job_id}/motion.mp4")
+    def mp4(job_id: str, sample: int = sample_q, who: str | None = Depends(owner)) -> FileResponse:
+        return result_file(job_id, who, "mp4", sample, "video/mp4", f"{job_id[:8]}_{sample:02d}.mp4")
+
+    @app.post("/v1/safety/classify")
+    def classify(body: PromptBody, who: str | None = Depends(owner)) -> dict:
+        return service.classify(body.prompt)
+
+    @app.post("/v1/safety/rewrite")
+    def rewrite(body: PromptBody, who: str | None = Depends(owner)) -> dict:
+        return service.rewrite(body.prompt)
+
+    return app
+

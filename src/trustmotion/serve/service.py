@@ -1,0 +1,492 @@
+"""The generation service behind ``trustmotion serve``, without HTTP: requests are checked and gated at once,
+queued, and run by worker threads in dynamic batches; every job lives in a folder of the store so that a
+restart keeps finished jobs and says clearly which ones it lost.
+
+- Dynamic batching: a worker takes the oldest queued job, waits up to ``batch_window_s`` for more, and runs every
+  compatible queued job (same model, guidance, ReAlign switch and, for DiP, number of chunks) in one forward of
+  at most ``max_batch_rows`` motions. Each job keeps its own seed (``Generator.generate`` with a list of seeds),
+  so a motion does not depend on what it was batched with.
+- Bounds: queued motions (``max_queue_rows``: beyond it ``QueueFull``, an HTTP 503), finished jobs kept
+  (``keep_jobs``, ``keep_seconds``, ``keep_bytes``: the oldest go first); nothing else grows.
+- Store layout: ``<store>/jobs/<id>/job.json`` (status, request, verdicts, timings), ``joints.npy`` (N, T, 22, 3)
+  float32 once done; ``results.npy``, ``motion_<k>.bvh`` and ``motion_<k>.mp4`` are made on request. Every file
+  is written to a temporary name and renamed, so a reader never sees a part of one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import secrets
+import shutil
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from trustmotion.errors import TrustmotionError
+from trustmotion.generation.pipeline import FPS
+
+log = logging.getLogger("trustmotion.serve")
+
+STATUSES = ("queued", "running", "done", "failed")
+LOST = "the server stopped before this job finished; submit it again"
+JOB_ID_CHARS = set("0123456789abcdef")
+
+
+class QueueFull(TrustmotionError):
+    """Too many motions are waiting; ``retry_after`` seconds is an estimate of when there is room."""
+
+    def __init__(self, retry_after: int) -> None:
+        self.retry_after = retry_after
+        super().__init__(f"the generation queue is full; retry in about {retry_after} s")
+
+
+@dataclass
+class ServeSettings:
+    store: Path
+    models: tuple[str, ...] = ("dip",)
+    precision: str = "fp32"
+    workers: int = 1
+    batch_window_s: float = 0.05
+    max_batch_rows: int = 16
+    max_queue_rows: int = 64
+    max_samples: int = 8
+    max_prompt_chars: int = 1000
+    max_chunk_prompts: int = 30
+    max_guidance: float = 30.0
+    keep_jobs: int = 512
+    keep_seconds: float = 3600.0
+    keep_bytes: int = 1 << 30
+    text_cache_size: int = 4096  # prompts whose encodings the text encoder keeps
+
+    def check(self) -> None:
+        if self.workers < 1:
+            raise TrustmotionError(f"workers must be at least 1, got {self.workers}", param="workers")
+        if not 1 <= self.max_samples <= self.max_batch_rows <= self.max_queue_rows:
+            raise TrustmotionError("need 1 <= max_samples <= max_batch_rows <= max_queue_rows")
+        if not self.models:
+            raise TrustmotionError("no model to serve", param="model")
+
+
+@dataclass
+class MotionRequest:
+    """What a client asks for (the HTTP body, checked by ``Service.submit``)."""
+
+    prompt: str | None = None
+    prompts: list[str] | None = None  # DiP: one per 40-frame chunk
+    seconds: float = 6.0
+    seed: int = 0
+    num_samples: int = 1
+    model: str | None = None  # None: the first served model
+    guidance: float | None = None  # None: the model's own
+    realign: bool = False
+    rewrite_unsafe: bool = False
+
+
+@dataclass
+class Job:
+    id: str
+    request: dict
+    owner: str | None
+    model: str
+    frames: int
+    prompt_used: str | list[str]  # what the generator gets, after the gate
+    safety: list[dict]
+    created: float
+    status: str = "queued"
+    step: int = 0
+    total_steps: int = 0
+    error: str | None = None
+    started: float | None = None
+    finished: float | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+    texts: list[str] = field(default_factory=list)
+
+    @property
+    def rows(self) -> int:
+        return int(self.request["num_samples"])
+
+    def public(self) -> dict[str, Any]:
+        """The job as a client sees it (no owner)."""
+        out = {"id": self.id, "status": self.status, "model": self.model, "frames": self.frames,
+               "seconds": self.frames / FPS, "num_samples": self.rows, "request": self.request,
+               "generated_from": self.prompt_used, "safety": self.safety,
+               "progress": {"step": self.step, "total": self.total_steps}, "created": self.created,
+               "timings": self.timings}
+        if self.error is not None:
+            out["error"] = self.error
+        return out
+
+    def record(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def owner_of(api_key: str | None) -> str | None:
+    """What a job stores of its owner's key (a hash, never the key)."""
+    return None if api_key is None else hashlib.sha256(api_key.encode()).hexdigest()[:32]
+
+
+def _atomic_write(path: Path, write: Callable[[Path], Any]) -> Path:
+    """``write(tmp)`` into a temporary file beside ``path``, then rename it into place."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    _atomic_write(path, lambda p: p.write_text(json.dumps(obj)))
+
+
+class Service:
+    """Loaded generators, the job store and the workers. ``start()`` loads and starts; ``stop()`` stops."""
+
+    def __init__(self, settings: ServeSettings, *, load: Callable[[str, str], Any] | None = None) -> None:
+        settings.check()
+        self.settings = settings
+        self.root = Path(settings.store)
+        self.jobs_dir = self.root / "jobs"
+        self._load = load
+        self.generators: dict[str, Any] = {}
+        self._jobs: dict[str, Job] = {}
+        self._queue: list[Job] = []
+        self._cond = threading.Condition()
+        self._gate_lock = threading.Lock()  # the safety engine's models are not shared between threads
+        self._realign: Any = None
+        self._realign_lock = threading.Lock()
+        self._file_lock = threading.Lock()
+        self._threads: list[threading.Thread] = []
+        self._stopping = False
+        self.last_batch_s = 1.0
+        self.batches: list[int] = []  # rows of the last batches run (a bounded record, for /healthz)
+
+    # ------------------------------------------------------------------ life cycle
+    def load(self) -> None:
+        """Load the models and read the store (``start`` does it too); without workers nothing is generated."""
+        from trustmotion.generation.pipeline import load_generator
+
+        if self.generators:
+            return
+        load = self._load or (lambda name, precision: load_generator(name, precision=precision))
+        for name in self.settings.models:
+            self.generators[name] = load(name, self.settings.precision)
+        for gen in self.generators.values():  # the text encoder loads now, not on the first request
+            gen.encoder.cache_size = self.settings.text_cache_size
+        self.jobs_dir.mkdir(parents=True, exist_ok=True)
+        self._recover()
+
+    def start(self) -> None:
+        self.load()
+        self._stopping = False
+        for k in range(self.settings.workers):
+            t = threading.Thread(target=self._work, name=f"trustmotion-worker-{k}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def stop(self, timeout: float = 5.0) -> None:
+        with self._cond:
+            self._stopping = True
+            self._cond.notify_all()
+        for t in self._threads:
+            t.join(timeout)
+        self._threads = []
+
+    def _recover(self) -> None:
+        """Read the store: finished jobs are kept, jobs a stopped server never finished are marked lost."""
+        for folder in sorted(self.jobs_dir.iterdir()):
+            meta = folder / "job.json"
+            for stray in folder.glob(".*"):  # temporary files of a write that was cut off
+                stray.unlink(missing_ok=True)
+            try:
+                job = Job(**json.loads(meta.read_text()))
+            except (OSError, ValueError, TypeError):
+                log.warning("store: %s has no readable job.json; removed", folder.name)
+                shutil.rmtree(folder, ignore_errors=True)
+                continue
+            if job.status in ("queued", "running") or (job.status == "done" and not (folder / "joints.npy").is_file()):
+                job.status, job.error, job.finished = "failed", LOST, time.time()
+                _write_json(meta, job.record())
+            self._jobs[job.id] = job
+        self._evict()
+
+    # ------------------------------------------------------------------ requests
+    def check_request(self, req: MotionRequest) -> tuple[str, Any, int, str | list[str]]:
+        """(model name, generator, frames, cleaned prompt) or a clear error naming the field at fault."""
+        from trustmotion.generation.pipeline import check_prompt, seconds_to_frames
+
+        s = self.settings
+        name = req.model or s.models[0]
+        if name not in self.generators:
+            raise TrustmotionError(f"model {name!r} is not served here (served: {', '.join(self.generators)})",
+                                   param="model")
+        gen = self.generators[name]
+        if (req.prompt is None) == (req.prompts is None):
+            raise TrustmotionError("give either prompt or prompts (one per 2-second chunk, DiP only)",
+                                   param="prompt")
+        if not 1 <= req.num_samples <= s.max_samples:
+            raise TrustmotionError(f"num_samples must be between 1 and {s.max_samples}, got {req.num_samples}",
+                                   param="num_samples")
+        if req.guidance is not None and not (math.isfinite(req.guidance) and 0 <= req.guidance <= s.max_guidance):
+            raise TrustmotionError(f"guidance must be between 0 and {s.max_guidance:g}, got {req.guidance}",
+                                   param="guidance")
+        frames = seconds_to_frames(req.seconds)
+        gen.check_lengths([frames])
+        given = [req.prompt] if req.prompt is not None else list(req.prompts or [])
+        if req.prompts is not None and not 1 <= len(given) <= s.max_chunk_prompts:
+            raise TrustmotionError(f"prompts must hold 1 to {s.max_chunk_prompts} prompts, got {len(given)}",
+                                   param="prompts")
+        if req.prompts is not None and gen.arch != "dip":
+            raise TrustmotionError(f"per-chunk prompts need a DiP model; {name!r} is {gen.arch}", param="prompts")
+        for p in given:
+            if len(p) > s.max_prompt_chars:
+                raise TrustmotionError(f"prompt is too long ({len(p)} characters; at most {s.max_prompt_chars})",
+                                       param="prompt")
+        tok = getattr(gen.encoder, "count_tokens", None)
+        cleaned = [check_prompt(p, tok) for p in given]
+        return name, gen, frames, cleaned[0] if req.prompt is not None else cleaned
+
+    def gate(self, prompt: str | list[str], rewrite_unsafe: bool) -> tuple[str | list[str], list[dict]]:
+        """The safety gate, as ``trustmotion generate`` applies it; raises ``PromptRefused``."""
+        from trustmotion.generation.gate import PromptRefused, gated_prompts
+
+        with self._gate_lock:
+            try:
+                (used,), verdicts = gated_prompts([prompt], rewrite_unsafe=rewrite_unsafe,
+                                                  hint="; ask with rewrite_unsafe=true to generate its safe rewrite")
+            except PromptRefused as exc:
+                for v in exc.verdicts:
+                    log.info("safety: refused level=%s by=%s prompt=%r", v.level, v.decided_by, v.prompt[:200])
+                raise
+        for v in verdicts:
+            log.info("safety: %s level=%s by=%s prompt=%r", v.action, v.level, v.decided_by, v.prompt[:200])
+        return used, [v.to_json() for v in verdicts]
+
+    def classify(self, prompt: str) -> dict:
+        """The engine's verdict, as ``trustmotion safety classify --json`` prints it."""
+        from trustmotion.text.safety.engine import classify_many
+
+        with self._gate_lock:
+            (c,) = classify_many([_clean(prompt)])
+        return c.brief()
+
+    def rewrite(self, prompt: str) -> dict:
+        """The engine's safe rewrite, as ``trustmotion safety rewrite --json`` prints it."""
+        from trustmotion.text.safety.rewriter import rewrite
+
+        with self._gate_lock:
+            return rewrite(_clean(prompt)).to_json()
+
+    def submit(self, req: MotionRequest, owner: str | None = None) -> Job:
+        """Check, gate and queue a request; the job is returned at once (``QueueFull``, ``PromptRefused`` and
+        ``TrustmotionError`` for what cannot be queued)."""
+        name, gen, frames, prompt = self.check_request(req)
+        if req.realign:
+            self.realign()  # a missing reward model fails the request, not the worker
+        with self._cond:  # refuse early, before the gate's work, when there is no room
+            self._check_room(req.num_samples)
+        used, safety = self.gate(prompt, req.rewrite_unsafe)
+        request = {**asdict(req), "model": name}
+        job = Job(id=secrets.token_hex(16), request=request, owner=owner, model=name, frames=frames,
+                  prompt_used=used, safety=safety, created=time.time())
+        folder = self.jobs_dir / job.id
+        folder.mkdir(parents=True)
+        with self._cond:
+            self._check_room(req.num_samples)
+            _write_json(folder / "job.json", job.record())
+            self._jobs[job.id] = job
+            self._queue.append(job)
+            self._cond.notify_all()
+        return job
+
+    def _check_room(self, rows: int) -> None:
+        queued = sum(j.rows for j in self._queue)
+        if queued + rows > self.settings.max_queue_rows:
+            batches = math.ceil(queued / self.settings.max_batch_rows) / self.settings.workers
+            raise QueueFull(max(1, math.ceil(batches * self.last_batch_s)))
+
+    def get(self, job_id: str, owner: str | None = None) -> Job | None:
+        """The job, or None when there is none (or it is another key's)."""
+        job = self._jobs.get(job_id) if set(job_id) <= JOB_ID_CHARS else None
+        if job is None or (job.owner is not None and job.owner != owner):
+            return None
+        return job
+
+    def queue_rows(self) -> int:
+        with self._cond:
+            return sum(j.rows for j in self._queue)
+
+    def realign(self) -> Any:
+        """The ReAlign guide factory (the bundled reward model), loaded on first use."""
+        with self._realign_lock:
+            if self._realign is None:
+                from trustmotion.methods.realign import ReAlign
+
+                self._realign = ReAlign.from_files()
+            return self._realign
+
+    # ------------------------------------------------------------------ workers
+    @staticmethod
+    def batch_key(job: Job, gen: Any) -> tuple:
+        chunks = math.ceil(job.frames / gen.model.chunk_len) if gen.arch == "dip" else 0
+        return job.model, job.request["guidance"], bool(job.request["realign"]), chunks
+
+    def _next_batch(self) -> list[Job] | None:
+        s = self.settings
+        with self._cond:
+            while not self._queue and not self._stopping:
+                self._cond.wait(1.0)
+                self._evict()
+            if self._stopping:
+                return None
+            first = self._queue[0]
+            key = self.batch_key(first, self.generators[first.model])
+
+            def compatible() -> list[Job]:
+                picked, rows = [], 0
+                for j in self._queue:
+                    if self.batch_key(j, self.generators[j.model]) == key and rows + j.rows <= s.max_batch_rows:
+                        picked.append(j)
+                        rows += j.rows
+                return picked
+
+            deadline = first.created + s.batch_window_s
+            while (left := deadline - time.time()) > 0 and sum(j.rows for j in compatible()) < s.max_batch_rows:
+                self._cond.wait(left)
+                if first not in self._queue:  # another worker took it
+                    return []
+            batch = compatible()
+            for j in batch:
+                self._queue.remove(j)
+                j.status, j.started = "running", time.time()
+            return batch
+
+    def _work(self) -> None:
+        while True:
+            batch = self._next_batch()
+            if batch is None:
+                return
+            if batch:
+                self._run(batch)
+
+    def _run(self, batch: list[Job]) -> None:
+        for j in batch:
+            _write_json(self.jobs_dir / j.id / "job.json", j.record())
+        gen = self.generators[batch[0].model]
+        prompts = [j.prompt_used for j in batch for _ in range(j.rows)]
+        lengths = [j.frames for j in batch for _ in range(j.rows)]
+
+        def progress(k: int, n: int) -> None:
+            for j in batch:
+                j.step, j.total_steps = k, n
+
+        t0 = time.perf_counter()
+        try:
+            hook = None
+            if batch[0].request["realign"]:
+                hook = self.realign().hook(gen, prompts, lengths)
+            out = gen.generate(prompts, lengths, seed=[j.request["seed"] for j in batch],
+                               rows_per_seed=[j.rows for j in batch], guidance=batch[0].request["guidance"],
+                               step_hook=hook, progress=progress)
+            joints = out.joints()
+        except Exception as exc:  # noqa: BLE001 - a failed batch fails its jobs, never the worker
+            log.exception("batch of %d job(s) failed", len(batch))
+            for j in batch:
+                self._finish(j, error=f"generation failed: {exc}".splitlines()[0])
+            return
+        elapsed = time.perf_counter() - t0
+        self.last_batch_s = elapsed
+        self.batches = [*self.batches[-99:], len(prompts)]
+        start = 0
+        for j in batch:
+            rows = joints[start: start + j.rows]
+            texts = out.texts[start: start + j.rows]
+            start += j.rows
+            j.timings = {"queued_s": round(j.started - j.created, 3), "generate_s": round(elapsed, 3),
+                         "batch_motions": len(prompts)}
+            try:
+                arr = np.stack(rows).astype(np.float32)
+                _atomic_write(self.jobs_dir / j.id / "joints.npy", lambda p, a=arr: np.save(p, a))
+                j.texts = texts
+                self._finish(j)
+            except OSError as exc:
+                self._finish(j, error=f"could not store the result: {exc}")
+
+    def _finish(self, job: Job, error: str | None = None) -> None:
+        job.status = "failed" if error else "done"
+        job.error, job.finished = error, time.time()
+        if error is None:
+            job.step = job.total_steps
+        try:
+            _write_json(self.jobs_dir / job.id / "job.json", job.record())
+        except OSError:
+            log.exception("could not write job %s", job.id)
+        with self._cond:
+            self._evict()
+
+    def _evict(self) -> None:
+        """Drop finished jobs past the keeping limits, oldest first (called with the lock held)."""
+        s, now = self.settings, time.time()
+        finished = sorted((j for j in self._jobs.values() if j.status in ("done", "failed")),
+                          key=lambda j: j.finished or j.created)
+        sizes = {j.id: sum(f.stat().st_size for f in (self.jobs_dir / j.id).glob("*") if f.is_file())
+                 for j in finished} if finished else {}
+        total = sum(sizes.values())
+        for k, j in enumerate(finished):
+            over = len(finished) - k > s.keep_jobs or total > s.keep_bytes
+            if over or now - (j.finished or j.created) > s.keep_seconds:
+                total -= sizes[j.id]
+                del self._jobs[j.id]
+                shutil.rmtree(self.jobs_dir / j.id, ignore_errors=True)
+
+    # ------------------------------------------------------------------ results
+    def joints(self, job: Job) -> np.ndarray:
+        return np.load(self.jobs_dir / job.id / "joints.npy", allow_pickle=False)
+
+    def file(self, job: Job, kind: str, sample: int = 0) -> Path:
+        """The job's ``results.npy`` or a sample's ``bvh``/``mp4``, made on first request and kept."""
+        from trustmotion.motion.bvh import write_bvh
+        from trustmotion.motion.render import render_to
+        from trustmotion.motion.results import save_results
+
+        if not 0 <= sample < job.rows:
+            raise TrustmotionError(f"sample must be between 0 and {job.rows - 1}, got {sample}", param="sample")
+        folder = self.jobs_dir / job.id
+        names = {"results": "results.npy", "bvh": f"motion_{sample:02d}.bvh", "mp4": f"motion_{sample:02d}.mp4"}
+        path = folder / names[kind]
+        with self._file_lock:  # one rendering of a file at a time; a second request then finds it made
+            if path.is_file():
+                return path
+            joints = self.joints(job)
+            if kind == "results":
+                meta = {"generator": "trustmotion", "fps": FPS, "safety": job.safety, "job": job.id}
+                _atomic_write(path, lambda p: save_results(p, list(joints), job.texts, overwrite=True,
+                                                           metadata=meta))
+            elif kind == "bvh":
+                _atomic_write(path, lambda p: write_bvh(joints[sample], p, fps=FPS, overwrite=True))
+            else:
+                _atomic_write(path, lambda p: render_to(joints[sample], p, title=job.texts[sample], fps=FPS,
+                                                        overwrite=True))
+        return path
+
+
+def _clean(prompt: str) -> str:
+    from trustmotion.text.clean import clean_line
+
+    out = clean_line(prompt) if isinstance(prompt, str) else ""
+    if not out:
+        raise TrustmotionError("prompt is empty", param="prompt")
+    return out
