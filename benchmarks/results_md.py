@@ -134,6 +134,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("Safety red team (fifth test part)", "redteam",
             ("redteam_test5.json", "redteam_test5_00aa84f.json", "redteam_test5_0c0c1c7.json"),
             {"labels": ("engine of cdd4203", "engine of a4428ab", "engine of 0c0c1c7")}),
+    Section("Service load (trustmotion serve)", "serve", ("speed_serve.json",), optional=True),
 )
 
 
@@ -222,10 +223,16 @@ def render_redteam(stores: list[dict[str, Any]], options: dict[str, Any]) -> str
     return summary_table(stores)
 
 
+def render_serve(stores: list[dict[str, Any]], options: dict[str, Any]) -> str:
+    from benchmarks.serve import format_section
+
+    return format_section(stores[0])
+
+
 RENDERERS: dict[str, Callable[..., str]] = {
     "protocol": render_protocol, "guidance_scan": render_guidance_scan, "realign": render_realign,
     "generation": render_generation, "attention": render_attention, "realign_cost": render_realign_cost,
-    "wording": render_wording, "redteam": render_redteam,
+    "wording": render_wording, "redteam": render_redteam, "serve": render_serve,
 }
 
 

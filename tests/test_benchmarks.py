@@ -385,3 +385,23 @@ def test_redteam_comparison_table_puts_engines_side_by_side():
     assert "| benign | dance | 1 | false alarm (level ≥ 2) | 0.0% | 100.0% |" in table
     with pytest.raises(SystemExit, match="same prompts"):
         comparison_table([store([1, 3, 1]), {"results": store([1, 1, 2])["results"][:2]}], ["new", "old"])
+
+
+def test_serve_gain_is_against_the_mean_of_the_sequential_runs():
+    from benchmarks import serve
+
+    seq = {"requests": 4, "total_s": 2.0, "latency_s": {"p50": 0.5, "p95": 0.6, "p99": 0.61}}
+    served = {"clients": 16, "duration_s": 60.0, "motions": 300, "errors": 0, "motions_per_s": 5.0,
+              "latency_s": {"p50": 3.0, "p95": 4.0, "p99": 4.5}, "mean_batch": 9.5}
+    store = {"seconds": 4.0, "settings": {"batch_window_s": 0.05, "max_batch": 16}, "command": "python x",
+             "machine": {"cpu": "cpu", "logical_cpus": 2, "torch": "2.13.0", "threads": 2, "load_average": "0",
+                         "date_utc": "today"},
+             "sequential": {**seq, "motions_per_s": 2.0}, "sequential_after": {**seq, "motions_per_s": 3.0},
+             "one_batch": {"motions": 16, "seconds": 4.0, "motions_per_s": 4.0}, "served": [served]}
+    assert serve.baseline(store) == 2.5
+    text = serve.format_section(store)
+    assert "| served, 16 clients, 60 s | 16 | 300 | 0 | 5.00 | 2.00 |" in text
+    assert "| sequential `trustmotion.generate`, after | 1 | 4 | 0 | 3.00 | 1.20 |" in text
+    assert "the gain is 2.00× (target ≥ 2×: met)" in text and "is 1.60×" in text
+    store["served"][0]["motions_per_s"] = 4.9
+    assert "1.96× (target ≥ 2×: not met)" in serve.format_section(store)
