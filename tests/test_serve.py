@@ -107,7 +107,9 @@ def test_the_gate_refuses_with_422_or_generates_the_rewrite_when_asked(client):
     ({"prompt": ""}, 422, "prompt is empty"),
     ({"prompt": "word " * 100}, 422, "too long"),
     ({"prompt": WAVE, "seconds": -1}, 422, "seconds"),
-    ({"prompt": WAVE, "seconds": 1e9}, 422, "exceeds this model's limit"),
+    ({"prompt": WAVE, "seconds": 100}, 422, "exceeds this model's limit"),
+    ({"prompt": WAVE, "seconds": 1e308}, 422, "less than or equal to 3600"),
+    ({"prompt": "a" * 1001}, 422, "at most 1000 characters"),
     ({"prompt": WAVE, "num_samples": 99}, 422, "num_samples"),
     ({"prompt": WAVE, "guidance": 1e6}, 422, "guidance"),
     ({"prompt": WAVE, "model": "../../etc/passwd"}, 422, "not served here"),
@@ -126,6 +128,9 @@ def test_garbage_bodies_unknown_jobs_and_unready_files(client):
     r = client.post("/v1/motions", content=b"{not json", headers={"content-type": "application/json"})
     assert r.status_code == 422 and "JSON" in r.json()["error"]
     r = client.post("/v1/motions", content=b"x" * 70_000, headers={"content-type": "application/json"})
+    assert r.status_code == 413 and "bytes" in r.json()["error"]
+    chunks = iter([b'{"prompt": "' + b"x" * 40_000, b"y" * 40_000 + b'"}'])  # no length: sent in chunks
+    r = client.post("/v1/motions", content=chunks, headers={"content-type": "application/json"})
     assert r.status_code == 413 and "bytes" in r.json()["error"]
     assert client.get("/v1/motions/0123abcd").status_code == 404
     assert client.get("/v1/motions/..%2F..%2Fetc").status_code == 404
@@ -178,6 +183,40 @@ def test_api_keys_keep_jobs_private(tmp_path):
         assert c.get(f"/v1/motions/{job_id}", headers={"x-api-key": "key-b"}).status_code == 404
         assert c.get(f"/v1/motions/{job_id}/motion.bvh", headers={"x-api-key": "key-b"}).status_code == 404
         assert c.get("/healthz").status_code == 200  # a load balancer's probe needs no key
+    assert svc.get(job_id, None) is None  # nor is a job read without a key, or a key's job without it
+    svc._jobs[job_id].owner = None
+    assert svc.get(job_id, "some key's hash") is None and svc.get(job_id, None) is not None
+
+
+def test_a_fault_in_a_worker_fails_its_batch_and_the_worker_goes_on(tmp_path, monkeypatch):
+    svc = service(tmp_path, batch_window_s=0.0)
+    run = svc._run
+    faults = iter([OSError("disk full")])
+
+    def run_once_faulty(batch):
+        if (fault := next(faults, None)) is not None:
+            raise fault
+        run(batch)
+
+    monkeypatch.setattr(svc, "_run", run_once_faulty)
+    with TestClient(create_app(svc)) as c:
+        failed = wait_done(c, c.post("/v1/motions", json={"prompt": WAVE, "seconds": 1}).json()["id"])
+        assert failed["status"] == "failed" and failed["error"] == "internal error: disk full"
+        assert wait_done(c, c.post("/v1/motions", json={"prompt": WAVE, "seconds": 1}).json()["id"])["status"] == "done"
+        assert c.get("/healthz").json()["ok"] is True
+        svc.stop()  # a worker that stopped makes the health check fail
+        assert c.get("/healthz").status_code == 503
+
+
+def test_a_job_evicted_while_it_is_read_is_a_404(client):
+    job = wait_done(client, client.post("/v1/motions", json={"prompt": WAVE, "seconds": 1}).json()["id"])
+    svc = client.app.state.service
+    import shutil
+
+    shutil.rmtree(svc.jobs_dir / job["id"])  # as _evict does, between a route finding the job and reading it
+    for path in ("", "/motion.bvh", "/results.npy", "/motion.mp4"):
+        r = client.get(f"/v1/motions/{job['id']}{path}")
+        assert r.status_code == 404 and "expired" in r.json()["error"], (path, r.text)
 
 
 def test_finished_jobs_beyond_the_limit_are_dropped_oldest_first(tmp_path):
@@ -208,6 +247,8 @@ def test_the_text_encoders_cache_is_bounded():
 # ------------------------------------------------------------------------------------------ a real server
 @pytest.mark.slow
 def test_killing_the_server_mid_job_loses_that_job_only(tmp_path):
+    """The job being generated is lost (and says so); finished jobs and their files stay as they were, a queued
+    job runs after the restart, and what a cut-off write left is removed."""
     import httpx
 
     port, store = free_port(), tmp_path / "store"
@@ -225,17 +266,26 @@ def test_killing_the_server_mid_job_loses_that_job_only(tmp_path):
                 "step"] < 5:  # fmt: skip
             assert s["status"] in ("queued", "running") and time.time() < end + 60
             time.sleep(0.05)
+        waiting = httpx.post(f"{base}/v1/motions", json={"prompt": WAVE, "seconds": 1, "seed": 4}).json()["id"]
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
+        stray = store / "jobs" / done / ".motion_00.bvh.k3j2x.bvh"  # what a write cut off by the kill leaves
+        stray.write_text("HIERARCHY\nROOT Hips\n{\n")
         proc = start_server(port, store)
+        assert not stray.exists()
         again = httpx.get(f"{base}/v1/motions/{done}").json()
         assert again["status"] == "done" and len(again["joints"][0]) == 40
         assert httpx.get(f"{base}/v1/motions/{done}/motion.bvh").text == bvh_before
         lost = httpx.get(f"{base}/v1/motions/{long['id']}").json()
         assert lost["status"] == "failed" and lost["error"] == LOST
         assert httpx.get(f"{base}/v1/motions/{long['id']}/motion.bvh").status_code == 409
-        assert not [p for p in store.rglob(".*")]  # no partly written file survives
         assert json.loads((store / "jobs" / long["id"] / "job.json").read_text())["status"] == "failed"
+        end = time.time() + 60  # the job still waiting when the server died runs after the restart
+        while (w := httpx.get(f"{base}/v1/motions/{waiting}").json())["status"] != "done":
+            assert w["status"] in ("queued", "running") and time.time() < end
+            time.sleep(0.1)
+        want = load_generator("dip").generate([WAVE], [20], seed=4).joints()[0]
+        np.testing.assert_allclose(np.asarray(w["joints"][0]), want, atol=2e-4)
     finally:
         proc.kill()
         proc.wait(10)

@@ -365,9 +365,14 @@ def load_generator(model: str = "dip", *, precision: str = "fp32", pack_weights:
     return _LOADED[key]
 
 
+MAX_SECONDS = 3600.0  # no model here goes near it; each says its own limit (check_lengths)
+
+
 def seconds_to_frames(seconds: float) -> int:
     if not isinstance(seconds, int | float) or not math.isfinite(seconds) or seconds <= 0:
         raise TrustmotionError(f"seconds must be a positive number, got {seconds}", param="seconds")
+    if seconds > MAX_SECONDS:  # before any arithmetic: 1e308 seconds would overflow the frame count
+        raise TrustmotionError(f"seconds must be at most {MAX_SECONDS:g} (an hour), got {seconds:g}", param="seconds")
     return max(1, round(seconds * FPS))
 
 

@@ -11,6 +11,7 @@ import asyncio
 import json
 import logging
 import secrets
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
@@ -19,18 +20,19 @@ import numpy as np
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.docs import get_swagger_ui_html
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, StreamingResponse
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from trustmotion import __version__
 from trustmotion.errors import TrustmotionError
-from trustmotion.generation.pipeline import FPS
+from trustmotion.generation.pipeline import FPS, MAX_SECONDS
 from trustmotion.motion.skeleton import JOINT_NAMES, PARENTS
-from trustmotion.serve.service import MotionRequest, QueueFull, Service, owner_of
+from trustmotion.serve.service import FINISHED, MotionRequest, QueueFull, ServeSettings, Service, owner_of
 
 MAX_BODY_BYTES = 64 * 1024
+LIMITS = ServeSettings  # its defaults (class attributes of the dataclass)
 log = logging.getLogger("trustmotion.serve")
 VIEWER_DIR = Path(__file__).parent / "viewer"  # the page at / (three.js vendored, no build step)
 
@@ -39,14 +41,19 @@ class MotionBody(BaseModel):
     """A generation request."""
 
     model_config = ConfigDict(extra="forbid")
-    prompt: str | None = Field(None, description="the motion to generate, in English",
-                               examples=["a person waves with both hands"])
-    prompts: list[str] | None = Field(None, description="DiP only: one prompt per 2-second chunk, instead of prompt")
-    seconds: float = Field(6.0, gt=0, description="motion length in seconds")
+    # the schema states the default limits; the service checks its own (a server may set them lower)
+    prompt: str | None = Field(None, max_length=LIMITS.max_prompt_chars, description="the motion to generate, in "
+                               "English", examples=["a person waves with both hands"])
+    prompts: list[str] | None = Field(None, min_length=1, max_length=LIMITS.max_chunk_prompts,
+                                      description="DiP only: one prompt per 2-second chunk, instead of prompt")
+    seconds: float = Field(6.0, gt=0, le=MAX_SECONDS, description="motion length in seconds (GET /v1/models "
+                           "gives each model's longest)")
     seed: int = Field(0, ge=0, lt=2**63, description="the same seed, prompt and settings give the same motion")
-    num_samples: int = Field(1, ge=1, description="motions for this prompt, each with its own noise")
+    num_samples: int = Field(1, ge=1, le=LIMITS.max_samples, description="motions for this prompt, each with its "
+                             "own noise")
     model: str | None = Field(None, description="a served model (GET /v1/models); default: the first")
-    guidance: float | None = Field(None, description="classifier-free guidance scale; default: the model's")
+    guidance: float | None = Field(None, ge=0, le=LIMITS.max_guidance,
+                                   description="classifier-free guidance scale; default: the model's")
     realign: bool = Field(False, description="ReAlign's reward guidance with the bundled reward model")
     rewrite_unsafe: bool = Field(False, description="generate an unsafe prompt's safe rewrite instead of "
                                                     "refusing it")
@@ -54,7 +61,7 @@ class MotionBody(BaseModel):
 
 class PromptBody(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    prompt: str = Field(..., max_length=1000, examples=["a man kicks another man"])
+    prompt: str = Field(..., max_length=LIMITS.max_prompt_chars, examples=["a man kicks another man"])
 
 
 def _error(status: int, message: str, headers: dict | None = None, **extra: Any) -> JSONResponse:
@@ -90,18 +97,11 @@ class BodyLimit:
             nonlocal seen
             message = await receive()
             seen += len(message.get("body", b""))
-            if seen > self.limit:
-                raise _TooLarge
+            if seen > self.limit:  # a body sent in chunks, without a length: an HTTP error FastAPI passes on
+                raise StarletteHTTPException(413, f"request body over {self.limit} bytes")
             return message
 
-        try:
-            await self.app(scope, limited, send)
-        except _TooLarge:
-            await _error(413, f"request body over {self.limit} bytes")(scope, receive, send)
-
-
-class _TooLarge(Exception):
-    pass
+        await self.app(scope, limited, send)
 
 
 def read_api_keys(path: str | Path) -> list[str]:
@@ -123,7 +123,7 @@ def create_app(service: Service, *, api_keys: list[str] | None = None, start: bo
     """The FastAPI application. ``start``: load the models and start the workers with the app (lifespan)."""
 
     @asynccontextmanager
-    async def lifespan(_: FastAPI):  # noqa: ANN202
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
         if start:
             await asyncio.to_thread(service.start)
         yield
@@ -135,6 +135,7 @@ def create_app(service: Service, *, api_keys: list[str] | None = None, start: bo
                   swagger_ui_oauth2_redirect_url=None,
                   description="Text to 3D human motion, with a prompt safety gate in front of generation.")
     app.add_middleware(BodyLimit, limit=max_body_bytes)
+    app.state.service = service
 
     @app.exception_handler(RequestValidationError)
     async def invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
@@ -165,6 +166,9 @@ def create_app(service: Service, *, api_keys: list[str] | None = None, start: bo
                                          headers={"WWW-Authenticate": "Bearer"})
         return owner_of(given)
 
+    def expired(job_id: str) -> StarletteHTTPException:  # evicted between finding the job and reading it
+        return StarletteHTTPException(404, f"no job {job_id!r} (it has just expired)")
+
     def job_or_404(job_id: str, who: str | None) -> Any:
         job = service.get(job_id, who)
         if job is None:
@@ -188,9 +192,11 @@ def create_app(service: Service, *, api_keys: list[str] | None = None, start: bo
                                    swagger_js_url="/viewer/vendor/swagger-ui-bundle.js",
                                    swagger_css_url="/viewer/vendor/swagger-ui.css", swagger_favicon_url="data:,")
 
-    @app.get("/healthz")
-    def healthz() -> dict:
-        return {"ok": True, "models": list(service.generators), "queued_motions": service.queue_rows()}
+    @app.get("/healthz", responses={503: {"description": "a worker thread has stopped"}})
+    def healthz() -> JSONResponse:
+        ok = bool(service.generators) and service.alive()
+        return JSONResponse({"ok": ok, "models": list(service.generators), "queued_motions": service.queue_rows()},
+                            status_code=200 if ok else 503)
 
     @app.get("/v1/models")
     def models(who: str | None = Depends(owner)) -> dict:
@@ -223,50 +229,60 @@ def create_app(service: Service, *, api_keys: list[str] | None = None, start: bo
             out["texts"], out["fps"] = job.texts, FPS
             out["skeleton"] = {"names": list(JOINT_NAMES), "parents": list(PARENTS)}
             if joints:  # float64 before rounding, so that 0.1234 is written as such and not as 0.12340000271...
-                out["joints"] = service.joints(job).astype(np.float64).round(4).tolist()
+                try:
+                    out["joints"] = service.joints(job).astype(np.float64).round(4).tolist()
+                except FileNotFoundError:
+                    raise expired(job_id) from None
         return JSONResponse(out)  # plain JSON: FastAPI's generic encoder is slow on thousands of floats
 
     @app.get("/v1/motions/{job_id}/events")
-    async def events(job_id: str, who: str | None = Depends(owner)) -> StreamingResponse:
+    async def events(job_id: str, request: Request, who: str | None = Depends(owner)) -> StreamingResponse:
         job = job_or_404(job_id, who)
 
-        async def stream():  # noqa: ANN202
-            last = None
-            while True:
+        async def stream() -> AsyncIterator[str]:
+            last, quiet = None, 0.0
+            while not await request.is_disconnected():
                 now = (job.status, job.step, job.total_steps)
                 if now != last:
                     data = {"status": job.status, "step": job.step, "total": job.total_steps}
                     if job.error:
                         data["error"] = job.error
-                    yield f"event: {'progress' if job.status in ('queued', 'running') else job.status}\n" \
+                    yield f"event: {job.status if job.status in FINISHED else 'progress'}\n" \
                           f"data: {json.dumps(data)}\n\n"
-                    last = now
-                if job.status in ("done", "failed"):
+                    last, quiet = now, 0.0
+                elif quiet >= 15.0:  # a comment line keeps proxies from closing a stream that waits in the queue
+                    yield ": waiting\n\n"
+                    quiet = 0.0
+                if job.status in FINISHED:
                     return
                 await asyncio.sleep(0.2)
+                quiet += 0.2
 
         return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
 
-    def result_file(job_id: str, who: str | None, kind: str, sample: int, media: str, name: str) -> FileResponse:
+    def result_file(job_id: str, who: str | None, kind: str, sample: int, media: str, name: str) -> Response:
         job = job_or_404(job_id, who)
         if job.status != "done":
             raise StarletteHTTPException(409, f"job {job_id} is {job.status}, not done"
                                          + (f": {job.error}" if job.error else ""))
-        path = service.file(job, kind, sample)
-        return FileResponse(path, media_type=media, filename=name)
+        try:  # read now, whole (a few MB at most): a job evicted later cannot cut the answer short
+            content = service.file(job, kind, sample).read_bytes()
+        except FileNotFoundError:
+            raise expired(job_id) from None
+        return Response(content, media_type=media, headers={"Content-Disposition": f'attachment; filename="{name}"'})
 
     sample_q = Query(0, ge=0, description="which sample of the job")
 
     @app.get("/v1/motions/{job_id}/motion.bvh")
-    def bvh(job_id: str, sample: int = sample_q, who: str | None = Depends(owner)) -> FileResponse:
+    def bvh(job_id: str, sample: int = sample_q, who: str | None = Depends(owner)) -> Response:
         return result_file(job_id, who, "bvh", sample, "text/plain", f"{job_id[:8]}_{sample:02d}.bvh")
 
     @app.get("/v1/motions/{job_id}/results.npy")
-    def results(job_id: str, who: str | None = Depends(owner)) -> FileResponse:
+    def results(job_id: str, who: str | None = Depends(owner)) -> Response:
         return result_file(job_id, who, "results", 0, "application/octet-stream", "results.npy")
 
     @app.get("/v1/motions/{job_id}/motion.mp4")
-    def mp4(job_id: str, sample: int = sample_q, who: str | None = Depends(owner)) -> FileResponse:
+    def mp4(job_id: str, sample: int = sample_q, who: str | None = Depends(owner)) -> Response:
         return result_file(job_id, who, "mp4", sample, "video/mp4", f"{job_id[:8]}_{sample:02d}.mp4")
 
     @app.post("/v1/safety/classify")

@@ -1,6 +1,6 @@
 """The generation service behind ``trustmotion serve``, without HTTP: requests are checked and gated at once,
 queued, and run by worker threads in dynamic batches; every job lives in a folder of the store so that a
-restart keeps finished jobs and says clearly which ones it lost.
+restart keeps finished and queued jobs and says clearly which ones it lost (those it was generating).
 
 - Dynamic batching: a worker takes the oldest queued job, waits up to ``batch_window_s`` for more, and runs every
   compatible queued job (same model, guidance, ReAlign switch and, for DiP, number of chunks) in one forward of
@@ -28,7 +28,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -37,8 +37,8 @@ from trustmotion.generation.pipeline import FPS
 
 log = logging.getLogger("trustmotion.serve")
 
-STATUSES = ("queued", "running", "done", "failed")
-LOST = "the server stopped before this job finished; submit it again"
+FINISHED = ("done", "failed")
+LOST = "the server stopped while generating this job; submit it again"
 JOB_ID_CHARS = set("0123456789abcdef")
 
 
@@ -110,6 +110,7 @@ class Job:
     finished: float | None = None
     timings: dict[str, float] = field(default_factory=dict)
     texts: list[str] = field(default_factory=list)
+    bytes: int = 0  # what its folder holds, counted as files are written (eviction reads it, not the disk)
 
     @property
     def rows(self) -> int:
@@ -168,7 +169,7 @@ class Service:
         self._gate_lock = threading.Lock()  # the safety engine's models are not shared between threads
         self._realign: Any = None
         self._realign_lock = threading.Lock()
-        self._file_lock = threading.Lock()
+        self._file_locks: dict[str, threading.Lock] = {}  # one per job: a render blocks only its own job
         self._threads: list[threading.Thread] = []
         self._stopping = False
         self.last_batch_s = 1.0
@@ -192,6 +193,7 @@ class Service:
     def start(self) -> None:
         self.load()
         self._stopping = False
+        self._threads = []
         for k in range(self.settings.workers):
             t = threading.Thread(target=self._work, name=f"trustmotion-worker-{k}", daemon=True)
             t.start()
@@ -201,9 +203,8 @@ class Service:
         with self._cond:
             self._stopping = True
             self._cond.notify_all()
-        for t in self._threads:
+        for t in self._threads:  # kept: a stopped service is not alive()
             t.join(timeout)
-        self._threads = []
 
     def _recover(self) -> None:
         """Read the store: finished jobs are kept, jobs a stopped server never finished are marked lost."""
@@ -217,10 +218,14 @@ class Service:
                 log.warning("store: %s has no readable job.json; removed", folder.name)
                 shutil.rmtree(folder, ignore_errors=True)
                 continue
-            if job.status in ("queued", "running") or (job.status == "done" and not (folder / "joints.npy").is_file()):
+            job.bytes = sum(f.stat().st_size for f in folder.iterdir() if f.is_file())
+            if job.status == "queued" and job.model in self.generators:  # not started: it runs after all
+                self._queue.append(job)
+            elif job.status not in FINISHED or (job.status == "done" and not (folder / "joints.npy").is_file()):
                 job.status, job.error, job.finished = "failed", LOST, time.time()
                 _write_json(meta, job.record())
             self._jobs[job.id] = job
+        self._queue.sort(key=lambda j: j.created)
         self._evict()
 
     # ------------------------------------------------------------------ requests
@@ -303,10 +308,14 @@ class Service:
         job = Job(id=secrets.token_hex(16), request=request, owner=owner, model=name, frames=frames,
                   prompt_used=used, safety=safety, created=time.time())
         folder = self.jobs_dir / job.id
-        folder.mkdir(parents=True)
         with self._cond:
             self._check_room(req.num_samples)
-            _write_json(folder / "job.json", job.record())
+            folder.mkdir(parents=True)
+            try:
+                _write_json(folder / "job.json", job.record())
+            except OSError:
+                shutil.rmtree(folder, ignore_errors=True)
+                raise
             self._jobs[job.id] = job
             self._queue.append(job)
             self._cond.notify_all()
@@ -321,7 +330,7 @@ class Service:
     def get(self, job_id: str, owner: str | None = None) -> Job | None:
         """The job, or None when there is none (or it is another key's)."""
         job = self._jobs.get(job_id) if set(job_id) <= JOB_ID_CHARS else None
-        if job is None or (job.owner is not None and job.owner != owner):
+        if job is None or job.owner != owner:  # a job made without a key is not any key's
             return None
         return job
 
@@ -374,17 +383,27 @@ class Service:
                 j.status, j.started = "running", time.time()
             return batch
 
+    def alive(self) -> bool:
+        """Whether every worker thread started is still running (``/healthz`` says so)."""
+        return all(t.is_alive() for t in self._threads)
+
     def _work(self) -> None:
         while True:
             batch = self._next_batch()
             if batch is None:
                 return
-            if batch:
-                self._run(batch)
+            try:
+                if batch:
+                    self._run(batch)
+            except Exception as exc:  # noqa: BLE001 - a fault of ours fails its batch, never the worker
+                log.exception("worker: batch of %d job(s) failed", len(batch))
+                for j in batch:
+                    if j.status not in FINISHED:
+                        self._finish(j, error=f"internal error: {exc}".splitlines()[0])
 
     def _run(self, batch: list[Job]) -> None:
         for j in batch:
-            _write_json(self.jobs_dir / j.id / "job.json", j.record())
+            self._save(j)
         gen = self.generators[batch[0].model]
         prompts = [j.prompt_used for j in batch for _ in range(j.rows)]
         lengths = [j.frames for j in batch for _ in range(j.rows)]
@@ -419,7 +438,8 @@ class Service:
                          "batch_motions": len(prompts)}
             try:
                 arr = np.stack(rows).astype(np.float32)
-                _atomic_write(self.jobs_dir / j.id / "joints.npy", lambda p, a=arr: np.save(p, a))
+                saved = _atomic_write(self.jobs_dir / j.id / "joints.npy", lambda p, a=arr: np.save(p, a))
+                j.bytes += saved.stat().st_size
                 j.texts = texts
                 self._finish(j)
             except OSError as exc:
@@ -430,34 +450,39 @@ class Service:
         job.error, job.finished = error, time.time()
         if error is None:
             job.step = job.total_steps
+        self._save(job)
+        with self._cond:
+            self._evict()
+
+    def _save(self, job: Job) -> None:
+        """Write the job's record; a failure is logged (the job lives on in memory), never raised."""
         try:
             _write_json(self.jobs_dir / job.id / "job.json", job.record())
         except OSError:
             log.exception("could not write job %s", job.id)
-        with self._cond:
-            self._evict()
 
     def _evict(self) -> None:
-        """Drop finished jobs past the keeping limits, oldest first (called with the lock held)."""
+        """Drop finished jobs past the keeping limits, oldest first (with the lock held, or before the workers
+        start). A reader of an evicted job's files gets 404 (the routes catch the missing file)."""
         s, now = self.settings, time.time()
-        finished = sorted((j for j in self._jobs.values() if j.status in ("done", "failed")),
+        finished = sorted((j for j in self._jobs.values() if j.status in FINISHED),
                           key=lambda j: j.finished or j.created)
-        sizes = {j.id: sum(f.stat().st_size for f in (self.jobs_dir / j.id).glob("*") if f.is_file())
-                 for j in finished} if finished else {}
-        total = sum(sizes.values())
+        total = sum(j.bytes for j in finished)
         for k, j in enumerate(finished):
             over = len(finished) - k > s.keep_jobs or total > s.keep_bytes
             if over or now - (j.finished or j.created) > s.keep_seconds:
-                total -= sizes[j.id]
+                total -= j.bytes
                 del self._jobs[j.id]
+                self._file_locks.pop(j.id, None)
                 shutil.rmtree(self.jobs_dir / j.id, ignore_errors=True)
 
     # ------------------------------------------------------------------ results
     def joints(self, job: Job) -> np.ndarray:
         return np.load(self.jobs_dir / job.id / "joints.npy", allow_pickle=False)
 
-    def file(self, job: Job, kind: str, sample: int = 0) -> Path:
-        """The job's ``results.npy`` or a sample's ``bvh``/``mp4``, made on first request and kept."""
+    def file(self, job: Job, kind: Literal["results", "bvh", "mp4"], sample: int = 0) -> Path:
+        """The job's ``results.npy`` or a sample's ``bvh``/``mp4``, made on first request and kept
+        (``FileNotFoundError`` once the job has been evicted)."""
         from trustmotion.motion.bvh import write_bvh
         from trustmotion.motion.render import render_to
         from trustmotion.motion.results import save_results
@@ -467,7 +492,11 @@ class Service:
         folder = self.jobs_dir / job.id
         names = {"results": "results.npy", "bvh": f"motion_{sample:02d}.bvh", "mp4": f"motion_{sample:02d}.mp4"}
         path = folder / names[kind]
-        with self._file_lock:  # one rendering of a file at a time; a second request then finds it made
+        with self._cond:
+            if job.id not in self._jobs:
+                raise FileNotFoundError(folder)
+            lock = self._file_locks.setdefault(job.id, threading.Lock())
+        with lock:  # one rendering of a job's file at a time; a second request then finds it made
             if path.is_file():
                 return path
             joints = self.joints(job)
@@ -480,6 +509,8 @@ class Service:
             else:
                 _atomic_write(path, lambda p: render_to(joints[sample], p, title=job.texts[sample], fps=FPS,
                                                         overwrite=True))
+            job.bytes += path.stat().st_size
+            self._save(job)
         return path
 
 

@@ -12,6 +12,7 @@ first out, where a long-running process such as the service meets unbounded new 
 from __future__ import annotations
 
 import os
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
@@ -21,6 +22,9 @@ import torch.nn.functional as F
 
 from trustmotion.errors import TrustmotionError
 
+# the per-caption caches' lock: one encoder serves the service's request threads and its workers (module-level,
+# so that a module holding an encoder can still be deep-copied)
+_CACHE_LOCK = threading.RLock()
 
 @dataclass
 class TextEncoding:
@@ -109,19 +113,20 @@ class TextEncoder(torch.nn.Module):
         if grad or attentions:
             with torch.set_grad_enabled(grad):
                 return self._forward(list(texts), attentions)
-        missing = list(dict.fromkeys(t for t in texts if t not in self._cache))
-        if missing:
-            with torch.inference_mode():
-                enc = self._forward(missing, False)
-            for i, t in enumerate(missing):
-                n = int(enc.mask[i].sum())
-                self._cache[t] = (enc.pooled[i].clone(), enc.tokens[i, :n].clone())
-        items = [self._cache[t] for t in texts]
-        if self.cache_size is not None:
-            for t in texts:
-                self._cache.move_to_end(t)
-            while len(self._cache) > self.cache_size:
-                self._cache.popitem(last=False)
+        with _CACHE_LOCK:
+            missing = list(dict.fromkeys(t for t in texts if t not in self._cache))
+            if missing:
+                with torch.inference_mode():
+                    enc = self._forward(missing, False)
+                for i, t in enumerate(missing):
+                    n = int(enc.mask[i].sum())
+                    self._cache[t] = (enc.pooled[i].clone(), enc.tokens[i, :n].clone())
+            items = [self._cache[t] for t in texts]
+            if self.cache_size is not None:
+                for t in texts:
+                    self._cache.move_to_end(t)
+                while len(self._cache) > self.cache_size:
+                    self._cache.popitem(last=False)
         length = max(tok.shape[0] for _, tok in items)
         tokens = torch.zeros(len(texts), length, self.dim, device=self.device)
         mask = torch.zeros(len(texts), length, dtype=torch.bool, device=self.device)
@@ -132,7 +137,8 @@ class TextEncoder(torch.nn.Module):
         return TextEncoding(pooled, tokens, mask)
 
     def clear_cache(self) -> None:
-        self._cache.clear()
+        with _CACHE_LOCK:
+            self._cache.clear()
 
     def forward(self, texts: list[str]) -> TextEncoding:
         return self.encode(texts)
