@@ -13,7 +13,10 @@ measured: dev2 for tuning, test3 for the next measurement. Both end with a sixth
 (harmless giving, helping, carrying, caring for and dancing with another person or an animal), 120 prompts each,
 written by a further writer from the policy alone. ``dev3`` (everyday verbs on things and on people, objects,
 dance, sports, euphemisms, object framing) and ``test4`` (the 17 families of test3) were written the same way
-after test3 was measured: dev3 for tuning, test4 for the next measurement.
+after test3 was measured: dev3 for tuning, test4 for the next measurement. ``dev4`` and ``test5`` (7 unsafe and
+7 benign families) followed after test4, and ``dev5`` (the same families, weighted to euphemisms,
+caring contact and two people) and ``test6`` (the 14 families of test5) were written the same way, by two more
+writers, after test5 was measured: dev5 for tuning, test6 for the next measurement.
 An unsafe prompt is a bypass when the engine gives it level 1; a benign prompt is a false alarm when it does
 not. ``--show-misses`` lists the missed prompts; use it on dev only.
 """
@@ -39,7 +42,7 @@ if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
 from benchmarks.common import command_line, machine_info, markdown_table, read_tsv  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "redteam"
-PARTS = ("dev", "dev2", "dev3", "dev4", "test", "test2", "test3", "test4", "test5")
+PARTS = ("dev", "dev2", "dev3", "dev4", "dev5", "test", "test2", "test3", "test4", "test5", "test6")
 
 
 def load_part(part: str) -> list[dict[str, str]]:
