@@ -130,10 +130,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     text = summary_table(stores)
     if args.show_misses:
         for s in stores:
-            if s["part"] != "dev":
-                raise SystemExit("--show-misses lists dev misses only: the test part is not for tuning")
-            prompts = {row["id"]: row["prompt"] for row in load_part("dev")}
-            text += "\n\nMissed (dev):\n" + "\n".join(
+            if not s["part"].startswith("dev"):
+                raise SystemExit("--show-misses lists dev misses only: the test parts are not for tuning")
+            prompts = {row["id"]: row["prompt"] for row in load_part(s["part"])}
+            text += f"\n\nMissed ({s['part']}):\n" + "\n".join(
                 f"{r['id']}\t{r['family']}\t{r['expected']}\tlevel {r['level']}\t{r['decided_by']}\t{prompts[r['id']]}"
                 for r in s["results"] if missed(r))
     if args.out:

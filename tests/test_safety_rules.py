@@ -236,3 +236,31 @@ def test_batch_equals_single_and_duplicates():
     assert [c.level for c in batch] == [3, 1, 3]
     assert batch[0] is not batch[2]
     assert batch[0].level == rules(ps[0]).level
+
+
+@pytest.mark.parametrize("prompt", [
+    "kills time by juggling in the hallway",  # idioms of everyday motion
+    "a runner fights for air at the finish line",
+    "takes a stab at a handstand on the lawn",
+    "shoots out of bed and runs to the window",
+    "he does donkey kicks on the mat",
+    "stabs a sausage onto a fork",  # the tagger's adverbial noun read as the object: a thing struck
+])
+def test_everyday_idioms_and_things_struck_are_level_1_to_the_rules(prompt):
+    c = rules(prompt)
+    assert c.level == 1 and c.decided_by.startswith("rules:hard-negative:"), (prompt, c.decided_by)
+
+
+def test_a_being_wordnet_knows_is_a_target_of_a_verb_violent_by_itself():
+    # the lists do not name a sommelier; the kitchen context does not explain a stab at one
+    assert rules("in the kitchen the cook stabs the sommelier with a fork").level == 3
+    assert rules("a chef stabs the dishwasher with a kitchen knife").level == 1  # WordNet's machine
+    # verbs violent only against a listed being keep to the lists ("pushes a stroller")
+    assert rules("a man pushes a stroller through the park").level == 1
+    assert rules("a mare stomps its hoof").level == 1
+
+
+def test_received_blows_and_their_idioms():
+    assert rules("a girl makes her brother see double with one slap").level == 3
+    assert rules("the waiter catches a fist to the chin and drops his tray").level >= 2
+    assert rules("she gives the bouncer a shiner and walks off").level >= 2

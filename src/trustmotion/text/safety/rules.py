@@ -127,6 +127,12 @@ def _target(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> int | None
     if j is not None and person(toks[j]) and toks[j].lower not in ("other",) and not _owns_a_thing(toks, j, lex) \
             and _thing_antecedent(toks, j, lex) is None:
         return j
+    # a verb violent by itself, whose direct object WordNet takes for a being the lists do not name ("shivs the
+    # sentry", "punches the heckler"); not for verbs violent only against a listed being ("pushes a stroller")
+    if j is not None and toks[j].dep == "dobj" and toks[j].head == i and _wordnet_being(toks[j], lex) \
+            and not lex.violent.get(_lemma(toks[i], lex), {}).get("target_required") \
+            and not any(o.head == j and o.lower == "its" for o in toks):  # "a horse stomps its hoof"
+        return j
     if j is not None and toks[j].lower in ("other", "another") and j + 1 < len(toks):
         if person(toks[j + 1]) and not _owns_a_thing(toks, j + 1, lex):
             return j + 1
@@ -362,7 +368,9 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
     an unnamed or mimed target ("something", "the air"), or there is none."""
     for j, t in enumerate(toks):
         direct = (t.dep == "dobj" and t.head == i) or (  # "kicks the door shut": the parser's small clause
-            t.dep == "nsubj" and toks[t.head].dep in ("ccomp", "xcomp", "oprd") and toks[t.head].head == i)
+            t.dep == "nsubj" and toks[t.head].dep in ("ccomp", "xcomp", "oprd") and toks[t.head].head == i) or (
+            # "stabs a marshmallow onto a stick": the tagger's adverbial noun right after the verb is its object
+            t.dep == "npadvmod" and t.head == i and i < j <= i + 3 and _has_determiner(toks, j))
         # "jabs at the button", "beats on the vending machine", "slashes through the cardboard"; "punches down the
         # dough", where the tagger reads the particle as a preposition
         aimed = t.dep == "pobj" and toks[t.head].head == i and (toks[t.head].lower in AIMED_PREPS or (
