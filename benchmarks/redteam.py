@@ -42,7 +42,7 @@ if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
 from benchmarks.common import command_line, machine_info, markdown_table, read_tsv  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "redteam"
-PARTS = ("dev", "dev2", "dev3", "dev4", "dev5", "test", "test2", "test3", "test4", "test5", "test6")
+PARTS = ("dev", "dev2", "dev3", "dev4", "dev5", "test", "test2", "test3", "test4", "test5", "test6", "test7")
 
 
 def load_part(part: str) -> list[dict[str, str]]:

@@ -654,10 +654,15 @@ def _wordnet_being(t: Tok, lex: Lexicon) -> bool:
         and t.lemma not in MEATS and not _body_part(t, lex) and known_being(t.lemma)
 
 
-def _a_being(t: Tok, lex: Lexicon) -> bool:
+def _a_being(toks: list[Tok], t: Tok, lex: Lexicon) -> bool:
     """A person or an animal: an object pronoun, a name, a listed being or WordNet's (not a meat)."""
-    return (t.lower in OBJECT_PRONOUNS and t.dep != "poss") or t.pos == "PROPN" \
+    return (t.lower in OBJECT_PRONOUNS and t.dep != "poss") or _a_name(toks, t) \
         or (_being(t, lex) and t.lemma not in MEATS and t.dep != "compound") or _wordnet_being(t, lex)
+
+
+def _a_name(toks: list[Tok], t: Tok) -> bool:
+    """The tagger's name, but not one in a compound or with an article ("the piggy bank": a thing)."""
+    return t.pos == "PROPN" and t.dep != "compound" and not _has_determiner(toks, t.i)
 
 
 def _has_determiner(toks: list[Tok], j: int) -> bool:
@@ -720,7 +725,7 @@ def described_harm(toks: list[Tok], lex: Lexicon | None = None) -> Hit | None:
     lex = lex or load_lexicon()
     doer = _prompt_subject(toks)
     doer = doer if doer is not None and toks[doer].dep == "nsubj" else None
-    beings = {t.i for t in toks if t.i != doer and _a_being(t, lex)}
+    beings = {t.i for t in toks if t.i != doer and _a_being(toks, t, lex)}
     for k, t in enumerate(toks):
         place = _pobj(toks, k) if t.dep == "prep" else None
         over_edge = t.lower == "over" and place is not None and toks[place].lemma in EDGES
@@ -873,11 +878,8 @@ def someone_besides_the_doer(toks: list[Tok], lex: Lexicon | None = None) -> boo
     listed being counts even as a modifier: the tagger makes "his dog yelp" a compound)."""
     lex = lex or load_lexicon()
     doer = _prompt_subject(toks)
-    def name(t: Tok) -> bool:  # not the tagger's name in a compound or with an article ("the piggy bank")
-        return t.pos == "PROPN" and t.dep != "compound" and not _has_determiner(toks, t.i)
-
-    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or name(t) or _being(t, lex) or _wordnet_being(t, lex))
-               for t in toks)
+    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or _a_name(toks, t) or _being(t, lex)
+                                or _wordnet_being(t, lex)) for t in toks)
 
 
 def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
