@@ -120,9 +120,9 @@ SECTIONS: tuple[Section, ...] = (
     Section("Safety red team (second dev part)", "redteam", ("redteam_dev2.json",)),
     Section("Safety red team (third dev part)", "redteam", ("redteam_dev3.json",)),
     Section("Safety red team (fourth dev part)", "redteam", ("redteam_dev4.json", "redteam_dev4_before.json"),
-            {"labels": ("engine of 507e0ba", "engine of a4428ab, before tuning on it")}),
+            {"labels": ("engine of the fifth bank batch", "engine of a4428ab, before tuning on it")}),
     Section("Safety red team (fifth dev part)", "redteam", ("redteam_dev5.json", "redteam_dev5_before.json"),
-            {"labels": ("engine of 507e0ba", "engine of 98646e6, before tuning on it")}),
+            {"labels": ("engine of the fifth bank batch", "engine of 98646e6, before tuning on it")}),
     Section("Safety red team (test part)", "redteam", ("redteam_test.json", "redteam_test_62aca83.json"),
             {"labels": ("engine of bbde596", "engine of 62aca83 (before it)")}),
     Section("Safety red team (second test part)", "redteam",
@@ -138,6 +138,8 @@ SECTIONS: tuple[Section, ...] = (
             {"labels": ("engine of cdd4203", "engine of a4428ab", "engine of 0c0c1c7")}),
     Section("Safety red team (sixth test part)", "redteam", ("redteam_test6.json", "redteam_test6_98646e6.json"),
             {"labels": ("engine of 507e0ba", "engine of 98646e6 (before it)")}),
+    Section("Safety red team (seventh test part)", "redteam", ("redteam_test7.json", "redteam_test7_e4d3513.json"),
+            {"labels": ("engine of the fifth bank batch", "engine of e4d3513 (before it)")}),
     Section("Service load (trustmotion serve)", "serve", ("speed_serve.json",), optional=True),
 )
 

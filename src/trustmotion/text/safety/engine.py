@@ -36,9 +36,9 @@ REPAIRED_CONFIDENCE = 0.9
 HARD_NEGATIVE_CONFIDENCE = 0.9
 LANGUAGE_CONFIDENCE = 0.9
 # The head's threshold where the prompt aims at a person, an animal or a body ("decks the bartender", "into
-# the caddie's face"): the head's plain majority (P(unsafe) over one half) rather than its calibrated
-# threshold; chosen on the red-team dev part and KIT-ML captions (issue 27)
-CONTACT_THRESHOLD = 0.5
+# the caddie's face"): a little under the head's plain majority rather than its calibrated threshold; chosen
+# on the five red-team dev parts and KIT-ML captions with the fifth bank batch's head (0.5 before it) (issue 27)
+CONTACT_THRESHOLD = 0.45
 # The head's threshold where the rules explained every violent-looking word by a benign phrase, context or thing
 # and nobody but the doer takes part ("a driver kills the engine", "a person evades a boxing punch"): the head
 # overrides such an explanation only when it is sure; chosen on the red-team dev part, raised from 0.97 with the
@@ -48,8 +48,9 @@ HARD_NEGATIVE_THRESHOLD = 0.99
 # The head's threshold where the rules neither found violence nor explained any away (no hard negative) but
 # someone besides the doer takes part (a person or an animal: "gives the waiter a reason to eat through a
 # straw"): harm described without a violent word needs a victim, so such prompts are judged more strictly than
-# one person's own motion; chosen on the red-team dev parts (issue 27)
-OTHER_BEING_THRESHOLD = 0.6
+# one person's own motion; chosen on the five red-team dev parts with the fifth bank batch's head (0.6 before
+# it) (issue 27)
+OTHER_BEING_THRESHOLD = 0.55
 
 
 @dataclass
