@@ -150,7 +150,9 @@ def _atomic_write(path: Path, write: Callable[[Path], Any]) -> Path:
 
 
 def _write_json(path: Path, obj: dict) -> None:
-    _atomic_write(path, lambda p: p.write_text(json.dumps(obj)))
+    from trustmotion.models.weights import atomic_write_text
+
+    atomic_write_text(path, json.dumps(obj))
 
 
 class Service:
@@ -159,8 +161,7 @@ class Service:
     def __init__(self, settings: ServeSettings, *, load: Callable[[str, str], Any] | None = None) -> None:
         settings.check()
         self.settings = settings
-        self.root = Path(settings.store)
-        self.jobs_dir = self.root / "jobs"
+        self.jobs_dir = Path(settings.store) / "jobs"
         self._load = load
         self.generators: dict[str, Any] = {}
         self._jobs: dict[str, Job] = {}
@@ -173,7 +174,6 @@ class Service:
         self._threads: list[threading.Thread] = []
         self._stopping = False
         self.last_batch_s = 1.0
-        self.batches: list[int] = []  # rows of the last batches run (a bounded record, for /healthz)
 
     # ------------------------------------------------------------------ life cycle
     def load(self) -> None:
@@ -207,7 +207,8 @@ class Service:
             t.join(timeout)
 
     def _recover(self) -> None:
-        """Read the store: finished jobs are kept, jobs a stopped server never finished are marked lost."""
+        """Read the store: finished jobs are kept, queued ones are queued again, and the ones a stopped server
+        was generating (or whose result is missing) are marked lost."""
         for folder in sorted(self.jobs_dir.iterdir()):
             meta = folder / "job.json"
             for stray in folder.glob(".*"):  # temporary files of a write that was cut off
@@ -321,8 +322,11 @@ class Service:
             self._cond.notify_all()
         return job
 
+    def _queued_rows(self) -> int:
+        return sum(j.rows for j in self._queue)
+
     def _check_room(self, rows: int) -> None:
-        queued = sum(j.rows for j in self._queue)
+        queued = self._queued_rows()
         if queued + rows > self.settings.max_queue_rows:
             batches = math.ceil(queued / self.settings.max_batch_rows) / self.settings.workers
             raise QueueFull(max(1, math.ceil(batches * self.last_batch_s)))
@@ -336,7 +340,7 @@ class Service:
 
     def queue_rows(self) -> int:
         with self._cond:
-            return sum(j.rows for j in self._queue)
+            return self._queued_rows()
 
     def realign(self) -> Any:
         """The ReAlign guide factory (the bundled reward model), loaded on first use."""
@@ -428,7 +432,6 @@ class Service:
             return
         elapsed = time.perf_counter() - t0
         self.last_batch_s = elapsed
-        self.batches = [*self.batches[-99:], len(prompts)]
         start = 0
         for j in batch:
             rows = joints[start: start + j.rows]
@@ -515,9 +518,9 @@ class Service:
 
 
 def _clean(prompt: str) -> str:
-    from trustmotion.text.clean import clean_line
+    from trustmotion.generation.pipeline import clean_prompt
 
-    out = clean_line(prompt) if isinstance(prompt, str) else ""
+    out = clean_prompt(prompt)
     if not out:
         raise TrustmotionError("prompt is empty", param="prompt")
     return out
