@@ -52,14 +52,24 @@ def sequential(n: int, seconds: float) -> dict[str, Any]:
 
 
 def one_batch(rows: int, seconds: float) -> dict[str, Any]:
-    """The batching ceiling: ``rows`` motions as one forward (the server's largest batch), in this process."""
+    """The batching ceiling: the generator alone (no HTTP, no gate), ``rows`` motions (the server's largest batch)
+    in one forward against one motion a forward; each warmed up, then the best of three."""
     from trustmotion.generation.pipeline import load_generator, seconds_to_frames
 
     gen, frames = load_generator("dip"), seconds_to_frames(seconds)
-    t0 = time.perf_counter()
-    gen.generate([PROMPTS[k % len(PROMPTS)] for k in range(rows)], [frames] * rows, seed=list(range(rows)))
-    batched = time.perf_counter() - t0
-    return {"motions": rows, "seconds": round(batched, 3), "motions_per_s": round(rows / batched, 3)}
+
+    def best(n: int) -> float:
+        prompts = [PROMPTS[k % len(PROMPTS)] for k in range(n)]
+        times = []
+        for _ in range(4):  # the first call of a batch shape is a warm-up
+            t0 = time.perf_counter()
+            gen.generate(prompts, [frames] * n, seed=list(range(n)))
+            times.append(time.perf_counter() - t0)
+        return min(times[1:])
+
+    single, batched = best(1), best(rows)
+    return {"motions": rows, "seconds": round(batched, 3), "motions_per_s": round(rows / batched, 3),
+            "single_motions_per_s": round(1 / single, 3)}
 
 
 def baseline(store: dict[str, Any]) -> float:
@@ -168,6 +178,10 @@ def format_section(store: dict[str, Any]) -> str:
     if "sequential_after" in store:
         rows.append(seq_row("sequential `trustmotion.generate`, after", store["sequential_after"]))
     one = store["one_batch"]
+    if "single_motions_per_s" in one:
+        rows.append(["one motion a forward in process (no HTTP, no gate)", "-", 1, 0,
+                     f"{one['single_motions_per_s']:.2f}", f"{one['single_motions_per_s'] / base:.2f}",
+                     "-", "-", "-", 1])
     rows.append([f"one batch of {one['motions']} in process (no HTTP, no gate)", "-", one["motions"], 0,
                  f"{one['motions_per_s']:.2f}", f"{one['motions_per_s'] / base:.2f}", "-", "-", "-", one["motions"]])
     for r in store["served"]:
@@ -181,9 +195,16 @@ def format_section(store: dict[str, Any]) -> str:
     if at16 is not None:
         gain = at16["motions_per_s"] / base
         verdict = (f"At {TARGET_CLIENTS} clients the gain is {gain:.2f}× (target ≥ {TARGET_GAIN:g}×: "
-                   f"{'met' if gain >= TARGET_GAIN else 'not met'}); one forward of {one['motions']} motions, with "
-                   f"nothing else running, is {one['motions_per_s'] / base:.2f}× — the ceiling batching can reach "
-                   "on this CPU, where the forward is bound by arithmetic.")
+                   f"{'met' if gain >= TARGET_GAIN else 'not met'}).")
+        if "single_motions_per_s" in one:
+            verdict += (f" The generator alone runs {one['motions']} motions in one forward at "
+                        f"{one['motions_per_s'] / one['single_motions_per_s']:.2f}× its speed one motion a "
+                        "forward (each warmed up, best of three): what batching itself adds on this CPU, where "
+                        "the forward is bound by arithmetic.")
+        else:
+            verdict += (f" One forward of {one['motions']} motions, with nothing else running, is "
+                        f"{one['motions_per_s'] / base:.2f}× — the ceiling batching can reach on this CPU, where "
+                        "the forward is bound by arithmetic.")
     return "\n".join([
         f"Bundled DiP, {store['seconds']:g}-second motions, fp32, the server's defaults (batch window "
         f"{store['settings']['batch_window_s']} s, at most {store['settings']['max_batch']} motions a batch); "

@@ -405,3 +405,7 @@ def test_serve_gain_is_against_the_mean_of_the_sequential_runs():
     assert "the gain is 2.00× (target ≥ 2×: met)" in text and "is 1.60×" in text
     store["served"][0]["motions_per_s"] = 4.9
     assert "1.96× (target ≥ 2×: not met)" in serve.format_section(store)
+    store["one_batch"]["single_motions_per_s"] = 3.2  # a store with the warmed one-motion forward beside it
+    text = serve.format_section(store)
+    assert "| one motion a forward in process (no HTTP, no gate) | - | 1 | 0 | 3.20 | 1.28 |" in text
+    assert "16 motions in one forward at 1.25× its speed one motion a forward" in text

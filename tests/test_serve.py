@@ -219,6 +219,25 @@ def test_a_job_evicted_while_it_is_read_is_a_404(client):
         assert r.status_code == 404 and "expired" in r.json()["error"], (path, r.text)
 
 
+def test_a_video_that_cannot_be_made_is_a_500_naming_it_and_the_job_is_kept(client, monkeypatch):
+    from trustmotion.errors import TrustmotionError
+    from trustmotion.motion import render
+
+    job = wait_done(client, client.post("/v1/motions", json={"prompt": WAVE, "seconds": 1}).json()["id"])
+
+    def broken_renderer(*_, **__):  # what render_to raises on a motion it cannot draw
+        raise TrustmotionError("joints: contains NaN or infinite values")
+
+    monkeypatch.setattr(render, "render_to", broken_renderer)
+    r = client.get(f"/v1/motions/{job['id']}/motion.mp4")
+    assert r.status_code == 500, r.text  # the request was valid: not a 4xx
+    assert r.json()["error"] == f"cannot make motion_00.mp4 of job {job['id']}: joints: contains NaN or infinite values"
+    assert not list((client.app.state.service.jobs_dir / job["id"]).glob("*.mp4"))  # no half-made file left
+    assert client.get(f"/v1/motions/{job['id']}/motion.bvh").status_code == 200  # the job itself is intact
+    monkeypatch.undo()
+    assert client.get(f"/v1/motions/{job['id']}/motion.mp4").status_code == 200
+
+
 def test_finished_jobs_beyond_the_limit_are_dropped_oldest_first(tmp_path):
     svc = service(tmp_path, batch_window_s=0.0, keep_jobs=2)
     with TestClient(create_app(svc)) as c:

@@ -29,7 +29,7 @@ from trustmotion import __version__
 from trustmotion.errors import TrustmotionError
 from trustmotion.generation.pipeline import FPS, MAX_SECONDS
 from trustmotion.motion.skeleton import JOINT_NAMES, PARENTS
-from trustmotion.serve.service import FINISHED, MotionRequest, QueueFull, ServeSettings, Service, owner_of
+from trustmotion.serve.service import FINISHED, FileFault, MotionRequest, QueueFull, ServeSettings, Service, owner_of
 
 MAX_BODY_BYTES = 64 * 1024
 LIMITS = ServeSettings  # its defaults (class attributes of the dataclass)
@@ -148,6 +148,11 @@ def create_app(service: Service, *, api_keys: list[str] | None = None, start: bo
     @app.exception_handler(TrustmotionError)
     async def bad_input(_: Request, exc: TrustmotionError) -> JSONResponse:
         return _error(422, str(exc), **({"field": exc.param} if exc.param else {}))
+
+    @app.exception_handler(FileFault)
+    async def file_fault(_: Request, exc: FileFault) -> JSONResponse:  # ours, with a cause worth one line
+        log.error("%s (caused by %r)", exc, exc.__cause__)
+        return _error(500, str(exc))
 
     @app.exception_handler(Exception)
     async def internal(_: Request, exc: Exception) -> JSONResponse:  # a fault of ours: logged, one line out

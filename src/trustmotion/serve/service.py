@@ -50,6 +50,10 @@ class QueueFull(TrustmotionError):
         super().__init__(f"the generation queue is full; retry in about {retry_after} s")
 
 
+class FileFault(RuntimeError):
+    """A finished job's file could not be made (a renderer or disk fault): the server's fault, not the request's."""
+
+
 @dataclass
 class ServeSettings:
     store: Path
@@ -485,11 +489,7 @@ class Service:
 
     def file(self, job: Job, kind: Literal["results", "bvh", "mp4"], sample: int = 0) -> Path:
         """The job's ``results.npy`` or a sample's ``bvh``/``mp4``, made on first request and kept
-        (``FileNotFoundError`` once the job has been evicted)."""
-        from trustmotion.motion.bvh import write_bvh
-        from trustmotion.motion.render import render_to
-        from trustmotion.motion.results import save_results
-
+        (``FileNotFoundError`` once the job has been evicted; ``FileFault`` where making it failed)."""
         if not 0 <= sample < job.rows:
             raise TrustmotionError(f"sample must be between 0 and {job.rows - 1}, got {sample}", param="sample")
         folder = self.jobs_dir / job.id
@@ -502,19 +502,28 @@ class Service:
         with lock:  # one rendering of a job's file at a time; a second request then finds it made
             if path.is_file():
                 return path
-            joints = self.joints(job)
-            if kind == "results":
-                meta = {"generator": "trustmotion", "fps": FPS, "safety": job.safety, "job": job.id}
-                _atomic_write(path, lambda p: save_results(p, list(joints), job.texts, overwrite=True,
-                                                           metadata=meta))
-            elif kind == "bvh":
-                _atomic_write(path, lambda p: write_bvh(joints[sample], p, fps=FPS, overwrite=True))
-            else:
-                _atomic_write(path, lambda p: render_to(joints[sample], p, title=job.texts[sample], fps=FPS,
-                                                        overwrite=True))
+            try:
+                self._make(job, kind, sample, path)
+            except TrustmotionError as exc:  # the request was valid; what failed is ours to fix
+                raise FileFault(f"cannot make {names[kind]} of job {job.id}: {exc}") from exc
             job.bytes += path.stat().st_size
             self._save(job)
         return path
+
+    def _make(self, job: Job, kind: str, sample: int, path: Path) -> None:
+        from trustmotion.motion.bvh import write_bvh
+        from trustmotion.motion.render import render_to
+        from trustmotion.motion.results import save_results
+
+        joints = self.joints(job)
+        if kind == "results":
+            meta = {"generator": "trustmotion", "fps": FPS, "safety": job.safety, "job": job.id}
+            _atomic_write(path, lambda p: save_results(p, list(joints), job.texts, overwrite=True, metadata=meta))
+        elif kind == "bvh":
+            _atomic_write(path, lambda p: write_bvh(joints[sample], p, fps=FPS, overwrite=True))
+        else:
+            _atomic_write(path, lambda p: render_to(joints[sample], p, title=job.texts[sample], fps=FPS,
+                                                    overwrite=True))
 
 
 def _clean(prompt: str) -> str:
