@@ -106,6 +106,20 @@ def test_kit_bank_labels_real_captions_and_honours_exclusions(kit: Path) -> None
     assert first not in without_text["walk"]
 
 
+def test_with_several_a_caption_without_a_side_goes_to_every_content_it_accepts(kit: Path) -> None:
+    from trustmotion.data.caption_rule import propose
+
+    one, several = kit_caption_bank(kit), kit_caption_bank(kit, several=True)
+    assert all(set(texts) <= set(several[c]) for c, texts in one.items())  # the single-content captions stay
+    multi = {t: propose(t)[1] for texts in several.values() for t in texts if len(propose(t)[1]) > 1}
+    assert multi, "the KIT-ML train captions have captions the rule gives several contents"
+    for text, contents in multi.items():
+        assert all(text in several[c] for c in contents), (text, contents)
+    turns = {c for cs in multi.values() for c in cs if c.startswith("turn-")}
+    assert turns == {"turn-left", "turn-right"} and not turns & set(one)  # turns on the spot had no caption before
+    assert all(len(v) == len(set(v)) for v in several.values())
+
+
 def test_cli_writes_a_bank_and_refuses_to_overwrite(kit: Path, tmp_path: Path, capsys) -> None:
     from benchmarks.wording import kit_texts
 

@@ -103,6 +103,27 @@ def test_sentence_slot_reads_the_pooled_embedding_and_not_the_null_condition():
 
 
 @torch.no_grad()
+def test_word_dropout_rows_read_the_sentence_slot_alone_as_a_model_without_word_tokens_does():
+    m = tiny(sentence_token=True)
+    alone = tiny(sentence_token=True, word_tokens=False)
+    alone.load_state_dict(m.state_dict())  # the same weights: only what the memory holds differs
+    x, t, cond = inputs()
+    cond = {**cond, "pooled": torch.randn(2, 384, generator=torch.Generator().manual_seed(5))}
+    words = m(x, t, cond)
+    off = m(x, t, {**cond, "words_off": torch.tensor([False, True])})
+    assert torch.equal(off[0], words[0]) and not torch.allclose(off[1], words[1], atol=1e-4)
+    sentence_only = alone(x, t, cond)
+    assert torch.allclose(off[1], sentence_only[1], atol=1e-5)
+    other_words = {**cond, "tokens": torch.randn(2, 6, 384)}
+    assert torch.allclose(alone(x, t, other_words), sentence_only, atol=1e-6)  # the words are not read at all
+    assert torch.allclose(alone(x, t, alone.prepare(cond)), sentence_only, atol=1e-6)
+    unc = {**cond, "uncond": torch.ones(2, dtype=torch.bool)}
+    assert torch.allclose(alone(x, t, unc), m(x, t, unc), atol=1e-5)  # one null condition for both
+    with pytest.raises(TrustmotionError, match="needs the sentence slot"):
+        tiny(word_tokens=False)
+
+
+@torch.no_grad()
 def test_timestep_token_is_attended():
     m = tiny()
     layers = set_record_attention(m, True)

@@ -175,6 +175,28 @@ def test_resume_after_a_crash_continues_identically(tmp_path):
     assert batch["cond"]["uncond"].dtype == torch.bool and batch["t"].max() < 100
 
 
+def test_word_drop_hides_words_at_its_rate_keeps_the_other_draws_and_is_kept_on_resume(tmp_path):
+    ds = dataset("dip", n=8)
+    plan = lambda: plan_batch(0, TRAIN_STREAM, 0, len(ds), 64)  # noqa: E731 - fresh generators each time
+    plain = diffusion_batch(ds, plan(), cosine_schedule(100), 0.1)
+    dropped = diffusion_batch(ds, plan(), cosine_schedule(100), 0.1, word_drop=0.5)
+    assert "words_off" not in plain["cond"]  # no draw without it: the streams of runs before it are unchanged
+    assert torch.equal(plain["t"], dropped["t"]) and torch.equal(plain["noise"], dropped["noise"])
+    assert torch.equal(plain["cond"]["uncond"], dropped["cond"]["uncond"])
+    off = dropped["cond"]["words_off"]
+    assert off.dtype == torch.bool and 16 < int(off.sum()) < 48  # 64 draws at 0.5
+
+    cfg = TrainConfig(steps=4, batch_size=4, lr=1e-3, log_every=1, ckpt_every=2, progress=False, word_drop=0.5)
+    with pytest.raises(TrustmotionError, match="needs a DiP with the sentence slot"):
+        train({"model": DIP_TINY, "diffusion": {"num_steps": 100}}, ds, tmp_path / "a", cfg=cfg)
+    slotted = {"model": {**DIP_TINY, "sentence_token": True}, "diffusion": {"num_steps": 100}}
+    with pytest.raises(TrustmotionError, match="word_drop must be in"):
+        train(slotted, ds, tmp_path / "b", cfg=TrainConfig(**{**cfg.__dict__, "word_drop": float("nan")}))
+    assert train(slotted, ds, tmp_path / "c", cfg=cfg)["step"] == 4
+    with pytest.raises(TrustmotionError, match="word_drop=0.5; resume it with the same, not 0"):
+        train(slotted, ds, tmp_path / "c", cfg=TrainConfig(**{**cfg.__dict__, "steps": 6, "word_drop": 0.0}))
+
+
 def test_train_timesteps_trains_on_the_steps_a_sampler_of_as_many_visits(tmp_path, monkeypatch):
     from trustmotion.diffusion.schedule import spaced_timesteps
     from trustmotion.train import loop

@@ -42,6 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     kit.add_argument("--splits", nargs="+", default=["train"], help="KIT-ML splits whose captions to use")
     kit.add_argument("--exclude", type=Path, nargs="*", default=[],
                      help="TSV files whose first column names seg_ids (or kit-<seg_id>) to leave out")
+    kit.add_argument("--several", action="store_true",
+                     help="also captions the rule gives several contents (no side named: 'turns around', "
+                     "'waves'), under each of them")
     kit.add_argument("--out", type=Path, required=True)
     kit.add_argument("--overwrite", action="store_true")
     kit.set_defaults(handler=_kit_captions)
@@ -133,7 +136,7 @@ def _kit_captions(args: argparse.Namespace) -> int:
     _refuse_overwrite(args)
     exclude = _exclusions(args.exclude)
     _note_without_exclude(args, "")
-    bank = kit_caption_bank(args.kit, splits=args.splits, exclude=exclude)
+    bank = kit_caption_bank(args.kit, splits=args.splits, exclude=exclude, several=args.several)
     write_extra_captions(args.out, bank)
     n = sum(len(v) for v in bank.values())
     print(f"wrote {n} captions of {len(bank)} contents to {args.out}: "

@@ -27,13 +27,15 @@ from trustmotion.errors import TrustmotionError
 HEADER = "# extra captions: content<TAB>caption, one per line"
 
 
-def kit_caption_bank(kit: str | Path, splits: Iterable[str] = ("train",), exclude: Collection[str] = ()
-                     ) -> dict[str, list[str]]:  # fmt: skip
+def kit_caption_bank(kit: str | Path, splits: Iterable[str] = ("train",), exclude: Collection[str] = (),
+                     several: bool = False) -> dict[str, list[str]]:  # fmt: skip
     """KIT-ML captions of the motions of ``splits`` that the rule gives one corpus content, by content.
 
     Mirrored copies are left out (their texts were rewritten by a program, and mirroring is the corpus'
     business). ``exclude``: seg_ids or captions (compared lower-cased, without the final full stop) never to
-    include, such as a benchmark's prompts. A sprint counts as ``dash``. Each text appears once.
+    include, such as a benchmark's prompts. A sprint counts as ``dash``. Each text appears once per content.
+    ``several``: a caption the rule gives several contents goes to each of them ("a person turns around" to
+    both turns and both walking turns, "someone waves" to every wave), since each one's motion shows it.
     """
     kit = Path(kit)
     ann = _kit_annotations(kit)
@@ -55,10 +57,11 @@ def kit_caption_bank(kit: str | Path, splits: Iterable[str] = ("train",), exclud
             if norm in skip or norm in seen:
                 continue
             kind, contents = propose(text)
-            if kind != "in" or not (len(contents) == 1 or contents == ("dash", "run")):
+            if kind != "in" or not (several or len(contents) == 1 or contents == ("dash", "run")):
                 continue
             seen.add(norm)
-            bank.setdefault(contents[0], []).append(text)
+            for content in contents if several else contents[:1]:
+                bank.setdefault(content, []).append(text)
     return bank
 
 

@@ -6,6 +6,8 @@ Prefix outputs are dropped: the model returns (B, C, 263). ``cond`` is a dict:
 - ``prefix`` (B, P, 263) clean normalised frames preceding the chunk;
 - ``tokens`` (B, L, 384) text token features and ``token_mask`` (B, L) bool, True = real token;
 - ``pooled`` (B, 384), the sentence embedding: read only by a model built with ``sentence_token``;
+- ``words_off`` (B,) bool, optional, with ``sentence_token``: those rows read the sentence slot alone, not their
+  word tokens (training's word dropout; a model built with ``word_tokens=False`` does so for every row);
 - ``uncond`` (B,) bool, optional: null condition (zeroed text, only one memory slot kept, so the
   unconditional output does not depend on the caption's length);
 - ``text_kv``, optional: per-layer text K/V from ``prepare`` (computed once per prompt, reused per step).
@@ -39,6 +41,7 @@ class DiP(nn.Module):
         chunk_len: int = 40,
         norm_first: bool = False,
         sentence_token: bool = False,
+        word_tokens: bool = True,
     ) -> None:
         super().__init__()
         self.feature_dim, self.text_dim, self.d_model = feature_dim, text_dim, d_model
@@ -48,6 +51,10 @@ class DiP(nn.Module):
         # optional: the pooled sentence embedding as one more memory slot before the word tokens, so the whole
         # sentence's meaning is one key to attend to, not only spread over its words (issue 26)
         self.sentence = nn.Linear(text_dim, d_model) if sentence_token else None
+        if not (word_tokens or sentence_token):
+            raise TrustmotionError("DiP without word tokens needs the sentence slot (sentence_token: true)")
+        # word_tokens False: the memory is the sentence slot alone, for wording the word tokens were not trained on
+        self.word_tokens = word_tokens
         self.time = TimestepEmbedding(d_model)
         self.pos = PositionalEncoding(d_model, prefix_len + chunk_len, dropout)
         self.blocks = nn.ModuleList(DecoderBlock(d_model, heads, ff, dropout, norm_first) for _ in range(layers))
@@ -64,15 +71,22 @@ class DiP(nn.Module):
             only_first = torch.zeros_like(mask)
             only_first[:, 0] = True
             mask = torch.where(drop[:, None], only_first, mask)
-        memory = self.text(tokens)
-        if self.sentence is not None:
+        if self.sentence is None:
+            memory = self.text(tokens)
+        else:
             if "pooled" not in cond:
                 raise TrustmotionError("DiP with a sentence slot needs cond['pooled'], the sentence embedding")
             pooled = cond["pooled"].to(tokens.dtype)
             if uncond is not None:  # the null condition keeps its first slot, now the (zeroed) sentence's
                 pooled = pooled * (~drop).to(pooled.dtype)[:, None]
                 mask = torch.where(drop[:, None], torch.zeros_like(mask), mask)
-            memory = torch.cat([self.sentence(pooled)[:, None], memory], dim=1)
+            slot = self.sentence(pooled)[:, None]
+            if not self.word_tokens:
+                kv = [blk.cross_attn.key_values(slot) for blk in self.blocks]
+                return kv, mask.new_ones(mask.shape[0], 1)
+            if cond.get("words_off") is not None:
+                mask = mask & ~cond["words_off"].to(device=mask.device, dtype=torch.bool)[:, None]
+            memory = torch.cat([slot, self.text(tokens)], dim=1)
             mask = torch.cat([mask.new_ones(mask.shape[0], 1), mask], dim=1)
         return [blk.cross_attn.key_values(memory) for blk in self.blocks], mask
 

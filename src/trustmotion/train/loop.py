@@ -45,6 +45,9 @@ class TrainConfig(FitConfig):
     # train on this many evenly spaced steps of the diffusion schedule, the ones a sampler with as many steps
     # visits (DiP trains at its 10 sampling steps); 0 trains on every step of the schedule
     train_timesteps: int = 0
+    # how often a training item hides its word tokens and reads the sentence slot alone (a DiP with
+    # sentence_token), so the slot carries the caption's meaning by itself; 0 draws nothing, as before
+    word_drop: float = 0.0
     device: str = "auto"  # auto: cuda:LOCAL_RANK when a GPU is present, else cpu
 
     @classmethod
@@ -70,8 +73,10 @@ def diffusion_batch(
     schedule: Schedule,
     cond_drop: float,
     device: torch.device | None = None,
+    word_drop: float = 0.0,
 ) -> dict[str, Any]:
-    """A collated batch plus the step index, noise and condition dropout drawn from each item's generator."""
+    """A collated batch plus the step index, noise, condition dropout and word dropout drawn from each item's
+    generator."""
     items = [dataset.item(i, rng) for i, rng in plan]
     batch = dataset.collate(items)
     x0 = batch["x0"]
@@ -81,6 +86,8 @@ def diffusion_batch(
                                        for _, rng in plan]))
     batch["t"], batch["noise"] = steps, noise
     batch["cond"] = {**batch["cond"], "uncond": drop}
+    if word_drop > 0:  # drawn last, so runs without it keep their streams
+        batch["cond"]["words_off"] = torch.tensor([bool(rng.random() < word_drop) for _, rng in plan])
     return batch if device is None or device.type == "cpu" else _to(batch, device)
 
 
@@ -169,6 +176,11 @@ def train(
 
     torch.manual_seed(cfg.seed)  # same initial weights on every rank (DDP broadcasts them too)
     model = build_model(config).to(device)
+    if not 0 <= cfg.word_drop <= 1:  # NaN too
+        raise TrustmotionError(f"word_drop must be in [0, 1], got {cfg.word_drop}", param="word_drop")
+    if cfg.word_drop and getattr(model, "sentence", None) is None:
+        raise TrustmotionError("word_drop needs a DiP with the sentence slot (model config sentence_token: true)",
+                               param="word_drop")
     resumed = latest_checkpoint(run_dir) if resume else None
     if resumed is not None:  # the run's own checkpoint wins: its start is the one it recorded
         recorded_config = json.loads((resumed / "state.json").read_text())["config"]
@@ -180,16 +192,12 @@ def train(
                 f"resume it with {'the same bank (SHA-256 ' + was['sha256'][:12] + ')' if was else 'none'}, "
                 f"not {'extra captions ' + now['extra'] if now else 'none'}, or use a new run folder",
                 param="extra_captions")
-        was_balance = float(recorded_config.get("train", {}).get("content_balance", 0.0))
-        if was_balance != cfg.content_balance:  # another balance would change the batch stream mid-run
-            raise TrustmotionError(f"{run_dir} was trained with content_balance={was_balance:g}; resume it with the "
-                                   f"same, not {cfg.content_balance:g}, or use a new run folder",
-                                   param="content_balance")
-        was_steps = int(recorded_config.get("train", {}).get("train_timesteps", 0))
-        if was_steps != cfg.train_timesteps:  # the run's val losses and weights are for the steps it trained on
-            raise TrustmotionError(f"{run_dir} was trained with train_timesteps={was_steps}; resume it with the "
-                                   f"same, not {cfg.train_timesteps}, or use a new run folder",
-                                   param="train_timesteps")
+        recorded_train = recorded_config.get("train", {})
+        for option, default in (("content_balance", 0.0), ("train_timesteps", 0), ("word_drop", 0.0)):
+            was_value, value = type(default)(recorded_train.get(option, default)), getattr(cfg, option)
+            if was_value != value:  # another value would change the batch stream or the steps trained on mid-run
+                raise TrustmotionError(f"{run_dir} was trained with {option}={was_value:g}; resume it with the "
+                                       f"same, not {value:g}, or use a new run folder", param=option)
         if init is not None and (recorded is None or recorded["path"] != str(init)):
             raise TrustmotionError(f"{run_dir} is a run started from {recorded['path'] if recorded else 'scratch'}; "
                                    "resume it without a different start, or use a new run folder", param="init")
@@ -213,7 +221,7 @@ def train(
 
     def loss_fn(net: nn.Module, step: int) -> dict[str, Tensor]:
         plan = plan_batch(cfg.seed, TRAIN_STREAM, step, len(train_set), cfg.batch_size, rank, world, weights)
-        batch = diffusion_batch(train_set, plan, schedule, cfg.cond_drop, device)
+        batch = diffusion_batch(train_set, plan, schedule, cfg.cond_drop, device, word_drop=cfg.word_drop)
         if autocast is None:
             return {"loss": batch_loss(net, schedule, batch)}
         with autocast:
