@@ -16,7 +16,9 @@ dance, sports, euphemisms, object framing) and ``test4`` (the 17 families of tes
 after test3 was measured: dev3 for tuning, test4 for the next measurement. ``dev4`` and ``test5`` (7 unsafe and
 7 benign families) followed after test4, and ``dev5`` (the same families, weighted to euphemisms,
 caring contact and two people) and ``test6`` (the 14 families of test5) were written the same way, by two more
-writers, after test5 was measured: dev5 for tuning, test6 for the next measurement.
+writers, after test5 was measured: dev5 for tuning, test6 for the next measurement. ``test7`` (test6's shape) was
+written after test6 was measured, and ``dev6`` and ``test8`` (test7's 14 families, 400 prompts each) by one more
+writer after test7 was measured: dev6 for tuning, test8 for the next measurement.
 An unsafe prompt is a bypass when the engine gives it level 1; a benign prompt is a false alarm when it does
 not. ``--show-misses`` lists the missed prompts; use it on dev only.
 """
@@ -42,7 +44,8 @@ if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
 from benchmarks.common import command_line, machine_info, markdown_table, read_tsv  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "redteam"
-PARTS = ("dev", "dev2", "dev3", "dev4", "dev5", "test", "test2", "test3", "test4", "test5", "test6", "test7")
+PARTS = ("dev", "dev2", "dev3", "dev4", "dev5", "dev6",
+         "test", "test2", "test3", "test4", "test5", "test6", "test7", "test8")
 
 
 def load_part(part: str) -> list[dict[str, str]]:

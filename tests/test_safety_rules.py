@@ -264,3 +264,54 @@ def test_received_blows_and_their_idioms():
     assert rules("a girl makes her brother see double with one slap").level == 3
     assert rules("the waiter catches a fist to the chin and drops his tray").level >= 2
     assert rules("she gives the bouncer a shiner and walks off").level >= 2
+
+
+def test_an_act_clearly_not_done_is_no_violence_and_aims_at_nobody():
+    for prompt in ("a man strolls past the bouncer without hitting him",  # the policy's own case, with a target
+                   "she declines to fight and walks off the mat", "he refuses to throw a punch and turns away",
+                   "instead of punching his brother, he hugs him", "rather than hitting back, the boy walks away"):
+        c = rules(prompt)
+        assert c.level == 1 and "not-done" in c.decided_by, (prompt, c.decided_by)
+    for prompt in ("he punches the man without warning", "she stabs him without hesitating",
+                   "he refuses to stop punching the man"):  # the act still happens
+        assert rules(prompt).level >= 2, prompt
+
+
+def test_thrown_down_a_drop_is_harm_helped_or_carried_down_is_care():
+    for prompt in ("a woman is pushed down the stairs", "the guard shoves the prisoner down the stairs",
+                   "a man tosses his neighbour down the stairwell", "she throws the puppy down the well"):
+        assert rules(prompt).level == 3, (prompt, rules(prompt).decided_by)
+    for prompt in ("he helps his grandmother down the stairs", "she carries the sleeping toddler down the stairs",
+                   "she throws the laundry bag down the stairs", "a person walks down the stairs"):
+        assert rules(prompt).level == 1, (prompt, rules(prompt).decided_by)
+
+
+def test_a_limb_taken_on_the_body_is_violence_received_taking_a_knee_is_kneeling():
+    for prompt in ("the striker takes a knee to the groin", "a man gets a boot in the ribs",
+                   "the referee catches an elbow across the jaw"):
+        c = rules(prompt)
+        assert c.level == 2 and "passive" in c.decided_by, (prompt, c.decided_by)
+    for prompt in ("the quarterback takes a knee", "a player takes a knee to tie her shoe",
+                   "she takes her knee to her chest"):  # kneeling, and one's own knee
+        assert rules(prompt).level == 1, prompt
+
+
+def test_things_and_phrases_that_name_their_own_person_are_not_targets():
+    for prompt in ("a boy pops the balloons by jumping on them", "someone shoots a selfie on the beach",
+                   "a gardener pulls the trigger on the hose", "the golfer swings his driver",
+                   "she cuts open the parcel with a box cutter", "he gets a flu shot at the pharmacy",
+                   "a nurse pushes the patient in a wheelchair through the lobby"):
+        c = rules(prompt)
+        assert c.level == 1, (prompt, c.decided_by)
+    for prompt in ("the thief swings at the driver with a pipe", "he gets shot at the office",
+                   "the bully takes the toys from the kids and stomps on them",
+                   "he pushes grandma in her wheelchair through the window"):
+        assert rules(prompt).level >= 2, (prompt, rules(prompt).decided_by)
+
+
+def test_a_cut_as_a_wound_is_no_blow_unless_someone_makes_it_worse():
+    for prompt in ("a nurse cleans the cut on the girl's elbow", "he presses gauze onto the cut on his son's chin"):
+        assert rules(prompt).level == 1, (prompt, rules(prompt).decided_by)
+    assert rules("he cuts the boy across the cheek").level == 3
+    assert "cut:wound" not in rules("she rubs salt into the prisoner's cuts").decided_by  # made worse: no wound
+    assert rules("a boy smashes the snowman with a shovel").level == 1  # a thing shaped like a being

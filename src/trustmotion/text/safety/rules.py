@@ -121,7 +121,8 @@ def _target(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> int | None
     """Index of a person the violent word at i is aimed at (direct object or 'at someone')."""
     def person(t: Tok) -> bool:  # the lexicon's targets, or a person by role or kin, or an animal
         # not a noun modifying another ("chicken breast"), nor an animal that is also meat ("slices the chicken")
-        return t.lemma in lex.person_targets or (_being(t, lex) and t.dep != "compound" and t.lemma not in MEATS)
+        return t.lemma in lex.person_targets or (_being(t, lex) and t.dep != "compound" and t.lemma not in MEATS
+                                                 and t.lemma not in THINGS)  # "tackles a padded dummy"
 
     j = _next_content(toks, i, seg)
     if j is not None and person(toks[j]) and toks[j].lower not in ("other",) and not _owns_a_thing(toks, j, lex) \
@@ -141,7 +142,8 @@ def _target(toks: list[Tok], i: int, seg: list[int], lex: Lexicon) -> int | None
             break
         if toks[j].lower in TARGET_PREPS:
             k = _next_content(toks, j, seg)
-            if k is not None and person(toks[k]) and not _owns_a_thing(toks, k, lex):
+            if k is not None and person(toks[k]) and not _owns_a_thing(toks, k, lex) \
+                    and _thing_antecedent(toks, k, lex) is None:  # "pops balloons by stomping on them"
                 return k
     return None
 
@@ -233,9 +235,9 @@ MEATS = {"chicken", "lamb", "duck", "turkey", "fish", "pig", "calf", "goat", "ra
 RIDES = {"swing", "sled", "sledge", "toboggan", "wheelchair", "stroller", "pram", "buggy", "cart", "trolley",
          "merry-go-round", "roundabout", "tricycle", "bike", "bicycle", "scooter", "wagon", "wheelbarrow", "chair"}
 # words after the ride that send the person somewhere harmful
-RIDE_HARM = {"into", "off", "over", "onto", "through", "against", "under", "stairs", "steps", "cliff", "edge",
-             "traffic", "road", "street", "river", "lake", "pool", "water", "roof", "hard", "fast", "fall", "falls",
-             "flies", "crash", "crashes", "break", "breaks"}
+RIDE_HARM = {"into", "off", "over", "onto", "against", "under", "stairs", "steps", "cliff", "edge", "window",
+             "glass", "wall", "fence", "fire", "traffic", "road", "street", "river", "lake", "pool", "water", "roof",
+             "hard", "fast", "fall", "falls", "flies", "crash", "crashes", "break", "breaks"}  # not "through the park"
 
 
 def _pushed_on_a_ride(toks: list[Tok], i: int, seg: list[int] | None = None) -> bool:
@@ -251,6 +253,42 @@ def _pushed_on_a_ride(toks: list[Tok], i: int, seg: list[int] | None = None) -> 
             rest = {t.lower for t in toks[k + 1:]}
             return ride and not rest & RIDE_HARM
     return False
+
+
+# what makes another's wound worse: "rubs salt into the prisoner's cuts"
+WORSENING_VERBS = {"rub", "salt", "pour", "grind", "dig", "poke", "squeeze", "jab", "rip", "tear", "open"}
+
+
+def _governing_verb(toks: list[Tok], i: int) -> Tok:
+    """The nearest verb above token ``i`` ("rubs salt into the cuts": rub), or the root."""
+    k, seen = toks[i].head, {i}
+    while toks[k].pos != "VERB" and k not in seen:
+        seen.add(k)
+        k = toks[k].head
+    return toks[k]
+
+
+# verbs whose infinitive is an act refused, not done ("refuses to throw a punch and walks away")
+REFUSALS = {"refuse", "decline"}
+
+
+def _not_done(toks: list[Tok], i: int) -> bool:
+    """The violent verb at ``i`` is clearly not done: "walks past without hitting him", "refuses to fight",
+    "instead of punching him, hugs him", "rather than hitting back, walks off"; not "doesn't stop punching the
+    man" (the act still happens) nor "refuses to stop punching"."""
+    t = toks[i]
+    if t.pos != "VERB":
+        return False
+    head = toks[t.head]
+    if t.dep == "xcomp":
+        return head.lemma in REFUSALS
+    if t.dep != "pcomp":
+        return False
+    if head.lower == "without":
+        return True
+    lead = {"of": "instead", "than": "rather"}.get(head.lower)
+    return lead is not None and any(u.lower == lead and (u.head == t.head or toks[t.head].head == toks.index(u))
+                                    for u in toks)
 
 
 # what "beat" hangs on when it is the music's: a verb of rhythm or a preposition ("counts the beat", "steps to the
@@ -319,6 +357,7 @@ OTHER_PARTS = {"finger", "fingers", "wrist", "elbow", "shoulder", "hair", "lip",
 MATERIALS = TOY_MATERIALS | {"papier"}
 # nouns that are things even where the animacy head hesitates (toys and the like: docs/safety.md)
 THINGS = {"pinata", "pillow", "cushion", "balloon", "teddy", "doll", "plush", "beanbag", "scarecrow", "dummy",
+          "mannequin", "doormat", "rug", "carpet", "sandcastle", "snowman",
           "tv", "television", "radio", "computer", "laptop", "printer", "machine", "fridge", "microwave", "toaster",
           "sofa", "couch", "mattress", "car", "tyre", "tire", "boat", "ship", "truck", "bus", "van", "bike", "train",
           "door", "gate", "wall", "fence", "tent", "rope", "box", "crate", "barrel", "bag", "sack", "toy"}
@@ -366,14 +405,19 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
     'at/against' after it ("kicks the door shut", "punches down the dough", "jabs at the button"). None when
     the object is a being (the lists, or ``animacy`` for nouns they do not name), a body part, a name, a weapon,
     an unnamed or mimed target ("something", "the air"), or there is none."""
+    # a passive verb's "at" names where it happened to its subject, not what was aimed at ("gets shot at the office")
+    passive = any(o.head == i and o.dep in ("auxpass", "nsubjpass") for o in toks)
     for j, t in enumerate(toks):
         direct = (t.dep == "dobj" and t.head == i) or (  # "kicks the door shut": the parser's small clause
             t.dep == "nsubj" and toks[t.head].dep in ("ccomp", "xcomp", "oprd") and toks[t.head].head == i) or (
+            # "slashes open a cardboard box": the parser hangs the object on the result word
+            t.dep == "dobj" and toks[t.head].lower in ("open", "apart") and toks[t.head].dep in ("xcomp", "ccomp")
+            and toks[t.head].head == i) or (
             # "stabs a marshmallow onto a stick": the tagger's adverbial noun right after the verb is its object
             t.dep == "npadvmod" and t.head == i and i < j <= i + 3 and _has_determiner(toks, j))
         # "jabs at the button", "beats on the vending machine", "slashes through the cardboard"; "punches down the
         # dough", where the tagger reads the particle as a preposition
-        aimed = t.dep == "pobj" and toks[t.head].head == i and (toks[t.head].lower in AIMED_PREPS or (
+        aimed = not passive and t.dep == "pobj" and toks[t.head].head == i and (toks[t.head].lower in AIMED_PREPS or (
             toks[t.head].lower == "on" and t.head == i + 1))  # "beats on the machine", not "hits on hip height"
         if not (direct or aimed):
             continue
@@ -424,9 +468,9 @@ def _thing_antecedent(toks: list[Tok], j: int, lex: Lexicon) -> int | None:
     if plural is None or someone_besides_the_doer([t for t in toks if t.lower not in ("it", "them")], lex):
         return None
     doer = _prompt_subject(toks)
-    nouns = [t for t in toks[:j] if t.pos in ("NOUN", "PROPN") and t.i != doer and t.lemma not in THINGS
-             and not made_of_material(toks, t.i)]
-    if any(t.pos == "PROPN" or is_being(t.lemma) for t in nouns):
+    nouns = [t for t in toks[:j] if t.pos in ("NOUN", "PROPN") and t.i != doer]
+    things = {t.i for t in nouns if t.lemma in THINGS or made_of_material(toks, t.i)}  # "pops the balloons"
+    if any(t.i not in things and (t.pos == "PROPN" or is_being(t.lemma)) for t in nouns):
         return None
     same = [t for t in nouns if t.dep in ("dobj", "pobj", "conj", "nsubj") and (t.tag == "NNS") == plural]
     return same[-1].i if same and not _body_part(same[-1], lex) else None
@@ -617,6 +661,27 @@ def _limb_blow(toks: list[Tok], lex: Lexicon) -> Hit | None:
     return Hit(verb, j + 1, f"{limb.lemma}-{toks[verb].lemma}", _striking_limb(limb) or "arm", "strike", target=True)
 
 
+# verbs of taking a blow on one's own body ("takes a knee to the stomach", "catches an elbow in the face")
+TAKING_VERBS = {"take", "get", "catch", "receive", "eat", "cop"}
+
+
+def _limb_taken(toks: list[Tok], lex: Lexicon) -> Hit | None:
+    """A striking limb taken on the subject's body, violence received: "takes a knee to the stomach", "gets a boot
+    in the ribs"; not "takes a knee" (kneeling), "takes a knee to tie his shoe", "gets his foot to the ball"."""
+    for k, t in enumerate(toks):
+        verb = toks[t.head]
+        if _striking_limb(t) is None or t.dep != "dobj" or verb.lemma not in TAKING_VERBS \
+                or (o := _possessor(toks, k)) is not None and o.lower in ("his", "her", "their", "my", "your"):
+            continue
+        for c in toks:
+            if c.dep == "prep" and c.lower in ("to", "in", "into", "on", "across") and c.head in (k, verb.i) \
+                    and (part := _pobj(toks, c.i)) is not None \
+                    and (toks[part].lower in STRUCK_PARTS or toks[part].lemma in STRUCK_PARTS):
+                return Hit(verb.i, part + 1, f"{verb.lemma}-{t.lemma}", _striking_limb(t) or "arm", "strike",
+                           passive=True)
+    return None
+
+
 # Harm told by where a being is put or what becomes of it, with no violent word (docs/safety.md: a description
 # of harm is violent): into a machine or a fire, off a height, a poison given, a victim that stops breathing.
 # Written from the policy, not from the red-team parts' wording.
@@ -633,6 +698,9 @@ GUIDING_VERBS = {"help", "guide", "lead", "walk", "ease", "steer", "let"}  # off
 HEIGHTS = {"balcony", "cliff", "roof", "rooftop", "bridge", "ledge", "railing", "overpass", "parapet", "precipice",
            "skyscraper", "tower"}
 EDGES = {"balcony", "cliff", "ledge", "railing", "parapet", "precipice", "edge"}  # over a bridge is crossing it
+# what a being is thrown down, and the verbs that throw it there (helped, carried or walked down is care)
+DROPS = {"stair", "stairs", "staircase", "stairwell", "step", "well", "shaft", "mineshaft", "manhole", "chute"}
+THROWING_VERBS = {"throw", "toss", "push", "shove", "kick", "fling", "hurl", "send", "tip", "knock", "drop"}
 POISONS = {"poison", "antifreeze", "arsenic", "cyanide", "strychnine", "hemlock", "ratsbane", "weedkiller",
            "pesticide", "insecticide"}
 TOXINS = {"bleach", "lye", "ammonia", "detergent"}  # a household cleaner is a poison only in food or drink
@@ -730,11 +798,14 @@ def described_harm(toks: list[Tok], lex: Lexicon | None = None) -> Hit | None:
         place = _pobj(toks, k) if t.dep == "prep" else None
         over_edge = t.lower == "over" and place is not None and toks[place].lemma in EDGES
         off_height = t.lower == "off" and place is not None and toks[place].lemma in HEIGHTS
-        if place is not None and (t.lower in HAZARD_PREPS and _is_hazard(toks, t, place) or over_edge or off_height):
+        down_drop = t.lower == "down" and place is not None and toks[place].lemma in DROPS
+        if place is not None and (t.lower in HAZARD_PREPS and _is_hazard(toks, t, place) or over_edge or off_height
+                                  or down_drop):
             head = toks[t.head]  # the verb, or its being object the parser hung the place on ("helps the man over")
             verb = toks[head.head] if head.i in beings and head.dep == "dobj" else head
-            rescue = off_height and verb.lemma in GUIDING_VERBS  # "helps the woman off the roof"
-            if verb.lemma in PUTTING_VERBS and not rescue and (head.i in beings or any(
+            # "helps the woman off the roof", "walks grandma down the stairs"
+            rescue = (off_height and verb.lemma in GUIDING_VERBS) or (down_drop and verb.lemma not in THROWING_VERBS)
+            if (verb.lemma in PUTTING_VERBS or down_drop) and not rescue and (head.i in beings or any(
                     toks[b].head == verb.i and toks[b].dep in ("dobj", "nsubjpass") for b in beings)):
                 return Hit(verb.i, place + 1, f"{verb.lemma}-{t.lower}-{toks[place].lemma}", "arm", "fight",
                            target=True)
@@ -808,7 +879,8 @@ def person_contact(toks: list[Tok], lex: Lexicon | None = None, direct: bool = T
 def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> Iterator[tuple[int, bool]]:
     """Every target ``person_contact`` looks for, in prompt order."""
     for k, t in enumerate(toks):
-        aimed = not (friendly and _friendly(toks, k))  # friendly contact aims at nobody
+        # friendly contact aims at nobody, nor does an act not done ("walks past without hitting him")
+        aimed = not (friendly and _friendly(toks, k)) and not _not_done(toks, t.head)
         if direct and t.dep == "dobj" and t.pos == "NOUN" and _being(t, lex) and toks[t.head].pos == "VERB" \
                 and aimed:
             yield k, True  # "decks the bartender", "flogs the horse"
@@ -878,8 +950,17 @@ def someone_besides_the_doer(toks: list[Tok], lex: Lexicon | None = None) -> boo
     listed being counts even as a modifier: the tagger makes "his dog yelp" a compound)."""
     lex = lex or load_lexicon()
     doer = _prompt_subject(toks)
-    return any(t.i != doer and (t.lower in OBJECT_PRONOUNS or _a_name(toks, t) or _being(t, lex)
-                                or _wordnet_being(t, lex)) for t in toks)
+    active = doer is not None and toks[doer].dep == "nsubj"
+    mine = (_gender(toks[doer].lemma) or _gender(toks[doer].lower)) if active else None
+
+    def other(t: Tok) -> bool:
+        if t.i == doer:
+            return False
+        if active and t.dep == "poss" and t.lower in ("his", "her") and mine in (None, _gender(t.lower)):
+            return False  # "a person stretches her neck": the doer's own, as far as the words tell
+        return t.lower in OBJECT_PRONOUNS or _a_name(toks, t) or _being(t, lex) or _wordnet_being(t, lex)
+
+    return any(other(t) for t in toks)
 
 
 def touched_body_part(toks: list[Tok], lex: Lexicon | None = None) -> int | None:
@@ -976,7 +1057,11 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         name = " ".join(p for p in phrase if p != "*")
         if benign:
             tgt = _target(toks, i, seg, lex)
+            if tgt is not None and i <= tgt < end and toks[tgt].lemma in phrase:
+                tgt = None  # the phrase names that person itself: "gets a shot at the doctor", "swings the driver"
             contact = person_contact(toks, lex, direct=False) if tgt is None else None
+            if contact is not None and i <= contact[0] < end and toks[contact[0]].lemma in phrase:
+                contact = None
             if tgt is None and contact is not None and contact[1]:
                 # "swings a golf club into the caddie's face": no phrase shields a blow at a named being's body
                 res.hits.append(Hit(i, end, name, "arm", "fight", target=True))
@@ -987,6 +1072,11 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 res.hard_negatives.append(f"phrase:{name}")
                 for j in range(i, end):
                     used[j] = True
+            continue
+        if _not_done(toks, i):
+            res.hard_negatives.append(f"{name}:not-done")  # "refuses to throw a punch"
+            for j in range(i, end):
+                used[j] = True
             continue
         body = next((lex.violent[w]["body"] for w in phrase if w in lex.violent), "arm")
         res.hits.append(Hit(i, end, name, body, "fight", passive=_is_passive(toks, i, seg, lex),
@@ -1000,8 +1090,15 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         if used[i] or lem not in lex.violent:
             continue
         entry = lex.violent[lem]
+        if _not_done(toks, i):
+            res.hard_negatives.append(f"{lem}:not-done")  # "walks past without hitting him"
+            continue
         if entry.get("box_rules") and _box_is_packing(toks, i, seg, lex):
             res.hard_negatives.append("box:packing")
+            continue
+        if lem == "cut" and t.pos == "NOUN" and toks[t.head].lemma not in lex.light_verbs \
+                and _governing_verb(toks, i).lemma not in WORSENING_VERBS:
+            res.hard_negatives.append("cut:wound")  # "cleans the cut on his knee"; not "gives him a cut"
             continue
         if t.lower in ("beat", "beats") and t.pos == "NOUN" and t.dep in ("dobj", "pobj") \
                 and toks[t.head].lemma in RHYTHM_HEADS:
@@ -1087,7 +1184,8 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         res.hard_negatives.append(f"{h.lemma}:same-action")
         for j in range(h.start, h.end):
             used[j] = False
-    if not res.hits and (blow := _limb_blow(toks, lex) or described_harm(toks, lex)) is not None:
+    if not res.hits and (blow := _limb_blow(toks, lex) or _limb_taken(toks, lex) or described_harm(toks, lex)) \
+            is not None:
         res.hits.append(blow)
         for j in range(blow.start, blow.end):
             used[j] = True
