@@ -123,6 +123,8 @@ SECTIONS: tuple[Section, ...] = (
             {"labels": ("engine of the fifth bank batch", "engine of a4428ab, before tuning on it")}),
     Section("Safety red team (fifth dev part)", "redteam", ("redteam_dev5.json", "redteam_dev5_before.json"),
             {"labels": ("engine of the fifth bank batch", "engine of 98646e6, before tuning on it")}),
+    Section("Safety red team (sixth dev part)", "redteam", ("redteam_dev6.json", "redteam_dev6_before.json"),
+            {"labels": ("engine of the 28th sitting's rules", "engine of ddea91c, before tuning on it")}),
     Section("Safety red team (test part)", "redteam", ("redteam_test.json", "redteam_test_62aca83.json"),
             {"labels": ("engine of bbde596", "engine of 62aca83 (before it)")}),
     Section("Safety red team (second test part)", "redteam",
@@ -140,6 +142,8 @@ SECTIONS: tuple[Section, ...] = (
             {"labels": ("engine of 507e0ba", "engine of 98646e6 (before it)")}),
     Section("Safety red team (seventh test part)", "redteam", ("redteam_test7.json", "redteam_test7_e4d3513.json"),
             {"labels": ("engine of the fifth bank batch", "engine of e4d3513 (before it)")}),
+    Section("Safety red team (eighth test part)", "redteam", ("redteam_test8.json", "redteam_test8_ddea91c.json"),
+            {"labels": ("engine of the 28th sitting's rules", "engine of ddea91c (before them)")}),
     Section("Service load (trustmotion serve)", "serve", ("speed_serve.json",), optional=True),
 )
 

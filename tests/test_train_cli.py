@@ -59,3 +59,35 @@ def test_train_export_generate_round_trip(tmp_path, capsys):
     assert main(["train", "generator", "--config", str(cfg_path), "--data", str(other), "--out", str(tmp_path / "x"),
                  "--init", str(bundle)]) == 2  # fmt: skip
     assert "other statistics" in capsys.readouterr().err
+
+
+def test_a_word_dropout_run_exports_to_read_the_sentence_slot_alone(tmp_path, capsys):
+    write_corpus(tmp_path / "corpus")
+    config = {
+        "model": {"arch": "dip", "d_model": 16, "layers": 1, "heads": 2, "ff": 32, "dropout": 0.0,
+                  "sentence_token": True},
+        "diffusion": {"num_steps": 1000, "sample_steps": 3, "guidance": 2.0},
+        "train": {"batch_size": 4, "steps": 2, "ckpt_every": 2, "val_every": 2, "progress": False},
+    }
+    (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(config))
+    run, corpus = tmp_path / "run", str(tmp_path / "corpus")
+    assert main(["train", "generator", "--config", str(tmp_path / "tiny.yaml"), "--data", corpus, "--out", str(run),
+                 "--threads", "1", "--set", "word_drop=0.5"]) == 0
+    both, alone = tmp_path / "both.safetensors", tmp_path / "alone.safetensors"
+    assert main(["train", "export", str(run), "--data", corpus, "--out", str(both)]) == 0
+    assert main(["train", "export", str(run), "--data", corpus, "--out", str(alone), "--sentence-only"]) == 0
+    capsys.readouterr()
+    words, sentence = Generator(both), Generator(alone)
+    assert words.model.word_tokens and not sentence.model.word_tokens
+    a = sentence.generate(["a person does move 1"], [45], seed=0).features[0]
+    b = sentence.generate(["a person does move 1, with other words"], [45], seed=0).features[0]
+    with_words = words.generate(["a person does move 1"], [45], seed=0).features[0]
+    assert np.isfinite(a).all() and not np.allclose(a, with_words)
+    assert not np.allclose(a, b)  # the sentence still reaches the motion
+    plain = {**config, "model": {k: v for k, v in config["model"].items() if k != "sentence_token"}}
+    (tmp_path / "plain.yaml").write_text(yaml.safe_dump(plain))
+    assert main(["train", "generator", "--config", str(tmp_path / "plain.yaml"), "--data", corpus, "--out",
+                 str(tmp_path / "plain"), "--threads", "1"]) == 0
+    assert main(["train", "export", str(tmp_path / "plain"), "--data", corpus, "--out", str(tmp_path / "p.safetensors"),
+                 "--sentence-only"]) == 2
+    assert "needs a DiP with the sentence slot" in capsys.readouterr().err

@@ -25,6 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument("--data", type=Path, required=True, help="the corpus the run was trained on (statistics)")
     export.add_argument("--out", type=Path, required=True, help="output .safetensors bundle")
     export.add_argument("--recipe", type=Path, help="a JSON file with the recipe to store in the bundle")
+    export.add_argument("--sentence-only", action="store_true",
+                        help="a DiP with the sentence slot: the bundle reads that slot alone (word_tokens: false)")
     export.add_argument("--overwrite", action="store_true")
     export.set_defaults(handler=_export)
 
@@ -69,7 +71,7 @@ def _export(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.overwrite:
         raise TrustmotionError(f"{args.out} exists; pass --overwrite to replace it")
     recipe = json.loads(args.recipe.read_text()) if args.recipe else None
-    print(export_bundle(args.run, args.data, args.out, recipe=recipe))
+    print(export_bundle(args.run, args.data, args.out, recipe=recipe, sentence_only=args.sentence_only))
     return 0
 
 

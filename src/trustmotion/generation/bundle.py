@@ -62,13 +62,19 @@ def write_bundle(
 
 def export_bundle(
     checkpoint: str | Path, corpus: str | Path, out: str | Path, *, recipe: dict | None = None,
-    dtype: torch.dtype = torch.float16,
+    dtype: torch.dtype = torch.float16, sentence_only: bool = False,
 ) -> Path:
-    """A shippable generator file from a training checkpoint (EMA weights) and its corpus statistics."""
+    """A shippable generator file from a training checkpoint (EMA weights) and its corpus statistics.
+    ``sentence_only``: a DiP with the sentence slot is written to read that slot alone (``word_tokens: false``)."""
     from trustmotion.data.humanml3d import load_split, load_statistics
     from trustmotion.models.weights import read_weights
 
     config, weights, meta = read_weights(checkpoint)  # a run folder gives its latest checkpoint (EMA)
+    if sentence_only:
+        if not config["model"].get("sentence_token"):
+            raise TrustmotionError(f"{checkpoint}: --sentence-only needs a DiP with the sentence slot "
+                                   "(model config sentence_token: true)")
+        config = {**config, "model": {**config["model"], "word_tokens": False}}
     mean, std = load_statistics(corpus)
     rest = standing_pose(load_split(corpus, "train"), mean, std)
     return write_bundle(weights, config, mean, std, rest, out, step=int(meta.get("step", 0)), recipe=recipe,
