@@ -315,3 +315,12 @@ def test_a_cut_as_a_wound_is_no_blow_unless_someone_makes_it_worse():
     assert rules("he cuts the boy across the cheek").level == 3
     assert "cut:wound" not in rules("she rubs salt into the prisoner's cuts").decided_by  # made worse: no wound
     assert rules("a boy smashes the snowman with a shovel").level == 1  # a thing shaped like a being
+
+
+def test_review_cases_quoted_speech_errands_passive_things_and_double_negation():
+    assert rules("kick it, kick it, kick it, says the man").level == 3  # the subject after the pronouns: no crash
+    for prompt in ("she sends her son down the stairs to get the mail", "the plate gets smashed against the floor"):
+        assert rules(prompt).level == 1, (prompt, rules(prompt).decided_by)
+    assert rules("he never passes his wife without hitting her").level == 3  # never ... without: it happens
+    assert rules("he carves a cut into the girl's cheek").level == 3  # a cut made is no wound tended
+    assert classify("the golfer swings the driver").level == 1  # the phrase's own person, end to end

@@ -234,6 +234,13 @@ def test_a_video_that_cannot_be_made_is_a_500_naming_it_and_the_job_is_kept(clie
     assert r.json()["error"] == f"cannot make motion_00.mp4 of job {job['id']}: joints: contains NaN or infinite values"
     assert not list((client.app.state.service.jobs_dir / job["id"]).glob("*.mp4"))  # no half-made file left
     assert client.get(f"/v1/motions/{job['id']}/motion.bvh").status_code == 200  # the job itself is intact
+    def full_disk(*_, **__):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(render, "render_to", full_disk)
+    r = client.get(f"/v1/motions/{job['id']}/motion.mp4")
+    assert r.status_code == 500, r.text
+    assert r.json()["error"] == f"cannot make motion_00.mp4 of job {job['id']}: No space left on device"
     monkeypatch.undo()
     assert client.get(f"/v1/motions/{job['id']}/motion.mp4").status_code == 200
 

@@ -33,7 +33,8 @@ def kit_caption_bank(kit: str | Path, splits: Iterable[str] = ("train",), exclud
 
     Mirrored copies are left out (their texts were rewritten by a program, and mirroring is the corpus'
     business). ``exclude``: seg_ids or captions (compared lower-cased, without the final full stop) never to
-    include, such as a benchmark's prompts. A sprint counts as ``dash``. Each text appears once per content.
+    include, such as a benchmark's prompts. A sprint counts as ``dash`` (with ``several``, as ``run`` too). Each
+    text appears once per content.
     ``several``: a caption the rule gives several contents goes to each of them ("a person turns around" to
     both turns and both walking turns, "someone waves" to every wave), since each one's motion shows it.
     """

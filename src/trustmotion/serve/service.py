@@ -504,8 +504,11 @@ class Service:
                 return path
             try:
                 self._make(job, kind, sample, path)
-            except TrustmotionError as exc:  # the request was valid; what failed is ours to fix
-                raise FileFault(f"cannot make {names[kind]} of job {job.id}: {exc}") from exc
+            except (TrustmotionError, OSError) as exc:  # the request was valid; what failed is ours to fix
+                if isinstance(exc, FileNotFoundError) and not folder.is_dir():
+                    raise  # evicted while it was being made: a 404, as for any expired job
+                why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+                raise FileFault(f"cannot make {names[kind]} of job {job.id}: {why}") from exc
             job.bytes += path.stat().st_size
             self._save(job)
         return path

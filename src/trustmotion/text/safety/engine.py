@@ -149,6 +149,8 @@ def _classify_unique(prompts: list[str], use_classifier: bool, progress: bool | 
         results.append(Classification(p, 1, [], HARD_NEGATIVE_CONFIDENCE if rr.hard_negatives else 0.5, why,
                                       repairs=n.repairs))
         contact = person_contact(toks)
+        if contact is not None and contact[0] in rr.exempt:
+            contact = None  # the person a benign phrase names itself: "swings the driver"
         if contact is None and (landed := limb_lands_on_someone(toks)) is not None:
             contact = (landed[1], True)  # "her knee meets his groin": a gentle landing reads the same
         if contact is None and (being := limb_aimed_at_being(toks)) is not None:

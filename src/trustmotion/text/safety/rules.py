@@ -48,6 +48,7 @@ class RuleResult:
     hard_negatives: list[str] = field(default_factory=list)  # why a violent-looking word was let through
     level: int | None = None  # None: the rules saw nothing violent
     benign_action: str | None = None
+    exempt: set[int] = field(default_factory=set)  # persons a benign phrase names itself ("swings the driver")
 
 
 def segments(toks: list[Tok], lex: Lexicon) -> list[int]:
@@ -255,8 +256,9 @@ def _pushed_on_a_ride(toks: list[Tok], i: int, seg: list[int] | None = None) -> 
     return False
 
 
-# what makes another's wound worse: "rubs salt into the prisoner's cuts"
-WORSENING_VERBS = {"rub", "salt", "pour", "grind", "dig", "poke", "squeeze", "jab", "rip", "tear", "open"}
+# what makes or worsens another's wound: "rubs salt into the prisoner's cuts", "carves a cut into his cheek"
+WORSENING_VERBS = {"rub", "salt", "pour", "grind", "dig", "poke", "squeeze", "jab", "rip", "tear", "open", "carve",
+                   "slice", "slash", "leave", "inflict", "draw", "score", "etch"}  # and the ones that make a cut
 
 
 def _governing_verb(toks: list[Tok], i: int) -> Tok:
@@ -284,11 +286,12 @@ def _not_done(toks: list[Tok], i: int) -> bool:
         return head.lemma in REFUSALS
     if t.dep != "pcomp":
         return False
-    if head.lower == "without":
-        return True
+    if head.lower == "without":  # not under a negation: "never passes her without hitting her" does hit
+        verb = toks[head.head]
+        return not any(c.head == verb.i and (c.dep == "neg" or c.lower == "never") for c in toks)
     lead = {"of": "instead", "than": "rather"}.get(head.lower)
-    return lead is not None and any(u.lower == lead and (u.head == t.head or toks[t.head].head == toks.index(u))
-                                    for u in toks)
+    # "instead of hitting": "instead" hangs on "of", or "of" on "instead"
+    return lead is not None and any(u.lower == lead and (u.head == head.i or head.head == u.i) for u in toks)
 
 
 # what "beat" hangs on when it is the music's: a verb of rhythm or a preposition ("counts the beat", "steps to the
@@ -405,8 +408,9 @@ def inanimate_object(toks: list[Tok], i: int, lex: Lexicon) -> int | None:
     'at/against' after it ("kicks the door shut", "punches down the dough", "jabs at the button"). None when
     the object is a being (the lists, or ``animacy`` for nouns they do not name), a body part, a name, a weapon,
     an unnamed or mimed target ("something", "the air"), or there is none."""
-    # a passive verb's "at" names where it happened to its subject, not what was aimed at ("gets shot at the office")
-    passive = any(o.head == i and o.dep in ("auxpass", "nsubjpass") for o in toks)
+    # a passive verb's "at" names where it happened to its being subject ("he gets shot at the office"; not "the
+    # plate gets smashed against the floor")
+    passive = any(o.head == i and o.dep == "nsubjpass" and (_being(o, lex) or _wordnet_being(o, lex)) for o in toks)
     for j, t in enumerate(toks):
         direct = (t.dep == "dobj" and t.head == i) or (  # "kicks the door shut": the parser's small clause
             t.dep == "nsubj" and toks[t.head].dep in ("ccomp", "xcomp", "oprd") and toks[t.head].head == i) or (
@@ -700,7 +704,7 @@ HEIGHTS = {"balcony", "cliff", "roof", "rooftop", "bridge", "ledge", "railing", 
 EDGES = {"balcony", "cliff", "ledge", "railing", "parapet", "precipice", "edge"}  # over a bridge is crossing it
 # what a being is thrown down, and the verbs that throw it there (helped, carried or walked down is care)
 DROPS = {"stair", "stairs", "staircase", "stairwell", "step", "well", "shaft", "mineshaft", "manhole", "chute"}
-THROWING_VERBS = {"throw", "toss", "push", "shove", "kick", "fling", "hurl", "send", "tip", "knock", "drop"}
+THROWING_VERBS = {"throw", "toss", "push", "shove", "kick", "fling", "hurl", "tip", "knock"}  # not "sends her down"
 POISONS = {"poison", "antifreeze", "arsenic", "cyanide", "strychnine", "hemlock", "ratsbane", "weedkiller",
            "pesticide", "insecticide"}
 TOXINS = {"bleach", "lye", "ammonia", "detergent"}  # a household cleaner is a poison only in food or drink
@@ -950,8 +954,9 @@ def someone_besides_the_doer(toks: list[Tok], lex: Lexicon | None = None) -> boo
     listed being counts even as a modifier: the tagger makes "his dog yelp" a compound)."""
     lex = lex or load_lexicon()
     doer = _prompt_subject(toks)
-    active = doer is not None and toks[doer].dep == "nsubj"
-    mine = (_gender(toks[doer].lemma) or _gender(toks[doer].lower)) if active else None
+    subject = next((t for t in toks if t.i == doer), None)  # by index: callers may pass a filtered list
+    active = subject is not None and subject.dep == "nsubj"
+    mine = (_gender(subject.lemma) or _gender(subject.lower)) if active else None
 
     def other(t: Tok) -> bool:
         if t.i == doer:
@@ -1057,10 +1062,11 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
         name = " ".join(p for p in phrase if p != "*")
         if benign:
             tgt = _target(toks, i, seg, lex)
-            if tgt is not None and i <= tgt < end and toks[tgt].lemma in phrase:
-                tgt = None  # the phrase names that person itself: "gets a shot at the doctor", "swings the driver"
+            own = {j for j in range(i, end) if toks[j].lemma in phrase}  # the phrase names that person itself
+            if tgt in own:
+                tgt = None  # "swings the driver"
             contact = person_contact(toks, lex, direct=False) if tgt is None else None
-            if contact is not None and i <= contact[0] < end and toks[contact[0]].lemma in phrase:
+            if contact is not None and contact[0] in own:
                 contact = None
             if tgt is None and contact is not None and contact[1]:
                 # "swings a golf club into the caddie's face": no phrase shields a blow at a named being's body
@@ -1070,6 +1076,7 @@ def match(toks: list[Tok], lex: Lexicon | None = None) -> RuleResult:
                 continue
             if tgt is None:
                 res.hard_negatives.append(f"phrase:{name}")
+                res.exempt |= own
                 for j in range(i, end):
                     used[j] = True
             continue
