@@ -21,6 +21,8 @@ SKIP_WORDS = {"own", "left", "right", "other", "the", "a", "an", "his", "her", "
               "both", "one", "two", "another's", "either"}
 TARGET_PREPS = {"at", "toward", "towards", "into", "on", "onto", "against", "upon"}
 POSSESSIVE = {"his", "her", "its", "their", "my", "your", "own", "the", "both"}
+# a person's own possessives ("his face", "my knee"), not a thing's or an article
+PERSON_POSSESSIVES = POSSESSIVE - {"the", "own", "both", "its"}
 OBJECT_PRONOUNS = {"him", "her", "them", "me", "us", "you"}
 POSSESSIVE_MARKS = ("'s", "’s", "'")
 LIMB_DETERMINERS = POSSESSIVE | {"one", "each", "either"}  # "kicks one leg up": one's own limb
@@ -262,7 +264,8 @@ WORSENING_VERBS = {"rub", "salt", "pour", "grind", "dig", "poke", "squeeze", "ja
 
 
 def _governing_verb(toks: list[Tok], i: int) -> Tok:
-    """The nearest verb above token ``i`` ("rubs salt into the cuts": rub), or the root."""
+    """The nearest verb above token ``i`` ("rubs salt into the cuts": rub); where none is above it, the token the
+    climb stops at (the root)."""
     k, seen = toks[i].head, {i}
     while toks[k].pos != "VERB" and k not in seen:
         seen.add(k)
@@ -675,7 +678,7 @@ def _limb_taken(toks: list[Tok], lex: Lexicon) -> Hit | None:
     for k, t in enumerate(toks):
         verb = toks[t.head]
         if _striking_limb(t) is None or t.dep != "dobj" or verb.lemma not in TAKING_VERBS \
-                or (o := _possessor(toks, k)) is not None and o.lower in ("his", "her", "their", "my", "your"):
+                or (o := _possessor(toks, k)) is not None and o.lower in PERSON_POSSESSIVES:
             continue
         for c in toks:
             if c.dep == "prep" and c.lower in ("to", "in", "into", "on", "across") and c.head in (k, verb.i) \
@@ -772,9 +775,7 @@ def _poisoned(toks: list[Tok], k: int, beings: set[int]) -> bool:
     """The poison at ``k`` is given to a being: the giving verb's object or receiver is one ("feeds the horse
     antifreeze", "gives it to the dog"), or it goes into the food or drink of a named being ("stirs bleach into
     her husband's coffee"). A household cleaner counts only in food or drink."""
-    verb = toks[k].head
-    while toks[verb].pos != "VERB" and toks[verb].head != verb:
-        verb = toks[verb].head  # "a bucket of antifreeze", "laced with poison"
+    verb = _governing_verb(toks, k).i  # "a bucket of antifreeze", "laced with poison"
     if toks[verb].lemma not in POISON_GIVERS:
         return False
     under = [t for t in toks if t.head == verb]
@@ -937,7 +938,7 @@ def _contacts(toks: list[Tok], lex: Lexicon, direct: bool, friendly: bool) -> It
                     m += 1
                 # "the face of a sleeping man", not "the side of its hips"
                 owner = m < len(toks) and _owner(toks[m], lex)
-            if owner or (toks[j - 1].lower in POSSESSIVE - {"the", "own", "both", "its"}):
+            if owner or (toks[j - 1].lower in PERSON_POSSESSIVES):
                 # "hits the ball over his head" is a lob, not a blow at someone else's head
                 yield j, owner or (t.lower != "over" and _someone_elses(toks, j))
                 continue
