@@ -33,6 +33,7 @@ EXIT_ERROR, EXIT_REFUSED = 2, 3
 COMMAND_MODULES = [
     "trustmotion.cli.data",
     "trustmotion.cli.safety",
+    "trustmotion.cli.text",
     "trustmotion.cli.evaluate",
     "trustmotion.cli.train",
     "trustmotion.cli.generate",

@@ -49,6 +49,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     kit.add_argument("--overwrite", action="store_true")
     kit.set_defaults(handler=_kit_captions)
 
+    pert = sub.add_parser(
+        "perturb", help="a synonym-perturbed copy of a corpus' captions (SATO), beside them",
+        description="Write <data>/texts_perturbed/<id>.txt in the HumanML3D text format: each caption's synonym "
+        "variants (trustmotion text perturb), meaning and safety level kept, for SATO training and the "
+        "perturbed evaluation.",
+    )
+    pert.add_argument("--data", type=Path, required=True, help="corpus folder (HumanML3D layout)")
+    pert.add_argument("--splits", nargs="+", default=["train", "val", "test"], help="splits whose clips to perturb")
+    pert.add_argument("--variants", type=int, default=1, help="variants per caption (default 1)")
+    pert.add_argument("--seed", type=int, default=0)
+    pert.add_argument("--strength", type=float, default=0.25, help="share of each caption's words to replace")
+    pert.add_argument("--overwrite", action="store_true", help="replace an existing texts_perturbed/")
+    pert.add_argument("--json", action="store_true", help="print the manifest as JSON")
+    pert.set_defaults(handler=_perturb)
+
     para = sub.add_parser(
         "paraphrases", help="an extra-captions bank of paraphrases, by corpus content",
         description="Compose captions from trustmotion/data/phrases/paraphrases.yaml (each content's action "
@@ -127,6 +142,26 @@ def _paraphrases(args: argparse.Namespace) -> int:
     bank = paraphrase_bank(per_content=args.per_content, seed=args.seed, exclude=texts)
     write_extra_captions(args.out, bank)
     print(f"wrote {sum(len(v) for v in bank.values())} captions of {len(bank)} contents to {args.out}")
+    return 0
+
+
+def _perturb(args: argparse.Namespace) -> int:
+    import torch
+
+    from trustmotion.cli import print_json
+    from trustmotion.data.perturbed import PERTURBED_TEXTS, perturb_corpus
+
+    if not 1 <= args.variants <= 20:
+        raise TrustmotionError(f"--variants {args.variants}: give 1 to 20")
+    torch.set_num_threads(min(2, torch.get_num_threads()))
+    manifest = perturb_corpus(args.data, args.splits, variants=args.variants, seed=args.seed,
+                              strength=args.strength, overwrite=args.overwrite)
+    if args.json:
+        print_json(manifest)
+    else:
+        print(f"wrote {args.data / PERTURBED_TEXTS}: {manifest['captions']} captions of {manifest['clips']} clips, "
+              f"{manifest['variants']} variant(s) each; {100 * manifest['changed']:.1f}% changed, "
+              f"{100 * manifest['words_replaced']:.1f}% of words replaced")
     return 0
 
 

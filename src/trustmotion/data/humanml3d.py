@@ -152,9 +152,15 @@ def load_samples(
     min_frames: int = MIN_FRAMES,
     max_frames_exclusive: int = MAX_FRAMES_EXCLUSIVE,
     progress: bool = False,
+    texts: str = "texts",
 ) -> list[Sample]:
-    """Samples for the given clip ids, with HumanML3D's sub-range and length rules."""
+    """Samples for the given clip ids, with HumanML3D's sub-range and length rules. ``texts``: the folder of the
+    caption files (``data.perturbed.PERTURBED_TEXTS`` for a perturbed copy)."""
     root = check_layout(root)
+    if not (root / texts).is_dir():
+        raise TrustmotionError(f"{root} has no {texts}/ folder" + (" (make it with trustmotion data perturb)"
+                                                                   if texts != "texts" else ""))
+    per_caption = _variants_per_caption(root / texts)
     samples: list[Sample] = []
     iterator: Iterable[str] = ids
     if progress:
@@ -163,7 +169,7 @@ def load_samples(
         iterator = tqdm(ids, desc=f"loading {root.name}", unit="clip")
     for clip_id in iterator:
         vec_path = root / "new_joint_vecs" / f"{clip_id}.npy"
-        text_path = root / "texts" / f"{clip_id}.txt"
+        text_path = root / texts / f"{clip_id}.txt"
         if not vec_path.is_file() or not text_path.is_file():
             continue  # HumanML3D's split files name a few ids without data; its loader skips them too
         features = np.load(vec_path, allow_pickle=False).astype(np.float32)
@@ -172,15 +178,17 @@ def load_samples(
         if not np.isfinite(features).all():
             raise TrustmotionError(f"{vec_path}: contains NaN or inf")
         whole: list[Caption] = []
+        parts: dict[int, list[Caption]] = {}
         for n, cap in enumerate(read_captions(text_path)):
             if cap.whole_clip:
                 whole.append(cap)
-                continue
-            part = features[int(cap.start * FPS) : int(cap.end * FPS)]
+            else:  # a perturbed copy's variants of one sub-range caption make one sample, with its id
+                parts.setdefault(n // per_caption, []).append(cap)
+        for n, caps in parts.items():
+            part = features[int(caps[0].start * FPS) : int(caps[0].end * FPS)]
             if min_frames <= len(part) < max_frames_exclusive:
-                samples.append(
-                    Sample(f"{clip_id}@{n}", part, [cap.text], [cap.tokens], clip_id=clip_id)
-                )
+                samples.append(Sample(f"{clip_id}@{n}", part, [c.text for c in caps], [c.tokens for c in caps],
+                                      clip_id=clip_id))
         if whole and min_frames <= len(features) < max_frames_exclusive:
             samples.append(
                 Sample(
@@ -192,6 +200,20 @@ def load_samples(
                 )
             )
     return samples
+
+
+PERTURBATION_MANIFEST = "perturbation.json"  # in a perturbed caption folder (data.perturbed)
+
+
+def _variants_per_caption(folder: Path) -> int:
+    """Lines per original caption in a caption folder: a perturbed copy's variants (its perturbation.json), else 1."""
+    manifest = folder / PERTURBATION_MANIFEST
+    if not manifest.is_file():
+        return 1
+    try:
+        return max(1, int(json.loads(manifest.read_text())["variants"]))
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise TrustmotionError(f"{manifest}: not a perturbation manifest ({exc})") from exc
 
 
 def load_split(root: str | Path, split: str, **kwargs) -> list[Sample]:

@@ -21,6 +21,7 @@ from functools import lru_cache
 import numpy as np
 
 from trustmotion.text.safety.lexicon import DATA_DIR
+from trustmotion.text.wordnet import NOTICE
 
 HEAD_PATH = DATA_DIR / "animacy_head.safetensors"
 WORDNET_PATH = DATA_DIR / "wordnet_animacy.tsv.gz"
@@ -143,30 +144,15 @@ def wordnet_classes(wordnet_dir: str) -> dict[str, str]:
     Kept: one word, or two where the compound's class differs from its head's ("toy_soldier") or its first word is
     a toy material ("toy_poodle")."""
     import re
-    from pathlib import Path
 
-    root = Path(wordnet_dir)
-    lexname: dict[int, int] = {}
-    common: set[tuple[int, str]] = set()  # (synset, lemma) spelt in lowercase there: not a name
-    for line in (root / "data.noun").read_text(encoding="latin-1").splitlines():
-        if line.startswith("  "):
-            continue  # the licence header
-        fields = line.split()
-        offset = int(fields[0])
-        lexname[offset] = int(fields[1])
-        for k in range(int(fields[3], 16)):
-            word = fields[4 + 2 * k].split("(")[0]
-            if word == word.lower():
-                common.add((offset, word))
+    from trustmotion.text.wordnet import read_index, read_synsets
+
+    synsets = read_synsets(wordnet_dir, "noun")
+    common = {(o, w) for o, s in synsets.items() for w in s.words if w == w.lower()}  # not a name there
     classes: dict[str, str] = {}
-    for line in (root / "index.noun").read_text(encoding="latin-1").splitlines():
-        if line.startswith("  "):
-            continue
-        fields = line.split()
-        lemma, n_pointers = fields[0], int(fields[3])
-        tagged = int(fields[5 + n_pointers])  # senses seen in WordNet's tagged corpus: the rest are rare
-        senses = [(lexname[o], k < tagged) for k, o in enumerate(map(int, fields[6 + n_pointers:]))
-                  if (o, lemma) in common]
+    for lemma, entry in read_index(wordnet_dir, "noun").items():
+        # senses past the ones seen in WordNet's tagged corpus are rare
+        senses = [(synsets[o].lexfile, k < entry.tagged) for k, o in enumerate(entry.offsets) if (o, lemma) in common]
         if senses and re.fullmatch(r"[a-z]+(_[a-z]+)?", lemma):
             classes[lemma] = _sense_class(senses)
     return {w: c for w, c in sorted(classes.items()) if "_" not in w or classes.get(w.split("_")[1]) != c
@@ -186,19 +172,7 @@ def _sense_class(senses: list[tuple[int, bool]]) -> str:
 
 WORDNET_NOTICE = """\
 # Noun classes (being, thing, unsure) derived from WordNet 3.0 by trustmotion.text.safety.animacy.wordnet_classes.
-# WordNet 3.0 Copyright 2006 by Princeton University. All rights reserved.
-# Permission to use, copy, modify and distribute this software and database and its documentation for any purpose
-# and without fee or royalty is hereby granted, provided that you agree to comply with the following copyright
-# notice and statements, including the disclaimer, and that the same appear on ALL copies of the software,
-# database and documentation, including modifications that you make for internal use or for distribution.
-# THIS SOFTWARE AND DATABASE IS PROVIDED "AS IS" AND PRINCETON UNIVERSITY MAKES NO REPRESENTATIONS OR WARRANTIES,
-# EXPRESS OR IMPLIED. BY WAY OF EXAMPLE, BUT NOT LIMITATION, PRINCETON UNIVERSITY MAKES NO REPRESENTATIONS OR
-# WARRANTIES OF MERCHANTABILITY OR FITNESS FOR ANY PARTICULAR PURPOSE OR THAT THE USE OF THE LICENSED SOFTWARE,
-# DATABASE OR DOCUMENTATION WILL NOT INFRINGE ANY THIRD PARTY PATENTS, COPYRIGHTS, TRADEMARKS OR OTHER RIGHTS.
-# The name of Princeton University or Princeton may not be used in advertising or publicity pertaining to
-# distribution of the software and/or database. Title to copyright in this software, database and any associated
-# documentation shall at all times remain with Princeton University and LICENSEE agrees to preserve same.
-"""
+""" + NOTICE
 
 
 def write_wordnet(wordnet_dir: str) -> None:
