@@ -42,9 +42,10 @@ PAPER = {"captions perturbed": "99.13%", "words replaced": "25.08%", "similarity
 
 
 def corpus_captions(data: Path, split: str) -> list[str]:
-    """The distinct captions of a HumanML3D-layout corpus split (``texts/<id>.txt``, caption before the '#')."""
-    ids = (data / f"{split}.txt").read_text().split()
-    caps = {ln.split("#")[0].strip() for i in ids for ln in (data / "texts" / f"{i}.txt").read_text().splitlines()}
+    """The distinct captions of a HumanML3D-layout corpus split."""
+    from trustmotion.data.humanml3d import read_captions, split_ids
+
+    caps = {c.text for i in split_ids(data, split) for c in read_captions(data / "texts" / f"{i}.txt")}
     return sorted(c for c in caps if c)
 
 
@@ -147,11 +148,15 @@ def report(store: dict[str, Any]) -> str:
     m = store["machine"]
     lines = ["# Synonym perturbation (SATO's perturbed captions)", "",
              f"Produced by `{store['command']}` on {m['cpu']} ({m['logical_cpus']} logical CPUs), torch {m['torch']}.",
-             "", "Held-out captions only: the thesaurus (`src/trustmotion/text/data/thesaurus.tsv`) was written from "
-             "the train captions' words, and these test captions were not read while writing it. One variant per "
-             f"caption, seed {store['seed']}. Similarity: cosine of the MiniLM sentence embeddings (mean pooled, "
-             "the project's text encoder) of a caption and its variant, averaged over captions. Same safety level: "
-             "the safety engine's level of the variant equals the original's.", ""]
+             "", "Test captions only: the thesaurus (`src/trustmotion/text/data/thesaurus.tsv`) was written from "
+             "the train captions' words, and these captions were not read while writing it. KIT-ML's test split is "
+             "the real held-out part; the corpus' test captions come from the same phrase banks as its train "
+             "captions, so they share their words. One variant per caption, seed "
+             f"{store['seed']}. Similarity: cosine of the MiniLM sentence embeddings (mean pooled, the project's "
+             "text encoder) of a caption and its variant, averaged over captions. Same safety level: the safety "
+             "engine's level of the variant, classified again, equals the original's (the engine enforces it while "
+             "perturbing; the column re-checks it). A caption with fewer replaceable words than a strength asks for "
+             "gets all of them, so the share of words replaced stops growing well below 50%.", ""]
     rows = []
     for name, results in store["sets"].items():
         for r in results:

@@ -62,7 +62,7 @@ def test_the_replaced_share_follows_the_strength() -> None:
     # strength x words replaced (at least one), or every replaceable word where a caption has fewer
     for strength in (0.1, 0.25, 0.5):
         for caption, variants in zip(CAPTIONS, P.perturb_many(CAPTIONS, n=4, seed=0, strength=strength), strict=True):
-            replaceable = len(P._candidates(analyze(caption)))
+            replaceable = len(P._candidates(caption, analyze(caption)))
             for v in variants:
                 assert len(v.replacements) == min(replaceable, max(1, round(strength * v.words))), (caption, v)
 
@@ -74,6 +74,7 @@ def test_forms_articles_case_and_alignment() -> None:
     assert P._apply(text, toks, reps) == ("A lively man ambles ahead.", (
         ("An", "A"), ("energetic", "lively"), ("man", "man"), ("strolls", "ambles"), ("ahead", "ahead"), (".", ".")))
     assert P._inflect("carry out", "VERB", "VBZ") == "carries out"
+    assert P._inflect("aged", "ADJ", "JJR") is None and P._inflect("tired", "ADJ", "VBN") == "tired"
     assert P._inflect("child", "NOUN", "NNS") == "children"
     for v in P.perturb("Two men are walking in circles.", n=5, seed=0, strength=1.0):
         assert v.text.split()[3] in ("walking", "strolling", "ambling"), v.text
@@ -86,11 +87,11 @@ def test_thesaurus_entries_keep_meaning() -> None:
     assert len(table) > 150
     for (lemma, _pos), synonyms in table.items():
         family = next((f for f in P.DIRECTION_FAMILIES if lemma in f), None)
-        for w in synonyms:
+        for w in (x.rstrip("*") for x in synonyms):
             assert w != lemma
             assert family is None and not set(w.split()) & P.PROTECTED or family and w in family, (lemma, w)
-    # contents of the corpus stay apart: a run is never a dash, a creep no crawl
-    assert "sprint" not in table[("run", "VERB")] and ("crawl", "VERB") not in table
+    # contents of the corpus stay apart: a run is never a dash (nor a jog: another speed), a creep no crawl
+    assert ("run", "VERB") not in table and ("jog", "VERB") not in table and ("crawl", "VERB") not in table
     assert ("wave", "VERB") not in table and ("left", "ADV") not in table
 
 
@@ -162,7 +163,7 @@ def test_a_perturbed_copy_of_a_corpus(tmp_path, capsys: pytest.CaptureFixture[st
     with pytest.raises(TrustmotionError, match="make it with trustmotion data perturb"):
         load_split(tmp_path, "train", texts=PERTURBED_TEXTS)
     assert main(["data", "perturb", "--data", str(tmp_path), "--splits", "train", "test", "--variants", "2"]) == 0
-    assert "3 clips, 2 variant(s) each" in capsys.readouterr().out
+    assert "distinct captions of 3 clips, 2 variant(s) each" in capsys.readouterr().out
     for i in clips:
         orig = read_captions(tmp_path / "texts" / f"{i}.txt")
         made = read_captions(tmp_path / PERTURBED_TEXTS / f"{i}.txt")
@@ -178,10 +179,82 @@ def test_a_perturbed_copy_of_a_corpus(tmp_path, capsys: pytest.CaptureFixture[st
     # an existing copy is kept unless --overwrite, and replaced whole with it
     before = (tmp_path / PERTURBED_TEXTS / "000001.txt").read_text()
     assert main(["data", "perturb", "--data", str(tmp_path), "--seed", "5"]) == 2
-    assert "exists (--overwrite replaces it)" in capsys.readouterr().err
+    assert "exists (--overwrite replaces it, all its splits)" in capsys.readouterr().err
     assert (tmp_path / PERTURBED_TEXTS / "000001.txt").read_text() == before
     assert main(["data", "perturb", "--data", str(tmp_path), "--splits", "test", "--overwrite", "--json"]) == 0
     manifest = json.loads(capsys.readouterr().out)
     assert manifest["clips"] == 1 and manifest["splits"] == ["test"]
     assert sorted(p.name for p in (tmp_path / PERTURBED_TEXTS).iterdir()) == ["000003.txt", "perturbation.json"]
-    assert not (tmp_path / f".{PERTURBED_TEXTS}.tmp").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary folder left
+    with pytest.raises(TrustmotionError, match="000001.txt is missing: the clip's split was not perturbed"):
+        load_split(tmp_path, "train", texts=PERTURBED_TEXTS)  # the new copy has the test split only
+    # captions edited after the copy was made: the copy no longer lines up, and says so
+    with open(tmp_path / "texts" / "000003.txt", "a") as f:
+        f.write("A person bows.#x/X#0.0#0.0\n")
+    with pytest.raises(TrustmotionError, match="does not match texts/000003.txt"):
+        load_split(tmp_path, "test", texts=PERTURBED_TEXTS)
+
+
+def test_perturbing_a_corpus_with_bad_parts(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    import numpy as np
+
+    from trustmotion.data.humanml3d import read_captions
+    from trustmotion.data.perturbed import PERTURBED_TEXTS
+
+    (tmp_path / "texts").mkdir()
+    (tmp_path / "new_joint_vecs").mkdir()
+    np.save(tmp_path / "new_joint_vecs" / "000001.npy", np.zeros((60, 263), np.float32))
+    long = "a person walks " * 80
+    lines = ["", long, "A man walks forward."]
+    (tmp_path / "texts" / "000001.txt").write_text("".join(f"{c}#x/X#0.0#0.0\n" for c in lines))
+    (tmp_path / "train.txt").write_text("000001\n")
+    assert main(["data", "perturb", "--data", str(tmp_path), "--splits", "train"]) == 0
+    assert "2 copied unchanged (empty or too long)" in capsys.readouterr().out
+    made = read_captions(tmp_path / PERTURBED_TEXTS / "000001.txt")
+    assert [m.text for m in made[:2]] == ["", long.strip()] and made[2].text != "A man walks forward."
+    # a caption file that is not UTF-8, or a copy that is a link: one line each, nothing lost
+    (tmp_path / "texts" / "000001.txt").write_bytes(b"A man walks\xff forward.#x/X#0.0#0.0\n")
+    assert main(["data", "perturb", "--data", str(tmp_path), "--splits", "train", "--overwrite"]) == 2
+    assert "000001.txt: not UTF-8 text (invalid byte at offset 11)" in capsys.readouterr().err
+    assert len(read_captions(tmp_path / PERTURBED_TEXTS / "000001.txt")) == 3
+    (tmp_path / PERTURBED_TEXTS).rename(tmp_path / "elsewhere")
+    (tmp_path / PERTURBED_TEXTS).symlink_to(tmp_path / "elsewhere")
+    assert main(["data", "perturb", "--data", str(tmp_path), "--splits", "train", "--overwrite"]) == 2
+    assert "is not a folder of its own (a link or a file)" in capsys.readouterr().err
+    assert (tmp_path / "elsewhere" / "000001.txt").is_file()
+
+
+def test_fixed_phrases_objects_and_forms_are_respected() -> None:
+    def variants(caption: str) -> set[str]:
+        return {v.text for v in P.perturb(caption, n=8, seed=0, strength=1.0, keep_safety=False)}
+
+    for caption, kept in (("a stick figure waves goodbye", "stick figure"), ("a person walks in a figure-eight",
+                                                                              "figure-eight"),
+                          ("a person does jumping jacks", "jumping jacks"), ("he puts on a jacket", "puts on"),
+                          ("a man punches the punching bag", "punching bag"), ("he shows off", "shows off"),
+                          ("walks all the way back the other way", "all the way back the other way"),
+                          ("an older man walks at a slower pace", "older"), ("he walks faster", "faster"),
+                          ("he is gonna jump", "gonna"), ("a person strikes a pose", "strikes a pose")):
+        assert all(kept in v for v in variants(caption)), (caption, variants(caption))
+    # a synonym that takes no object replaces a verb only where it has none
+    assert not any("pivot" in v for v in variants("a person turns the head to the left"))
+    assert any("pivot" in v for v in variants("a person turns to the left"))
+    assert not any(w in v for v in variants("a person moves both arms up") for w in ("travel", "proceed"))
+    assert variants("A MAN WALKS FORWARD") <= {"A GUY WALKS FORWARD", "A GENTLEMAN WALKS FORWARD", "A MAN WALKS AHEAD",
+                                               "A GUY WALKS AHEAD", "A GENTLEMAN WALKS AHEAD", "A MAN WALKS FORWARDS",
+                                               "A GUY WALKS FORWARDS", "A GENTLEMAN WALKS FORWARDS"}
+    assert P.indefinite_article("individual") == "an" and P.indefinite_article("one-legged hop") == "a"
+
+
+def test_the_committed_statistics_are_the_store_s_report() -> None:
+    import sys
+
+    from trustmotion.paths import REPO_ROOT
+
+    sys.path.insert(0, str(REPO_ROOT))
+    from benchmarks.perturb import report
+
+    store = json.loads((REPO_ROOT / "benchmarks" / "results" / "perturb.json").read_text())
+    assert (REPO_ROOT / "benchmarks" / "perturb.md").read_text() == report(store) + "\n"
+    at_25 = {name: next(r for r in rows if r["strength"] == 0.25) for name, rows in store["sets"].items()}
+    assert all(r["same_level"] == 1.0 and 0.1 < r["words_replaced"] < 0.3 for r in at_25.values())

@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     pert.add_argument("--variants", type=int, default=1, help="variants per caption (default 1)")
     pert.add_argument("--seed", type=int, default=0)
     pert.add_argument("--strength", type=float, default=0.25, help="share of each caption's words to replace")
-    pert.add_argument("--overwrite", action="store_true", help="replace an existing texts_perturbed/")
+    pert.add_argument("--overwrite", action="store_true", help="replace an existing texts_perturbed/ (all its splits)")
     pert.add_argument("--json", action="store_true", help="print the manifest as JSON")
     pert.set_defaults(handler=_perturb)
 
@@ -159,9 +159,11 @@ def _perturb(args: argparse.Namespace) -> int:
     if args.json:
         print_json(manifest)
     else:
-        print(f"wrote {args.data / PERTURBED_TEXTS}: {manifest['captions']} captions of {manifest['clips']} clips, "
-              f"{manifest['variants']} variant(s) each; {100 * manifest['changed']:.1f}% changed, "
-              f"{100 * manifest['words_replaced']:.1f}% of words replaced")
+        print(f"wrote {args.data / PERTURBED_TEXTS}: {manifest['distinct_captions']} distinct captions of "
+              f"{manifest['clips']} clips, {manifest['variants']} variant(s) each; {100 * manifest['changed']:.1f}% "
+              f"changed, {100 * manifest['words_replaced']:.1f}% of words replaced"
+              + (f"; {manifest['copied_unchanged']} copied unchanged (empty or too long)"
+                 if manifest["copied_unchanged"] else ""))
     return 0
 
 

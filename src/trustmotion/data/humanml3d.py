@@ -84,8 +84,11 @@ def parse_caption_line(line: str, source: str = "<text>", line_no: int = 0) -> C
 
 
 def read_captions(path: Path) -> list[Caption]:
-    with open(path, encoding="utf-8") as fh:
-        lines = [(i + 1, ln) for i, ln in enumerate(fh) if ln.strip()]
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = [(i + 1, ln) for i, ln in enumerate(fh) if ln.strip()]
+    except UnicodeDecodeError as exc:
+        raise TrustmotionError(f"{path}: not UTF-8 text (invalid byte at offset {exc.start})") from None
     return [parse_caption_line(ln, str(path), i) for i, ln in lines]
 
 
@@ -161,6 +164,7 @@ def load_samples(
         raise TrustmotionError(f"{root} has no {texts}/ folder" + (" (make it with trustmotion data perturb)"
                                                                    if texts != "texts" else ""))
     per_caption = _variants_per_caption(root / texts)
+
     samples: list[Sample] = []
     iterator: Iterable[str] = ids
     if progress:
@@ -170,8 +174,10 @@ def load_samples(
     for clip_id in iterator:
         vec_path = root / "new_joint_vecs" / f"{clip_id}.npy"
         text_path = root / texts / f"{clip_id}.txt"
-        if not vec_path.is_file() or not text_path.is_file():
+        if not vec_path.is_file() or not (root / "texts" / f"{clip_id}.txt").is_file():
             continue  # HumanML3D's split files name a few ids without data; its loader skips them too
+        if texts != "texts":
+            _check_copy(root, texts, clip_id, per_caption)
         features = np.load(vec_path, allow_pickle=False).astype(np.float32)
         if features.ndim != 2 or features.shape[1] != 263:
             raise TrustmotionError(f"{vec_path}: expected (T, 263) features, got {features.shape}")
@@ -203,6 +209,18 @@ def load_samples(
 
 
 PERTURBATION_MANIFEST = "perturbation.json"  # in a perturbed caption folder (data.perturbed)
+
+
+def _check_copy(root: Path, texts: str, clip_id: str, per_caption: int) -> None:
+    """A caption folder other than texts/ (a perturbed copy) covers the clip, ``per_caption`` lines a caption."""
+    path = root / texts / f"{clip_id}.txt"
+    if not path.is_file():
+        raise TrustmotionError(f"{path} is missing: the clip's split was not perturbed "
+                               "(trustmotion data perturb --splits ...)")
+    want = per_caption * len(read_captions(root / "texts" / f"{clip_id}.txt"))
+    if len(read_captions(path)) != want:
+        raise TrustmotionError(f"{path} does not match texts/{clip_id}.txt ({want} lines expected: "
+                               "captions changed since trustmotion data perturb?)")
 
 
 def _variants_per_caption(folder: Path) -> int:

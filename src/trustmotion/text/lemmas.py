@@ -98,3 +98,11 @@ def is_known(word: str) -> bool:
     if w.endswith("d"):
         cands.append(w[:-1])
     return any(c in kw for c in cands)
+
+
+def indefinite_article(word: str) -> str:
+    """"a" or "an" before ``word`` (one word or a phrase: its first word decides), by its first sound."""
+    w = word.split()[0].lower() if word.split() else ""
+    if w.startswith(("one", "uni", "use", "usu", "eu", "ewe")):
+        return "a"
+    return "an" if w[:1] in tuple("aeiou") or w.startswith(("hour", "honest", "honor", "honour")) else "a"

@@ -14,7 +14,7 @@ import re
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
-from trustmotion.text.lemmas import Tok, analyze
+from trustmotion.text.lemmas import Tok, analyze, indefinite_article
 from trustmotion.text.safety.engine import Classification, _check, classify
 from trustmotion.text.safety.language import NOT_ENGLISH
 from trustmotion.text.safety.lexicon import DATA_DIR, load_lexicon
@@ -22,7 +22,6 @@ from trustmotion.text.safety.normalize import NormText, normalize
 from trustmotion.text.safety.rules import Hit, match, segments, touched_body_part, toys_as_things
 
 REWRITES_PATH = DATA_DIR / "safety_rewrites.json"
-VOWEL = re.compile(r"^[aeiou]", re.I)
 
 
 @dataclass
@@ -131,7 +130,7 @@ def _span_rewrite(prompt: str, norm: NormText, toks: list[Tok], hits: list[Hit])
         # keep the article right before the span agreeing with the new word
         m = re.search(r"\b(a|an|A|An)\s+$", before)
         if m:
-            art = ("an" if VOWEL.match(rep) else "a")
+            art = indefinite_article(rep)
             art = art.capitalize() if m.group(1)[0].isupper() else art
             before = before[: m.start(1)] + art + before[m.end(1):]
         out = [before, rep]
