@@ -4,6 +4,7 @@
     python benchmarks/wording.py measure --model dip --seeds 5 --data corpus/bandai \\
         --store benchmarks/results/wording_dip.json        # add --dev-only for choices (dev prompts, val clips)
     python benchmarks/wording.py report benchmarks/results/wording_*.json --out benchmarks/wording.md
+    python benchmarks/wording.py judge-bound --store benchmarks/results/wording_judge_bound.json
 
 `build` mines KIT-ML captions with the rule in ``trustmotion.data.caption_rule``, applies the hand check in
 ``wording/kit_review.tsv`` (every candidate has a line there; the build fails otherwise), adds the prompts
@@ -211,8 +212,11 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     clips = load_split(args.data, corpus_split)
     corpus = [(s, c) for s, c in zip(clips, corpus_contents(args.data, clips), strict=True) if c in judge.labels]
 
+    substitute = nearest_caption(args.data, args.substitute_nearest) if args.substitute_nearest else None
+
     def run(texts: list[str], n: list[int], seed: int) -> list[list[str]]:
         def generate(p: list[str], ln: list[int], s: int) -> Any:
+            p = substitute(p) if substitute is not None else p
             return gen.generate(p, ln, seed=s, guidance=guidance, steps=steps).features
 
         motions, _ = call_generator(generate, texts, n, seed * 1000, args.batch, length_sorted=True)
@@ -224,12 +228,14 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         "lengths": lengths, "out_of_corpus_frames": OUT_OF_CORPUS_FRAMES,
         "prompts": _without_kit_text(prompts), "out_of_corpus": _without_kit_text(outs),
         "corpus_split": corpus_split, "corpus": [{"id": s.id, "contents": c} for s, c in corpus],
+        "substitute_nearest": str(args.substitute_nearest) if args.substitute_nearest else None,
         "per_seed": [], "seconds": 0.0,
     }
     if args.resume and args.store.is_file():  # a killed run goes on from its last finished seed
         old = json.loads(args.store.read_text())
         same = ("model", "generator", "guidance", "precision", "judge", "lengths", "prompts", "out_of_corpus",
-                "corpus_split", "corpus")
+                "corpus_split", "corpus", "substitute_nearest")
+        old.setdefault("substitute_nearest", None)
         old.setdefault("steps", gen.default_steps)  # stores from before --steps used the bundle's
         if any(old.get(k) != store[k] for k in same + ("steps",)):
             raise SystemExit(f"{args.store} was measured with other settings or prompts; remove it or drop --resume")
@@ -254,6 +260,49 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         print(f"seed {seed + 1}/{args.seeds} done ({store['seconds']:.0f} s)", file=sys.stderr)
     store.pop("partial", None)
     return store
+
+
+def nearest_caption(data: Path, bank: Path, k: int = 5) -> Any:
+    """A diagnostic stand-in for the prompt: prompts -> the corpus train caption nearest to each (MiniLM pooled
+    cosine) among those of the content its ``k`` nearest captions vote for (similarity-weighted), the corpus' train
+    captions and ``bank``'s (``content<TAB>caption`` lines, as ``trustmotion data kit-captions`` writes) voting.
+    What the generator shows when the text side's reading of a prompt is put in the corpus' own words."""
+    import torch
+
+    from trustmotion.data.humanml3d import load_labels, load_split
+    from trustmotion.text.encoder import load_text_encoder
+
+    labels = load_labels(data)
+    corpus = sorted({(c, (labels.get(s.clip_id) or {}).get("content")) for s in load_split(data, "train")
+                     for c in s.captions})
+    corpus = [(c, k_) for c, k_ in corpus if k_ is not None]
+    extra = [tuple(reversed(ln.rstrip("\n").split("\t"))) for ln in bank.read_text().splitlines()
+             if ln.strip() and not ln.startswith("#")]
+    enc = load_text_encoder()
+
+    def embed(texts: list[str]) -> torch.Tensor:
+        return torch.cat([enc.encode(texts[i : i + 256]).pooled for i in range(0, len(texts), 256)])
+
+    own = embed([c for c, _ in corpus])
+    voters = torch.cat([own, embed([c for c, _ in extra])])
+    voter_contents = [c for _, c in corpus] + [c for _, c in extra]
+    own_contents = [c for _, c in corpus]
+
+    def substitute(prompts: list[str]) -> list[str]:
+        q = embed(list(prompts))
+        top = (q @ voters.T).topk(k, dim=1)
+        out = []
+        for i in range(len(prompts)):
+            votes: Counter[str] = Counter()
+            for sim, j in zip(top.values[i].tolist(), top.indices[i].tolist(), strict=True):
+                votes[voter_contents[j]] += sim
+            want = votes.most_common(1)[0][0]
+            sims = q[i] @ own.T
+            sims[torch.tensor([c != want for c in own_contents])] = -2.0
+            out.append(corpus[int(sims.argmax())][0])
+        return out
+
+    return substitute
 
 
 def text_nearest(args: argparse.Namespace) -> dict[str, Any]:
@@ -282,6 +331,36 @@ def text_nearest(args: argparse.Namespace) -> dict[str, Any]:
     return {"train_captions": len(pairs), "top1": {k: sum(v) / len(v) for k, v in hits.items()},
             "n": {k: len(v) for k, v in hits.items()}, "command": command_line("wording.py", args.argv),
             "machine": machine_info()}
+
+
+def judge_bound(args: argparse.Namespace) -> dict[str, Any]:
+    """What a perfect generator could score: each prompt's best content judge accuracy on REAL held-out clips (the
+    corpus' val and test splits, whole clips) of a content its label accepts; prompts whose contents have no such
+    clip are counted apart. No generator, no text: a reference for the generators' figures, not a bound they cannot
+    pass (a generated kick that copies the one train kick can be judged a kick where the real held-out ones are not)."""
+    import torch
+
+    from trustmotion.data.humanml3d import load_split
+    from trustmotion.eval.content import corpus_contents, load_content_judge
+
+    torch.set_num_threads(args.threads)
+    judge = load_content_judge(args.judge)
+    right: dict[str, list[bool]] = defaultdict(list)
+    for split in ("val", "test"):
+        clips = load_split(args.data, split)
+        for c, p in zip(corpus_contents(args.data, clips), judge.predict([s.features[:196] for s in clips], k=1),
+                        strict=True):
+            right[c].append(p[0] == c)
+    out: dict[str, Any] = {"clips_per_content": {c: len(v) for c, v in sorted(right.items())},
+                           "command": command_line("wording.py", args.argv), "machine": machine_info()}
+    for split in ("dev", "test"):
+        prompts = [p for p in load_prompts(args.kit)[0] if p["split"] == split]
+        best = [max((sum(right[c]) / len(right[c]) for c in p["contents"].split("|") if right.get(c)), default=None)
+                for p in prompts]
+        known = [b for b in best if b is not None]
+        out[split] = {"prompts": len(prompts), "with_real_clips": len(known), "mean_on_those": sum(known) / len(known),
+                      "without": Counter(p["contents"] for p, b in zip(prompts, best, strict=True) if b is None)}
+    return out
 
 
 # ------------------------------------------------------------------------------------------------ report
@@ -456,11 +535,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     m.add_argument("--resume", action="store_true", help="go on from the seeds already in --store")
     m.add_argument("--dev-only", action="store_true",
                    help="for choices: dev prompts and the corpus' val captions only (no test prompts or clips)")
+    m.add_argument("--substitute-nearest", type=Path, metavar="BANK",
+                   help="diagnostic: generate each prompt from the corpus train caption the text side reads it as "
+                   "(nearest_caption; BANK: a content<TAB>caption file that votes beside the corpus' captions)")
     t = sub.add_parser("text-nearest", help="content of each prompt by its nearest corpus train caption (text only)")
     t.add_argument("--data", type=Path, default=DEFAULT_DATA)
     t.add_argument("--kit", type=Path, default=DEFAULT_KIT)
     t.add_argument("--threads", type=int, default=2)
     t.add_argument("--store", type=Path, required=True)
+    jb = sub.add_parser("judge-bound", help="the content judge on real held-out clips of what each prompt asks")
+    jb.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    jb.add_argument("--kit", type=Path, default=DEFAULT_KIT)
+    jb.add_argument("--judge", type=Path, default=DEFAULT_CONTENT_JUDGE)
+    jb.add_argument("--threads", type=int, default=2)
+    jb.add_argument("--store", type=Path, required=True)
     r = sub.add_parser("report", help="the Markdown report of measured stores")
     r.add_argument("stores", type=Path, nargs="+")
     r.add_argument("--out", type=Path)
@@ -489,6 +577,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         store = measure(args)
         args.store.write_text(json.dumps(store, indent=1) + "\n")
         print(f"wrote {args.store}")
+        return 0
+    if args.cmd == "judge-bound":
+        store = judge_bound(args)
+        args.store.write_text(json.dumps(store, indent=1) + "\n")
+        for split in ("dev", "test"):
+            b = store[split]
+            print(f"{split}: {b['with_real_clips']} of {b['prompts']} prompts ask for a content with real held-out "
+                  f"clips, judged right on {100 * b['mean_on_those']:.1f}% of them")
         return 0
     if args.cmd == "text-nearest":
         store = text_nearest(args)

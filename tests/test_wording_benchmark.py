@@ -118,3 +118,26 @@ def test_coverage_table_groups_prompts_by_their_best_covered_content() -> None:
     assert set(rows) == {"100 or more", "under 30"}  # nothing asks for a content with 30 to 99
     assert [c.strip() for c in rows["100 or more"]] == ["2", "75.0 ± 317.7%"]  # seeds 2/2 and 1/2
     assert [c.strip() for c in rows["under 30"]] == ["2", "50.0 ± 0.0%"]  # dash (28 samples) hit, kick missed
+
+
+def test_nearest_caption_puts_a_prompt_in_the_corpus_words(tmp_path: Path) -> None:
+    import json
+
+    import numpy as np
+
+    (tmp_path / "texts").mkdir()
+    (tmp_path / "new_joint_vecs").mkdir()
+    clips = {"000001": ("walk", ["A person walks forward.", "Someone walks ahead."]),
+             "000002": ("wave-right-hand", ["A person waves the right hand."]),
+             "000003": ("bow", ["A person bows."])}
+    for i, (_, caps) in clips.items():
+        np.save(tmp_path / "new_joint_vecs" / f"{i}.npy", np.zeros((60, 263), np.float32))
+        (tmp_path / "texts" / f"{i}.txt").write_text("".join(f"{c}#x/X#0.0#0.0\n" for c in caps))
+    (tmp_path / "train.txt").write_text("".join(f"{i}\n" for i in clips))
+    (tmp_path / "labels.json").write_text(json.dumps({i: {"content": c} for i, (c, _) in clips.items()}))
+    bank = tmp_path / "bank.tsv"  # the bank votes; only the corpus' own captions come out
+    bank.write_text("# content<TAB>caption\nwave-right-hand\tsomeone greets a friend with the right hand\n"
+                    "wave-right-hand\ta man says hello with his right hand\nbow\tsomeone bends forward politely\n")
+    substitute = wording.nearest_caption(tmp_path, bank, k=2)
+    out = substitute(["a man strolls along the street", "a guy says hello to a friend with his right hand"])
+    assert out[0] in clips["000001"][1] and out[1] == "A person waves the right hand."
