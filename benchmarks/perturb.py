@@ -69,13 +69,10 @@ def vocabulary(args: argparse.Namespace) -> int:
 
 
 def candidates(args: argparse.Namespace) -> int:
-    import pyarrow.parquet as pq
-
-    from trustmotion.eval.glove import glove_root
+    from trustmotion.eval.glove import load_glove
     from trustmotion.text.wordnet import read_index, read_synsets
 
-    words = pq.read_table(glove_root() / "glove_6B_index.parquet").column("index").to_pylist()
-    common = set(words[: args.common])
+    common = {w for w, rank in load_glove().index.items() if rank < args.common}  # GloVe's words, most frequent first
     parts = {"VERB": "verb", "NOUN": "noun", "ADJ": "adj", "ADV": "adv"}
     synsets = {p: read_synsets(args.wordnet, p) for p in parts.values()}
     index = {p: read_index(args.wordnet, p) for p in parts.values()}
@@ -119,19 +116,14 @@ def measure(captions: list[str], strength: float, seed: int, encode: Any) -> dic
 def stats(args: argparse.Namespace) -> int:
     import torch
 
-    from trustmotion.text.encoder import load_text_encoder
+    from trustmotion.text.safety.classifier import embed
 
     torch.set_num_threads(args.threads)
-    enc = load_text_encoder()
-
-    def encode(texts: list[str]) -> torch.Tensor:
-        return torch.cat([enc.encode(texts[i : i + 256]).pooled for i in range(0, len(texts), 256)])
-
     sets = {"corpus test captions": corpus_captions(args.data, "test"), "KIT-ML test captions": kit_captions(args.kit,
                                                                                                            "test")}
     store: dict[str, Any] = {"seed": args.seed, "sets": {}}
     for name, caps in sets.items():
-        store["sets"][name] = [measure(caps, s, args.seed, encode) for s in STRENGTHS]
+        store["sets"][name] = [measure(caps, s, args.seed, embed) for s in STRENGTHS]
         print(f"{name}: {len(caps)} captions done", file=sys.stderr)
     store.update(machine=machine_info(), command=command_line("perturb.py", args.argv))
     args.store.write_text(json.dumps(store, indent=1) + "\n")

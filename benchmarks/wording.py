@@ -262,6 +262,16 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     return store
 
 
+def train_caption_contents(data: Path) -> list[tuple[str, str]]:
+    """(caption, content) of every distinct caption of the corpus' train split whose clip has a content label."""
+    from trustmotion.data.humanml3d import load_labels, load_split
+
+    labels = load_labels(data)
+    pairs = sorted({(c, (labels.get(s.clip_id) or {}).get("content")) for s in load_split(data, "train")
+                    for c in s.captions})
+    return [(c, k) for c, k in pairs if k is not None]
+
+
 def nearest_caption(data: Path, bank: Path, k: int = 5) -> Any:
     """A diagnostic stand-in for the prompt: prompts -> the corpus train caption nearest to each (MiniLM pooled
     cosine) among those of the content its ``k`` nearest captions vote for (similarity-weighted), the corpus' train
@@ -269,20 +279,11 @@ def nearest_caption(data: Path, bank: Path, k: int = 5) -> Any:
     What the generator shows when the text side's reading of a prompt is put in the corpus' own words."""
     import torch
 
-    from trustmotion.data.humanml3d import load_labels, load_split
-    from trustmotion.text.encoder import load_text_encoder
+    from trustmotion.data.extra_captions import read_extra_captions
+    from trustmotion.text.safety.classifier import embed
 
-    labels = load_labels(data)
-    corpus = sorted({(c, (labels.get(s.clip_id) or {}).get("content")) for s in load_split(data, "train")
-                     for c in s.captions})
-    corpus = [(c, k_) for c, k_ in corpus if k_ is not None]
-    extra = [tuple(reversed(ln.rstrip("\n").split("\t"))) for ln in bank.read_text().splitlines()
-             if ln.strip() and not ln.startswith("#")]
-    enc = load_text_encoder()
-
-    def embed(texts: list[str]) -> torch.Tensor:
-        return torch.cat([enc.encode(texts[i : i + 256]).pooled for i in range(0, len(texts), 256)])
-
+    corpus = train_caption_contents(data)
+    extra = [(c, content) for content, caps in read_extra_captions(bank).items() for c in caps]
     own = embed([c for c, _ in corpus])
     voters = torch.cat([own, embed([c for c, _ in extra])])
     voter_contents = [c for _, c in corpus] + [c for _, c in extra]
@@ -310,19 +311,10 @@ def text_nearest(args: argparse.Namespace) -> dict[str, Any]:
     cosine) among the corpus' train captions, scored like the generators: no motion, no generator."""
     import torch
 
-    from trustmotion.data.humanml3d import load_labels, load_split
-    from trustmotion.text.encoder import load_text_encoder
+    from trustmotion.text.safety.classifier import embed
 
     torch.set_num_threads(args.threads)
-    labels = load_labels(args.data)
-    pairs = sorted({(c, (labels.get(s.clip_id) or {}).get("content")) for s in load_split(args.data, "train")
-                    for c in s.captions})
-    pairs = [(c, k) for c, k in pairs if k is not None]
-    enc = load_text_encoder()
-
-    def embed(texts: list[str]) -> torch.Tensor:
-        return torch.cat([enc.encode(texts[i : i + 256]).pooled for i in range(0, len(texts), 256)])
-
+    pairs = train_caption_contents(args.data)
     bank, prompts = embed([c for c, _ in pairs]), load_prompts(args.kit)[0]
     nearest = (embed([p["prompt"] for p in prompts]) @ bank.T).argmax(1).tolist()
     guesses = [pairs[j][1] for j in nearest]

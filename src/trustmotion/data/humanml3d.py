@@ -173,11 +173,8 @@ def load_samples(
         iterator = tqdm(ids, desc=f"loading {root.name}", unit="clip")
     for clip_id in iterator:
         vec_path = root / "new_joint_vecs" / f"{clip_id}.npy"
-        text_path = root / texts / f"{clip_id}.txt"
         if not vec_path.is_file() or not (root / "texts" / f"{clip_id}.txt").is_file():
             continue  # HumanML3D's split files name a few ids without data; its loader skips them too
-        if texts != "texts":
-            _check_copy(root, texts, clip_id, per_caption)
         features = np.load(vec_path, allow_pickle=False).astype(np.float32)
         if features.ndim != 2 or features.shape[1] != 263:
             raise TrustmotionError(f"{vec_path}: expected (T, 263) features, got {features.shape}")
@@ -185,7 +182,9 @@ def load_samples(
             raise TrustmotionError(f"{vec_path}: contains NaN or inf")
         whole: list[Caption] = []
         parts: dict[int, list[Caption]] = {}
-        for n, cap in enumerate(read_captions(text_path)):
+        captions = (read_captions(root / "texts" / f"{clip_id}.txt") if texts == "texts"
+                    else _read_copy(root, texts, clip_id, per_caption))
+        for n, cap in enumerate(captions):
             if cap.whole_clip:
                 whole.append(cap)
             else:  # a perturbed copy's variants of one sub-range caption make one sample, with its id
@@ -211,16 +210,19 @@ def load_samples(
 PERTURBATION_MANIFEST = "perturbation.json"  # in a perturbed caption folder (data.perturbed)
 
 
-def _check_copy(root: Path, texts: str, clip_id: str, per_caption: int) -> None:
-    """A caption folder other than texts/ (a perturbed copy) covers the clip, ``per_caption`` lines a caption."""
+def _read_copy(root: Path, texts: str, clip_id: str, per_caption: int) -> list[Caption]:
+    """The clip's captions from a caption folder other than texts/ (a perturbed copy), checked to cover the clip
+    with ``per_caption`` lines a caption of texts/."""
     path = root / texts / f"{clip_id}.txt"
     if not path.is_file():
         raise TrustmotionError(f"{path} is missing: the clip's split was not perturbed "
                                "(trustmotion data perturb --splits ...)")
+    captions = read_captions(path)
     want = per_caption * len(read_captions(root / "texts" / f"{clip_id}.txt"))
-    if len(read_captions(path)) != want:
+    if len(captions) != want:
         raise TrustmotionError(f"{path} does not match texts/{clip_id}.txt ({want} lines expected: "
                                "captions changed since trustmotion data perturb?)")
+    return captions
 
 
 def _variants_per_caption(folder: Path) -> int:

@@ -188,13 +188,16 @@ def _candidates(text: str, toks: list) -> list[tuple[int, tuple[str, ...]]]:
     return out
 
 
-def _draw(text: str, toks: list, seed: int, variant: int, strength: float) -> list[Replacement]:
+def _words(toks: list) -> int:
+    return sum(1 for t in toks if t.text.isalpha())
+
+
+def _draw(text: str, toks: list, cands: list[tuple[int, tuple[str, ...]]], seed: int, variant: int,
+          strength: float) -> list[Replacement]:
     """Replacements of one variant: ``strength`` of the words (at least one) chosen at random among the
-    replaceable ones, each with a synonym that inflects to the word's form."""
+    replaceable ones (``cands``, from ``_candidates``), each with a synonym that inflects to the word's form."""
     rng = random.Random(f"{seed}\x1f{variant}\x1f{text}")
-    cands = _candidates(text, toks)
-    n_words = sum(1 for t in toks if t.text.isalpha())
-    want = min(len(cands), max(1, round(strength * n_words))) if cands else 0
+    want = min(len(cands), max(1, round(strength * _words(toks)))) if cands else 0
     picked = sorted(rng.sample(cands, want))
     out = []
     for i, synonyms in picked:
@@ -241,7 +244,10 @@ def perturb_many(texts: list[str], *, n: int = 1, seed: int = 0, strength: float
             clean.append(None)
     good = [t for t in clean if t is not None]
     toks = analyze_many(good)
-    drawn = [[_draw(t, tk, seed, v, strength) for v in range(n)] for t, tk in zip(good, toks, strict=True)]
+    drawn = []
+    for t, tk in zip(good, toks, strict=True):
+        cands = _candidates(t, tk)  # the same for every variant
+        drawn.append([_draw(t, tk, cands, seed, v, strength) for v in range(n)])
     if keep_safety and good:
         drawn = _keep_levels(good, toks, drawn)
     made = iter(zip(good, toks, drawn, strict=True))
@@ -251,7 +257,7 @@ def perturb_many(texts: list[str], *, n: int = 1, seed: int = 0, strength: float
             out.append([Perturbation(str(raw), str(raw), (), 0)] * n)
             continue
         t, tk, variants = next(made)
-        words = sum(1 for x in tk if x.text.isalpha())
+        words = _words(tk)
         row = []
         for reps in variants:
             text, aligned = _apply(t, tk, reps)
