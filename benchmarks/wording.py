@@ -217,14 +217,15 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     def run(texts: list[str], n: list[int], seed: int) -> list[list[str]]:
         def generate(p: list[str], ln: list[int], s: int) -> Any:
             p = substitute(p) if substitute is not None else p
-            return gen.generate(p, ln, seed=s, guidance=guidance, steps=steps).features
+            return gen.generate(p, ln, seed=s, guidance=guidance, steps=steps, sampler=args.sampler).features
 
         motions, _ = call_generator(generate, texts, n, seed * 1000, args.batch, length_sorted=True)
         return judge.predict(motions, k=3)
 
     store: dict[str, Any] = {
         "model": args.model, "generator": f"{gen.path.name} (step {gen.step})",
-        "guidance": guidance, "steps": steps, "precision": args.precision, "seeds": 0, "judge": str(args.judge.name),
+        "guidance": guidance, "steps": steps, "sampler": args.sampler, "precision": args.precision, "seeds": 0,
+        "judge": str(args.judge.name),
         "lengths": lengths, "out_of_corpus_frames": OUT_OF_CORPUS_FRAMES,
         "prompts": _without_kit_text(prompts), "out_of_corpus": _without_kit_text(outs),
         "corpus_split": corpus_split, "corpus": [{"id": s.id, "contents": c} for s, c in corpus],
@@ -237,7 +238,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                 "corpus_split", "corpus", "substitute_nearest")
         old.setdefault("substitute_nearest", None)
         old.setdefault("steps", gen.default_steps)  # stores from before --steps used the bundle's
-        if any(old.get(k) != store[k] for k in same + ("steps",)):
+        old.setdefault("sampler", "ddpm")  # and before --sampler, DDPM
+        if any(old.get(k) != store[k] for k in same + ("steps", "sampler")):
             raise SystemExit(f"{args.store} was measured with other settings or prompts; remove it or drop --resume")
         store["per_seed"], store["seconds"] = old["per_seed"][: args.seeds], old["seconds"]
         store.update(seeds=len(store["per_seed"]), machine=old.get("machine"), command=old.get("command"))
@@ -431,7 +433,8 @@ def coverage_table(stores: list[dict[str, Any]], counts: dict[str, int]) -> str:
 
 
 def _steps(store: dict[str, Any]) -> str:
-    return str(store.get("steps", "bundle's"))  # stores from before --steps sampled with the bundle's steps
+    steps = str(store.get("steps", "bundle's"))  # stores from before --steps sampled with the bundle's steps
+    return steps if store.get("sampler", "ddpm") == "ddpm" else f"{steps} {store['sampler']}"
 
 
 def report(stores: list[dict[str, Any]], counts: dict[str, int] | None = None) -> str:
@@ -516,6 +519,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     m.add_argument("--model", default="dip")
     m.add_argument("--guidance", type=float)
     m.add_argument("--steps", type=int, help="sampling steps (default: the bundle's)")
+    m.add_argument("--sampler", choices=("ddpm", "ddim"), default="ddpm")
     m.add_argument("--precision", default="bf16")
     m.add_argument("--seeds", type=int, default=5)
     m.add_argument("--batch", type=int, default=64)

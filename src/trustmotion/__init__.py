@@ -25,6 +25,13 @@ def generate(*args: Any, **kwargs: Any) -> Any:
     return _generate(*args, **kwargs)
 
 
+def edit(*args: Any, **kwargs: Any) -> Any:
+    """See trustmotion.methods.edit.edit: in-betweening, completion, body-part editing, root-path control."""
+    from trustmotion.methods.edit import edit as _edit
+
+    return _edit(*args, **kwargs)
+
+
 def load_generator(*args: Any, **kwargs: Any) -> Any:
     """See trustmotion.generation.pipeline.load_generator."""
     from trustmotion.generation.pipeline import load_generator as _load

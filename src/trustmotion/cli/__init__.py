@@ -37,6 +37,7 @@ COMMAND_MODULES = [
     "trustmotion.cli.evaluate",
     "trustmotion.cli.train",
     "trustmotion.cli.generate",
+    "trustmotion.cli.edit",
     "trustmotion.cli.render",
     "trustmotion.cli.reward",
     "trustmotion.cli.serve",

@@ -175,6 +175,21 @@ def sample_ddim(
     return _loop(step, denoise, shape, schedule, cond, mask, generator, step_hook, callback, x_init)
 
 
+def chain_hooks(*hooks: StepHook | None) -> StepHook | None:
+    """One step hook running ``hooks`` in order, each on the x the one before returned (None ones skipped):
+    guidance first and constraints last, so what a constraint puts back stays put."""
+    given = [h for h in hooks if h is not None]
+    if len(given) <= 1:
+        return given[0] if given else None
+
+    def chained(x: Tensor, t: Tensor, i: int, x0_hat: Tensor) -> Tensor:
+        for h in given:
+            x = h(x, t, i, x0_hat)
+        return x
+
+    return chained
+
+
 SAMPLERS = {"ddpm": sample_ddpm, "ddim": sample_ddim}
 
 
@@ -194,4 +209,4 @@ def make_sampler(name: str, schedule: Schedule, steps: int | None = None, **kwar
     return sampler
 
 
-__all__ = ["sample_ddpm", "sample_ddim", "make_sampler", "SAMPLERS", "Denoiser", "StepHook", "Callback"]
+__all__ = ["sample_ddpm", "sample_ddim", "make_sampler", "chain_hooks", "SAMPLERS", "Denoiser", "StepHook", "Callback"]

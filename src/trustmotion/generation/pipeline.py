@@ -35,6 +35,10 @@ class MotionBatch:
     timings: dict[str, float] = field(default_factory=dict)
     prompts: list[list[str]] | None = None  # per-chunk prompts (DiP), when given
     safety: list[dict] | None = None  # the prompt gate's verdicts (generation.gate.GateVerdict.to_json), if gated
+    edit: dict[str, Any] | None = None  # an edit's mode, constraint errors per motion and its path (methods.edit)
+    # per motion (yaw about +Y in radians, x, z in metres): where joints() puts it on the floor; features always
+    # start at the origin facing +Z (None: there)
+    placement: list[tuple[float, float, float]] | None = None
 
     @property
     def lengths(self) -> list[int]:
@@ -43,7 +47,13 @@ class MotionBatch:
     def joints(self) -> list[np.ndarray]:
         from trustmotion.motion.features import features_to_joints
 
-        return [features_to_joints(f).astype(np.float32) for f in self.features]
+        joints = [features_to_joints(f).astype(np.float32) for f in self.features]
+        for k, (yaw, x, z) in enumerate(self.placement or []):
+            j = joints[k]
+            c, s = np.cos(yaw), np.sin(yaw)
+            jx, jz = j[..., 0].copy(), j[..., 2].copy()
+            j[..., 0], j[..., 2] = jx * c + jz * s + x, -jx * s + jz * c + z
+        return joints
 
     def planned_paths(self, out_dir: str | Path, video: str | None = "mp4") -> dict[str, Any]:
         """The files ``save(out_dir, video=...)`` writes (``results``, ``joints``, ``bvh`` and ``video`` lists)."""
@@ -75,6 +85,8 @@ class MotionBatch:
                     p.unlink()
         joints = self.joints()
         metadata = {"generator": "trustmotion", "fps": self.fps, "safety": self.safety}
+        if self.edit is not None:
+            metadata["edit"] = self.edit
         save_results(planned["results"], joints, self.texts, self.lengths, overwrite=overwrite, metadata=metadata)
         longest = max(self.lengths)
         padded = np.zeros((len(joints), longest, 22, 3), dtype=np.float32)
@@ -260,6 +272,25 @@ class Generator:
     def denormalise(self, x: torch.Tensor) -> torch.Tensor:
         return x * self.std + self.mean
 
+    def dip_prefix(self, prefix: Any, batch: int) -> torch.Tensor:
+        """DiP's first prefix, normalised (batch, P, 263), from un-normalised features: (P, 263) for every
+        sample or (batch, P, 263); fewer than P frames are padded in front with copies of the first."""
+        from trustmotion.motion.features import validate_features
+
+        if self.arch != "dip":
+            raise TrustmotionError("a prefix to continue from needs the DiP model (model \"dip\")")
+        x = torch.as_tensor(np.asarray(validate_features(prefix, "prefix"), dtype=np.float32))
+        if x.ndim == 2:
+            x = x.expand(batch, *x.shape)
+        if x.ndim != 3 or x.shape[0] != batch or x.shape[1] < 1:
+            raise TrustmotionError(f"prefix: expected ({batch}, frames, 263) or (frames, 263) features, "
+                                   f"got {tuple(x.shape)}")
+        p = int(self.model.prefix_len)
+        x = x[:, -p:]
+        if x.shape[1] < p:
+            x = torch.cat([x[:, :1].expand(batch, p - x.shape[1], x.shape[2]), x], 1)
+        return ((x - self.mean) / self.std).contiguous()
+
     def generate(
         self,
         prompts: Sequence[str | Sequence[str]],
@@ -272,8 +303,12 @@ class Generator:
         sampler: str = "ddpm",
         step_hook: Callable[..., torch.Tensor] | None = None,
         progress: Callable[[int, int], None] | None = None,
+        prefix: Any = None,
     ) -> MotionBatch:
         """One motion per prompt; a prompt may be a list (one per 40-frame chunk, DiP only).
+
+        ``prefix`` (DiP only): un-normalised features (P, 263) or (B, P, 263) the motions continue from instead
+        of the standing rest pose (``dip_prefix``); they are not part of the returned motions.
 
         ``seed`` a list: the batch stacks independent requests, request ``g`` being the next ``rows_per_seed[g]``
         prompts (default one each) with seed ``seed[g]``; each gets the motions it would get generated alone
@@ -300,6 +335,7 @@ class Generator:
                     raise TrustmotionError("an empty list of per-chunk prompts was given")
                 clean.append([check_prompt(q, tok) for q in p])
         self.check_lengths(lengths)
+        first = None if prefix is None else self.dip_prefix(prefix, len(clean))
         guidance = self.default_guidance if guidance is None else float(guidance)
         steps = self.default_steps if steps is None else int(steps)
         schedule = cosine_schedule(int(self.config["diffusion"]["num_steps"]))
@@ -325,7 +361,7 @@ class Generator:
 
                 x = dip_generate(
                     self.model, sample, clean, max(int(n) for n in lengths), encode=self.encoder.encode,
-                    rest_pose=self.rest_pose, guidance=guidance, generator=gen,
+                    prefix=first, rest_pose=self.rest_pose, guidance=guidance, generator=gen,
                     precision=self.precision, **kwargs,
                 )
             else:

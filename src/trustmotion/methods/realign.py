@@ -291,8 +291,9 @@ class ReAlign:
         return self.config if self.config is not None else ReAlignConfig.for_generator(gen.arch)
 
     def hook(self, gen: Any, prompts: Sequence[str | Sequence[str]], lengths: Sequence[int],
-             steps: int | None = None) -> ReAlignGuide:  # fmt: skip
-        """A fresh guide for one ``gen.generate(prompts, lengths, steps=steps, step_hook=...)`` call."""
+             steps: int | None = None, prefix: Any = None) -> ReAlignGuide:  # fmt: skip
+        """A fresh guide for one ``gen.generate(prompts, lengths, steps=steps, step_hook=..., prefix=prefix)``
+        call (``prefix``: DiP's un-normalised first prefix, default the rest pose)."""
         from trustmotion.diffusion.schedule import cosine_schedule, respace
         from trustmotion.generation.pipeline import check_prompt
 
@@ -305,20 +306,27 @@ class ReAlign:
         device = getattr(gen, "device", None)
         if device is not None and self.reward.device != device:  # the gradient is taken where the sample is
             self.reward.to(device)
-        prefix = None
+        first = None
         if gen.arch == "dip":
             p = int(gen.model.prefix_len)
-            prefix = gen.rest_pose.float().expand(len(clean), p, gen.rest_pose.shape[0]).clone()
+            first = (gen.rest_pose.float().expand(len(clean), p, gen.rest_pose.shape[0]).clone() if prefix is None
+                     else gen.dip_prefix(prefix, len(clean)))
+        elif prefix is not None:
+            gen.dip_prefix(prefix, len(clean))  # its clear error
         return ReAlignGuide(self.reward, clean, schedule=schedule, gen_mean=gen.mean, gen_std=gen.std,
                             encode=gen.encoder.encode, config=self.config_for(gen), index=self.index,
-                            lengths=None if prefix is not None else lengths, prefix=prefix)
+                            lengths=None if first is not None else lengths, prefix=first)
 
     def generate(self, gen: Any, prompts: Sequence[str | Sequence[str]], lengths: Sequence[int], *,
                  steps: int | None = None, **kwargs: Any) -> Any:  # fmt: skip
         """``gen.generate`` with ReAlign guidance (a MotionBatch); the guide used is kept in ``last_guide``
-        (its ``trace`` of rewards per step and ``retrieved`` ids, for reports)."""
-        self.last_guide = self.hook(gen, prompts, lengths, steps)
-        return gen.generate(prompts, lengths, steps=steps, step_hook=self.last_guide, **kwargs)
+        (its ``trace`` of rewards per step and ``retrieved`` ids, for reports). A ``step_hook`` given (an edit's
+        constraint) runs after the guidance at every step."""
+        from trustmotion.diffusion.samplers import chain_hooks
+
+        self.last_guide = self.hook(gen, prompts, lengths, steps, prefix=kwargs.get("prefix"))
+        hook = chain_hooks(self.last_guide, kwargs.pop("step_hook", None))
+        return gen.generate(prompts, lengths, steps=steps, step_hook=hook, **kwargs)
 
 
 def default_reward_path() -> Path:
