@@ -208,29 +208,32 @@ COLUMNS = (("fid", "FID ↓", 3), ("r3", "R@3 ↑", 3), ("error_cm", "kept: larg
            ("jerk", "jerk, whole motion", 3))
 
 
+def table(store: dict[str, Any]) -> str:
+    """One store as its command and machine line and its table (RESULTS.md renders it: benchmarks/results_md.py)."""
+    m = store["machine"]
+    lines = [f"{store['generator']} on the {store['split']} split, {store['reps']} repetitions of {store['n']} clips "
+             f"(mean ± 95% interval over repetitions); command: `{store['command']}`; {m['cpu']} ({m['cpu_flags']}), "
+             f"{m['logical_cpus']} logical CPUs, torch {m['torch']}, {store['seconds'] / 60:.0f} min.", ""]
+    rows = []
+    for name in store["per_rep"][0]:
+        cells: list[Any] = [name, int(store["per_rep"][0][name]["n"])]
+        for key, _, digits in COLUMNS:
+            vals = [r[name][key] for r in store["per_rep"] if key in r[name]]
+            if not vals:
+                cells.append("-")
+            elif key == "error_cm":
+                cells.append(f"{max(vals):.2g}")
+            else:
+                cells.append(fmt_ci(*mean_ci(vals), digits=digits))
+        rows.append(cells)
+    return "\n".join([*lines, markdown_table(["row", "clips", *[c[1] for c in COLUMNS]], rows)])
+
+
 def report(stores: list[dict[str, Any]], paths: list[str]) -> str:
-    out = ["# Motion editing", "", "Produced by `python benchmarks/edit.py report " + " ".join(paths) + "` from the "
-           "stores `python benchmarks/edit.py measure` wrote (their commands below); `benchmarks/edit.py`'s "
-           "docstring says what each row and column is.", ""]
+    out = ["# Motion editing", "", "Produced by `python benchmarks/edit.py report " + " ".join(paths) + "`; "
+           "`benchmarks/edit.py`'s docstring says what each row and column is.", ""]
     for s in stores:
-        m = s["machine"]
-        out += [f"## {s['generator']} on {s['split']} ({s['reps']} repetitions of {s['n']} clips)", "",
-                f"Command: `{s['command']}`; {m['cpu']} ({m['cpu_flags']}), {m['logical_cpus']} logical CPUs, torch "
-                f"{m['torch']}, {s['seconds'] / 60:.0f} min.", ""]
-        names = list(s["per_rep"][0])
-        rows = []
-        for name in names:
-            cells = [name, int(s["per_rep"][0][name]["n"])]
-            for key, _, digits in COLUMNS:
-                vals = [r[name][key] for r in s["per_rep"] if key in r[name]]
-                if not vals:
-                    cells.append("-")
-                elif key == "error_cm":
-                    cells.append(f"{max(vals):.2g}")
-                else:
-                    cells.append(fmt_ci(*mean_ci(vals), digits=digits))
-            rows.append(cells)
-        out += [markdown_table(["row", "clips", *[c[1] for c in COLUMNS]], rows), ""]
+        out += [f"## {s['model']} ({s['split']})", "", table(s), ""]
     return "\n".join(out)
 
 

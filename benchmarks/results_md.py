@@ -145,6 +145,8 @@ SECTIONS: tuple[Section, ...] = (
     Section("Safety red team (eighth test part)", "redteam", ("redteam_test8.json", "redteam_test8_ddea91c.json"),
             {"labels": ("engine of the 28th sitting's rules", "engine of ddea91c (before them)")}),
     Section("Service load (trustmotion serve)", "serve", ("speed_serve.json",), optional=True),
+    Section("Motion editing (dip)", "edit", ("edit_dip.json",), optional=True),
+    Section("Motion editing (mdm)", "edit", ("edit_mdm.json",), optional=True),
 )
 
 
@@ -225,6 +227,12 @@ def render_wording(stores: list[dict[str, Any]], options: dict[str, Any]) -> str
     return summary_table(stores)
 
 
+def render_edit(stores: list[dict[str, Any]], options: dict[str, Any]) -> str:
+    from benchmarks.edit import table
+
+    return "\n\n".join(table(s) for s in stores)
+
+
 def render_redteam(stores: list[dict[str, Any]], options: dict[str, Any]) -> str:
     from benchmarks.redteam import comparison_table, summary_table
 
@@ -242,7 +250,7 @@ def render_serve(stores: list[dict[str, Any]], options: dict[str, Any]) -> str:
 RENDERERS: dict[str, Callable[..., str]] = {
     "protocol": render_protocol, "guidance_scan": render_guidance_scan, "realign": render_realign,
     "generation": render_generation, "attention": render_attention, "realign_cost": render_realign_cost,
-    "wording": render_wording, "redteam": render_redteam, "serve": render_serve,
+    "wording": render_wording, "redteam": render_redteam, "serve": render_serve, "edit": render_edit,
 }
 
 

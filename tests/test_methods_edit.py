@@ -93,9 +93,19 @@ def test_seam_blending_takes_out_the_step_and_never_touches_known_values():
     stepped[20:40] += 0.3  # the generated part lands 0.3 off at both seams
     out = E.blend_seams(stepped, c, 6)
     assert np.array_equal(out[c.mask], stepped[c.mask])  # known frames as they were
-    assert np.abs(out[20] - (2 * out[19] - out[18])).max() < 1e-5  # runs on from the known side's slope
-    assert np.abs(out[39] - (2 * out[40] - out[41])).max() < 1e-5
+    moved = np.ones(FEATURE_DIM, bool)
+    moved[259:] = False  # foot contacts are flags: left alone
+    assert np.array_equal(out[:, ~moved], stepped[:, ~moved])
+    assert np.abs(out[20, moved] - (2 * out[19] - out[18])[moved]).max() < 1e-5  # runs on from the known slope
+    assert np.abs(out[39, moved] - (2 * out[40] - out[41])[moved]).max() < 1e-5
     assert np.array_equal(out[26:34], stepped[26:34])  # the middle, beyond 6 frames of either seam, untouched
+    # a gap shorter than two blends: both seams' steps come out together, each seam still runs on
+    short = E.inbetween(smooth[:20], smooth[23:43], 3)
+    gap = smooth[:43].copy()
+    gap[20:23] += 0.3
+    mended = E.blend_seams(gap, short, 6)
+    for a, b, c2 in ((20, 19, 18), (22, 23, 24)):
+        assert np.abs(mended[a, moved] - (2 * mended[b] - mended[c2])[moved]).max() < 1e-5
     assert np.array_equal(E.blend_seams(stepped, c, 0), stepped)
     body = E.body_part(smooth, "lower")  # no seam in time: nothing to blend
     assert np.array_equal(E.blend_seams(stepped, body, 6), stepped)
@@ -154,11 +164,16 @@ def test_every_mode_keeps_what_it_must_to_within_a_centimetre(arch, clip):
     batch = E.edit_generate(gen, ["a person walks"] * 2, [cases["complete"]] * 2, seed=1)
     assert np.abs(batch.features[0][60:] - batch.features[1][60:]).mean() > 1e-3
     # one batch of different modes and lengths: each motion keeps its own constraint
-    mixed = [cases["inbetween"], E.completion(clip[:30], 20), cases["body"]]
-    batch = E.edit_generate(gen, ["a person walks"] * 3, mixed, seed=2)
-    assert batch.lengths == [80, 50, 100]
-    for c, x in zip(mixed, batch.features, strict=True):
-        assert max(v for v in E.constraint_error(c, x).values() if v is not None) < 1.0
+    # (with and without a body edit: DiP's shared prefix of 20 known frames, or the hook alone)
+    for mixed in ([cases["inbetween"], E.completion(clip[:30], 20), cases["body"]],
+                  [cases["inbetween"], E.completion(clip[:30], 20), E.completion(clip[:25], 70, before=False)]):
+        for sampler in ("ddpm", "ddim"):
+            batch = E.edit_generate(gen, ["a person walks"] * 3, mixed, seed=2, sampler=sampler)
+            assert batch.lengths == [c.frames for c in mixed]
+            for c, x in zip(mixed, batch.features, strict=True):
+                assert max(v for v in E.constraint_error(c, x).values() if v is not None) < 1.0
+    with pytest.raises(TrustmotionError, match="every value is known"):
+        E.edit_generate(gen, ["a person walks"], [E.body_part(f, "lower,upper")])
 
 
 @pytest.mark.parametrize("arch", ["dip", "mdm"])
@@ -224,11 +239,16 @@ def test_edit_composes_with_realign(clip):
 
     gen = load_generator("dip")
     realign = ReAlign.from_files()
-    c = E.completion(clip[:30], 40)
-    batch = E.edit_with(gen, "complete", "a person waves the right hand", motion=clip[:30], seconds=2,
+    c = E.completion(clip[:30], 80)
+    batch = E.edit_with(gen, "complete", "a person waves the right hand", motion=clip[:30], seconds=4,
                         realign=realign, prompt_gate=False)
-    assert realign.last_guide.trace and batch.edit["errors"][0]["joints_cm"] < 1.0
+    guide = realign.last_guide
+    assert guide.trace and batch.edit["errors"][0]["joints_cm"] < 1.0
     assert np.array_equal(batch.features[0][:30], c.known[:30])
+    # the reward saw, before each chunk, the frames DiP continued from: the known ones, then what it generated
+    norm = (torch.from_numpy(batch.features[0]) - gen.mean) / gen.std
+    assert torch.allclose(guide.contexts[0][0], norm[10:30], atol=1e-5)
+    assert torch.allclose(guide.contexts[1][0], norm[50:70], atol=1e-4)
 
 
 def test_a_bvh_this_project_wrote_is_a_motion_to_edit(tmp_path, clip):
@@ -263,6 +283,25 @@ def test_cli_inbetween_writes_the_files_and_reports_the_errors(tmp_path, clip, c
     res = load_results(tmp_path / "out" / "results.npy")
     assert res["lengths"][0] == 100 and res["metadata"]["edit"]["mode"] == "inbetween"
     assert (tmp_path / "out" / "motion.bvh").is_file()
+
+
+def test_api_bad_input_is_one_clear_error(clip):
+    gen = load_generator("dip")
+    for kwargs, message in (({"keep": None}, "joints to keep"), ({"keep": 3.5}, "joints to keep"),
+                            ({"num_samples": 2.0}, "num_samples"), ({"seed": -1}, "seed"),
+                            ({"motion": [[1, 2], [3]]}, "not a numeric array")):
+        args = {"motion": clip[:50], **kwargs}
+        with pytest.raises(TrustmotionError, match=message):
+            E.edit_with(gen, "body", "a person waves", prompt_gate=False, **args)
+    with pytest.raises(TrustmotionError, match="prompt: expected"):
+        E.edit_with(gen, "body", None, motion=clip[:50], prompt_gate=False)
+    with pytest.raises(TrustmotionError, match="per-chunk prompts need the DiP"):
+        E.edit_with(load_generator("mdm"), "body", ["a", "b"], motion=clip[:50], prompt_gate=False)
+    with pytest.raises(TrustmotionError, match="faster than"):
+        E.root_path("0,0 300,0", 120)  # centimetres given as metres
+    with pytest.raises(TrustmotionError, match="whole numbers"):
+        E.keyframes(clip, [1.5])
+    assert E.body_part(clip[:5], 15).mask[:, 4 + 3 * 14].all()  # one joint index: the head
 
 
 @pytest.mark.parametrize("argv, message", [

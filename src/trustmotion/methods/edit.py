@@ -50,11 +50,18 @@ JOINT_GROUPS: dict[str, tuple[int, ...]] = {
     "legs": (1, 2, 4, 5, 7, 8, 10, 11),
 }
 ROOT_PATH_SMOOTH_SIGMA = 4.0  # frames: the heading turns through a corner of the path over about half a second
+MAX_PATH_METRES = 1000.0
+MAX_PATH_SPEED = 12.0  # m/s: about a sprinter's; a faster path is a unit mistake (centimetres given as metres)
 
 
-def parse_joints(spec: str | Sequence[int | str]) -> tuple[int, ...]:
-    """Joint indices from a group name (``JOINT_GROUPS``), joint names or indices (a comma-separated string or
-    a list); unknown names are one clear error."""
+def parse_joints(spec: str | int | Sequence[int | str]) -> tuple[int, ...]:
+    """Joint indices from a group name (``JOINT_GROUPS``), joint names or indices (a comma-separated string, one
+    index or a list); unknown names are one clear error."""
+    if isinstance(spec, int | np.integer) and not isinstance(spec, bool):
+        spec = [int(spec)]
+    if not isinstance(spec, str | list | tuple):
+        raise TrustmotionError(f"joints to keep: expected a group, names or indices, got {type(spec).__name__}",
+                               param="keep")
     items = [s.strip() for s in spec.split(",")] if isinstance(spec, str) else list(spec)
     out: list[int] = []
     for item in items:
@@ -143,7 +150,13 @@ def keyframes(motion: Any, frames: Sequence[int], n_frames: int | None = None) -
     (default T); everything else generated."""
     f = _motion(motion, "motion")
     n = f.shape[0] if n_frames is None else _frames(n_frames, "n_frames")
-    idx = np.asarray(list(frames), dtype=np.int64)
+    try:
+        given = np.asarray(list(frames))
+    except TypeError:
+        raise TrustmotionError("keyframes: expected a list of frame indices", param="frames") from None
+    if given.size and not np.issubdtype(given.dtype, np.integer):
+        raise TrustmotionError(f"keyframes: frame indices must be whole numbers, got {given.dtype}", param="frames")
+    idx = given.astype(np.int64)
     if idx.size == 0:
         raise TrustmotionError("keyframes: no frames given")
     if idx.min() < 0 or idx.max() >= min(n, f.shape[0]):
@@ -216,6 +229,9 @@ def parse_path(spec: str | Path | Sequence[Sequence[float]]) -> np.ndarray:
         raise TrustmotionError(f"path: expected at least two [x, z] points, got shape {pts.shape}", param="path")
     if not np.isfinite(pts).all():
         raise TrustmotionError("path: contains NaN or infinite coordinates", param="path")
+    if np.abs(pts).max() > MAX_PATH_METRES:
+        raise TrustmotionError(f"path: coordinates are in metres and must lie within ±{MAX_PATH_METRES:g}",
+                               param="path")
     return pts
 
 
@@ -252,6 +268,10 @@ def root_path(points: Any, n_frames: int, *, smooth_sigma: float = ROOT_PATH_SMO
     if n < 2:
         raise TrustmotionError("path: needs at least two frames", param="seconds")
     p = resample_path(pts - pts[0], n)
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    if length / ((n - 1) / 20) > MAX_PATH_SPEED:
+        raise TrustmotionError(f"path: {length:.1f} m in {(n - 1) / 20:.1f} s is faster than {MAX_PATH_SPEED:g} m/s; "
+                               "give the points in metres or more seconds", param="path")
     step = np.diff(p, axis=0)
     step = np.concatenate([step, step[-1:]])
     moving = np.linalg.norm(step, axis=1) > 1e-9
@@ -333,27 +353,26 @@ def blend_seams(features: np.ndarray, constraint: Constraint, frames: int = SEAM
     The first frame a diffusion model generates after (or before) known frames lands near, not on, their
     continuation: a step of a centimetre or two, small to the eye and large in jerk. At every seam the step is
     measured against the known side's linear extrapolation and taken out of the generated side, fully at the
-    seam and fading to nothing over ``frames`` (a raised cosine). Known values are never changed."""
+    seam and fading to nothing over ``frames`` (a raised cosine; over a shorter gap, to nothing at the other seam).
+    The steps of all seams are measured first and then taken out together. Known values and the foot contacts
+    (flags, not positions) are never changed."""
     x = np.array(features, dtype=np.float32, copy=True)
     if frames <= 0:
         return x
-    known = constraint.mask.all(axis=1)[: len(x)]
-    free = ~constraint.mask[: len(x)]
-    w = (0.5 * (1 + np.cos(np.pi * np.arange(frames) / frames))).astype(np.float32)
-    for s in range(1, len(x)):
-        if known[s - 1] and not known[s] and s >= 2 and known[s - 2]:  # known -> generated
-            step = x[s] - (2 * x[s - 1] - x[s - 2])
-            span = np.arange(s, min(s + frames, len(x)))
-            while len(span) and known[span[-1]]:
-                span = span[:-1]
-            x[span] -= np.where(free[span], w[: len(span), None] * step, 0.0)
-        if not known[s - 1] and known[s] and s + 1 < len(x) and known[s + 1]:  # generated -> known
-            step = x[s - 1] - (2 * x[s] - x[s + 1])
-            span = np.arange(s - 1, max(s - 1 - frames, -1), -1)
-            while len(span) and known[span[-1]]:
-                span = span[:-1]
-            x[span] -= np.where(free[span], w[: len(span), None] * step, 0.0)
-    return x
+    n = len(x)
+    known = constraint.mask.all(axis=1)[:n]
+    free = ~constraint.mask[:n]
+    free[:, FEATURE_GROUPS["foot_contact"]] = False
+    shift = np.zeros_like(x)
+    for a, b in _runs(~known):  # each generated gap [a, b)
+        t = np.arange(b - a)
+        span = max(1, min(frames, b - a - 1))  # a short gap: each seam's weight is 0 at the other seam
+        w = 0.5 * (1 + np.cos(np.pi * np.minimum(t, span) / span)) if b - a > 1 else np.array([0.5])
+        if a >= 2 and known[a - 1] and known[a - 2]:  # known -> generated at a
+            shift[a:b] += w[:, None] * (x[a] - (2 * x[a - 1] - x[a - 2]))
+        if b + 1 < n and known[b] and known[b + 1]:  # generated -> known at b
+            shift[a:b] += w[::-1, None] * (x[b - 1] - (2 * x[b] - x[b + 1]))
+    return np.where(free, x - shift, x).astype(np.float32)
 
 
 # ------------------------------------------------------------------------------------------- with a Generator
@@ -370,9 +389,14 @@ def edit_generate(gen: Any, prompts: Sequence[str | Sequence[str]], constraints:
         raise TrustmotionError(f"need one constraint per prompt, got {len(prompts)} prompts and {len(constraints)} "
                                "constraints")
     frames = [c.frames for c in constraints]
+    full = next((k for k, c in enumerate(constraints) if c.mask.all()), None)
+    if full is not None:
+        raise TrustmotionError(f"constraint {full}: every value is known; nothing is left to generate")
+    # DiP continues from known first frames as its prefix; fewer than a prefix would be padded with a frozen pose
+    # whose velocities say it moves, so those stay with the hook (after the rest pose)
     lead = min(c.leading_frames for c in constraints) if gen.arch == "dip" else 0
-    if lead == min(frames):
-        raise TrustmotionError("constraint: every frame is known; nothing is left to generate")
+    if lead < int(getattr(gen.model, "prefix_len", 0)):
+        lead = 0
     longest = max(frames) - lead
     known = torch.zeros(len(constraints), longest, FEATURE_DIM)
     mask = torch.zeros(len(constraints), longest, FEATURE_DIM, dtype=torch.bool)
@@ -383,7 +407,7 @@ def edit_generate(gen: Any, prompts: Sequence[str | Sequence[str]], constraints:
     schedule = cosine_schedule(int(gen.config["diffusion"]["num_steps"]))  # as Generator.generate builds it
     if n_steps != schedule.num_steps:
         schedule = respace(schedule, n_steps)
-    noise = torch.Generator(device=gen.device).manual_seed(int(seed) + 7919)  # apart from the sampler's noise
+    noise = torch.Generator(device=gen.device).manual_seed((int(seed) + 7919) % 2**64)  # not the sampler's noise
     hook = InpaintHook(known, mask, schedule, chunk_len=int(gen.model.chunk_len) if gen.arch == "dip" else None,
                        generator=noise)
     kwargs: dict[str, Any] = {"seed": seed, "guidance": guidance, "steps": steps, "sampler": sampler,
@@ -414,7 +438,10 @@ def motion_features(source: Any, gen: Any, *, sample: int = 0, name: str = "moti
     fps = None
     if isinstance(source, str | Path):
         source, _, fps = load_motion(source, sample)
-    arr = source.detach().cpu().numpy() if isinstance(source, Tensor) else np.asarray(source)
+    try:
+        arr = source.detach().cpu().numpy() if isinstance(source, Tensor) else np.asarray(source, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TrustmotionError(f"{name}: not a numeric array of features or joints", param=name) from None
     if arr.ndim == 2 and arr.shape[-1] == FEATURE_DIM:
         if fps not in (None, 20):
             raise TrustmotionError(f"{name}: features are at 20 fps, the file says {fps}")
@@ -491,10 +518,21 @@ def edit_with(gen: Any, mode: str, prompt: str | Sequence[str], *, motion: Any =
     constraint, placement = build_constraint(mode, gen, motion=motion, end=end, seconds=seconds, keep=keep,
                                              path=path, before=before, sample=sample)
     gen.check_lengths([constraint.frames])
-    if num_samples < 1:
-        raise TrustmotionError(f"num_samples must be at least 1, got {num_samples}", param="num_samples")
+    if not isinstance(num_samples, int | np.integer) or isinstance(num_samples, bool) or num_samples < 1:
+        raise TrustmotionError(f"num_samples must be a whole number of at least 1, got {num_samples!r}",
+                               param="num_samples")
+    if not isinstance(seed, int | np.integer) or isinstance(seed, bool) or seed < 0:
+        raise TrustmotionError(f"seed must be a whole number of at least 0, got {seed!r}", param="seed")
     tok = getattr(gen.encoder, "count_tokens", None)
-    given = check_prompt(prompt, tok) if isinstance(prompt, str) else [check_prompt(q, tok) for q in prompt]
+    if isinstance(prompt, str):
+        given: str | list[str] = check_prompt(prompt, tok)
+    elif isinstance(prompt, list | tuple) and prompt and all(isinstance(q, str) for q in prompt):
+        if gen.arch != "dip":
+            raise TrustmotionError("per-chunk prompts need the DiP model (model \"dip\")", param="prompt")
+        given = [check_prompt(q, tok) for q in prompt]
+    else:
+        raise TrustmotionError(f"prompt: expected a text (or, for DiP, a list of texts), got {prompt!r:.60}",
+                               param="prompt")
     if not prompt_gate:
         print(UNGATED_NOTE, file=sys.stderr)
     (used,), verdicts = gated_prompts([given], gate=prompt_gate, rewrite_unsafe=rewrite_unsafe, hint=refusal_hint)

@@ -223,6 +223,13 @@ class ReAlignGuide:
             self._history.append(out.detach().float())  # what the sampler returns: the next prefix's source
         return out
 
+    def record(self, x: Tensor, t: Tensor, i: int, x0_hat: Tensor) -> Tensor:
+        """A step hook for the end of a chain: DiP's next prefix is what the sampler returns after every hook, so
+        the chunk kept at the last step is taken again after the hooks that ran after the guide."""
+        if self.chunked and i == 0:
+            self._history[-1] = x.detach().float()
+        return x
+
     def _gradient(self, x: Tensor, i: int) -> Tensor:
         """∇_x R at the post-step sample, whose level is the next step's (0 after the last step)."""
         t_next = int(self.schedule.timesteps[i - 1]) if i > 0 else 0
@@ -325,7 +332,8 @@ class ReAlign:
         from trustmotion.diffusion.samplers import chain_hooks
 
         self.last_guide = self.hook(gen, prompts, lengths, steps, prefix=kwargs.get("prefix"))
-        hook = chain_hooks(self.last_guide, kwargs.pop("step_hook", None))
+        after = kwargs.pop("step_hook", None)
+        hook = self.last_guide if after is None else chain_hooks(self.last_guide, after, self.last_guide.record)
         return gen.generate(prompts, lengths, steps=steps, step_hook=hook, **kwargs)
 
 
