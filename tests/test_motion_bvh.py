@@ -17,6 +17,7 @@ from trustmotion.motion.bvh import (
     read_bvh,
     resample_motion,
     write_bvh,
+    write_motion_bvh,
 )
 from trustmotion.motion.joint_map import bandai_joints
 from trustmotion.motion.skeleton import JOINT_NAMES
@@ -73,6 +74,22 @@ def test_reads_real_bandai_with_translation_channels(bandai_texts, tmp_path):
     assert np.array_equal(read_bvh(path).positions, m.positions)
     with path.open("rb") as fh:
         assert np.array_equal(read_bvh(fh, name="x").positions, m.positions)
+
+
+def test_any_skeleton_is_written_back_as_read(bandai_texts, tmp_path):
+    from trustmotion.errors import OutputExistsError
+
+    for name, text in bandai_texts.items():
+        m = parse_bvh(text, source=name)
+        path = write_motion_bvh(m, tmp_path / "again.bvh", overwrite=True)
+        again = read_bvh(path)
+        assert again.joint_names == m.joint_names and again.parents == m.parents
+        assert again.channels == m.channels and again.end_sites.keys() == m.end_sites.keys()
+        assert abs(again.fps - m.fps) < 1e-6 and np.abs(again.positions - m.positions).max() < 1e-4  # cm
+        frames = [0, m.n_frames - 1]
+        assert np.abs(_bvhio_positions(path, frames) - m.positions[frames]).max() < 1e-3
+    with pytest.raises(OutputExistsError):
+        write_motion_bvh(m, path)
 
 
 def test_resample_motion_keeps_bones_and_shared_frames(bandai_texts):

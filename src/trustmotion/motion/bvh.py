@@ -493,6 +493,75 @@ def write_bvh(
     return path
 
 
+def local_rotations(motion: Motion) -> np.ndarray:
+    """(T, J, 3, 3) local rotation matrices of a clip from its Euler channels."""
+    t, j = motion.rotations.shape[:2]
+    out = np.empty((t, j, 3, 3))
+    for k, order in enumerate(motion.rotation_orders):
+        out[:, k] = euler_to_matrix(motion.rotations[:, k, : len(order)], order)
+    return out
+
+
+def global_rotations(motion: Motion) -> np.ndarray:
+    """(T, J, 3, 3) global joint rotations of a clip (forward kinematics of its channels)."""
+    return forward_kinematics(motion.parents, motion.translations, local_rotations(motion))[1]
+
+
+def format_motion_bvh(motion: Motion) -> str:
+    """BVH text of any clip in its own skeleton: names, OFFSETs, channels (in their order), End Sites, Euler
+    angles and position channels as ``Motion`` holds them (position channels are the joint's local translation,
+    which is how ``parse_bvh`` reads them back). Joints are written depth first, children in index order."""
+    n = motion.n_joints
+    children = [[c for c in range(n) if motion.parents[c] == k] for k in range(n)]
+    roots = [k for k, p in enumerate(motion.parents) if p < 0]
+    if len(roots) != 1:
+        raise TrustmotionError(f"{motion.source}: a BVH has one root joint, this skeleton has {len(roots)}")
+    lines = ["HIERARCHY"]
+    cols: list[np.ndarray] = []
+
+    def emit(k: int, depth: int) -> None:
+        pad = "  " * depth
+        off = motion.offsets[k]
+        lines.append(f"{pad}{'ROOT' if depth == 0 else 'JOINT'} {motion.joint_names[k]}")
+        lines.append(f"{pad}{{")
+        lines.append(f"{pad}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
+        lines.append(f"{pad}  CHANNELS {len(motion.channels[k])} {' '.join(motion.channels[k])}".rstrip())
+        r = 0
+        for c in motion.channels[k]:
+            if c.endswith("position"):
+                cols.append(motion.translations[:, k, _AXES[c[0]]])
+            else:
+                cols.append(motion.rotations[:, k, r])
+                r += 1
+        for c in children[k]:
+            emit(c, depth + 1)
+        if k in motion.end_sites:
+            e = motion.end_sites[k]
+            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {e[0]:.6f} {e[1]:.6f} {e[2]:.6f}",
+                          f"{pad}  }}"])  # fmt: skip
+        lines.append(f"{pad}}}")
+
+    emit(roots[0], 0)
+    lines += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {1.0 / motion.fps:.9g}"]
+    frame = np.stack(cols, axis=1) if cols else np.zeros((motion.n_frames, 0))
+    buf = io.StringIO()
+    np.savetxt(buf, frame, fmt="%.6f", delimiter=" ")
+    return "\n".join(lines) + "\n" + buf.getvalue()
+
+
+def write_motion_bvh(motion: Motion, path: str | Path, overwrite: bool = False) -> Path:
+    """Write a clip in its own skeleton (``format_motion_bvh``); an existing file is kept unless ``overwrite``."""
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise OutputExistsError(path)
+    text = format_motion_bvh(motion)
+    try:
+        path.write_text(text)
+    except OSError as e:
+        raise TrustmotionError(f"{path}: cannot write BVH ({e.strerror or e})") from None
+    return path
+
+
 def resample_motion(motion: Motion, dst_fps: float = 20.0) -> Motion:
     """The clip at `dst_fps` (same duration, see motion.resample): three-axis rotations by slerp, translations
     linearly, positions by forward kinematics, so bones keep their length between source frames."""
