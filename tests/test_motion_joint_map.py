@@ -136,3 +136,66 @@ def test_bandai_joints_are_human_and_match_humanml3d_limbs(bandai_motions, h3d_r
     assert travel[2] > 3.0 and abs(travel[0]) < 0.5  # walks along +Z
     side = bandai_joints(bandai_motions[WANTED[0]])
     assert side[-1, 0, 0] - side[0, 0, 0] > 2.0  # walk-left goes to +X, the subject's left
+
+
+# ----------------------------------------------------------------------------------------- rig detection
+def test_joint_names_split_into_side_and_word():
+    from trustmotion.motion.joint_map import split_joint_name
+
+    cases = {
+        "mixamorig:LeftUpLeg": ("left", "upleg"), "mixamorig1:RightHand": ("right", "hand"),
+        "thigh_l": ("left", "thigh"), "UpperArm_R": ("right", "upperarm"), "L_Hip": ("left", "hip"),
+        "left_foot": ("left", "foot"), "hand.L": ("left", "hand"), "HandLeft": ("left", "hand"),
+        "LHipJoint": ("left", "hipjoint"), "RThumb": ("right", "thumb"), "LowerBack": (None, "lowerback"),
+        "LeftToe_End": ("left", "toeend"), "neck_01": (None, "neck01"), "Bip01 L Thigh": ("left", "thigh"),
+        "Hips": (None, "hips"), "upperarm_twist_01_l": ("left", "upperarmtwist01"),
+    }  # fmt: skip
+    assert {n: split_joint_name(n) for n in cases} == cases
+
+
+def _toy_rig(edges: list[tuple[str, str | None]]):
+    """A skeleton of unit-length bones from (joint, parent) pairs in order."""
+    from types import SimpleNamespace
+
+    names = [n for n, _ in edges]
+    parents = [-1 if p is None else names.index(p) for _, p in edges]
+    return SimpleNamespace(joint_names=names, parents=parents, translations=np.ones((2, len(names), 3)),
+                           end_sites={})  # fmt: skip
+
+
+def _cmu_like(spine: tuple[str, ...] = ("Spine", "Spine1")) -> list[tuple[str, str | None]]:
+    edges: list[tuple[str, str | None]] = [("Hips", None)]
+    for s in ("Left", "Right"):
+        edges += [(f"{s}UpLeg", "Hips"), (f"{s}Leg", f"{s}UpLeg"), (f"{s}Foot", f"{s}Leg"), (f"{s}ToeBase", f"{s}Foot")]
+    prev = "Hips"
+    for name in spine:
+        edges.append((name, prev))
+        prev = name
+    edges += [("Neck", prev), ("Head", "Neck")]
+    for s in ("Left", "Right"):
+        edges += [(f"{s}Shoulder", prev), (f"{s}Arm", f"{s}Shoulder"), (f"{s}ForeArm", f"{s}Arm"),
+                  (f"{s}Hand", f"{s}ForeArm")]
+    return edges
+
+
+def test_detect_rig_spine_rules_and_refusals():
+    from trustmotion.motion.joint_map import detect_rig
+
+    spec = detect_rig(_toy_rig(_cmu_like())).spec
+    assert spec[3] == "Spine" and spec[6] == Midpoint("Spine", "Spine1") and spec[9] == "Spine1"
+    assert spec[13] == "LeftShoulder"  # a collar with a length of its own is used as it is
+    spec = detect_rig(_toy_rig(_cmu_like(("S1", "S2", "S3", "S4", "S5")))).spec
+    assert (spec[3], spec[6], spec[9]) == ("S1", "S3", "S5")
+    spec = detect_rig(_toy_rig(_cmu_like(("Chest",)))).spec
+    assert (spec[3], spec[6], spec[9]) == (AlongBone("Hips", "Chest", 0.47), "Chest", AlongBone("Chest", "Neck", 0.2))
+    edges = _cmu_like()
+    edges[edges.index(("LeftLeg", "LeftUpLeg"))] = ("LeftLeg", "Hips")
+    with pytest.raises(TrustmotionError, match=r"the left knee \(LeftLeg\) is not below the left thigh"):
+        detect_rig(_toy_rig(edges))
+    with pytest.raises(TrustmotionError, match=r"2 joints could be the left wrist \(LeftHand, Hand_L\)"):
+        detect_rig(_toy_rig(_cmu_like() + [("Hand_L", "LeftForeArm")]))
+    no_neck = [(n, "Spine1" if n == "Head" else p) for n, p in _cmu_like() if n != "Neck"]
+    with pytest.raises(TrustmotionError, match="no joint named Neck between Hips and Head"):
+        detect_rig(_toy_rig(no_neck))
+    with pytest.raises(TrustmotionError, match="no joint named as the head"):
+        detect_rig(_toy_rig([(n if n != "Head" else "Skull", p) for n, p in _cmu_like()]))

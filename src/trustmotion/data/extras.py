@@ -46,6 +46,7 @@ from trustmotion.motion.bvh import forward_kinematics, read_bvh, resample_motion
 from trustmotion.motion.joint_map import (
     CMU_SPEC,
     CMU_UNIT_TO_METRES,
+    Z_UP_TO_Y_UP,
     AlongBone,
     LocalPoint,
     Midpoint,
@@ -60,7 +61,6 @@ ASE_DIR = "extras/ase-reallusion-sword-shield"
 DEEPMIMIC_ARCHIVE = "extras/deepmimic/deepmimic-motions.tar.xz"
 DEEPMIMIC_SKELETON = "data/characters/humanoid3d.txt"
 XIA_DIR = "extras/xia-style/style_transfer"
-Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # (x, y, z) -> (x, z, -y)
 
 
 # ----------------------------------------------------------------------------------------- joint maps
