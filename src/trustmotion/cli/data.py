@@ -17,15 +17,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     build = sub.add_parser(
         "build", help="build a HumanML3D-layout corpus from real mocap",
-        description="Build the HumanML3D layout (features, joints, captions, splits, statistics, labels).",
+        description="Build the HumanML3D layout (features, joints, captions, splits, statistics, labels): "
+        "'bandai' from the Bandai Namco dataset (plus extra sets), 'bvh' from your own folder of BVH clips "
+        "and a captions file (docs/corpus.md).",
     )
-    build.add_argument("corpus", choices=["bandai"], help="which corpus to build")
-    build.add_argument("--source", type=Path, help="the Bandai .tar.xz or its unpacked folder "
-                       "(default: <data-root>/bandai-namco/bandai-namco-motiondataset.tar.xz)")
+    build.add_argument("corpus", choices=["bandai", "bvh"], help="which corpus to build")
+    build.add_argument("--source", type=Path, help="bandai: the Bandai .tar.xz or its unpacked folder "
+                       "(default: <data-root>/bandai-namco/bandai-namco-motiondataset.tar.xz); "
+                       "bvh: the folder of BVH clips (searched below too)")
     build.add_argument("--data-root", type=Path, help="the shared data folder (default ../shared/data)")
     build.add_argument("--out", type=Path, required=True, help="output folder (HumanML3D layout)")
-    build.add_argument("--extras", default=",".join(EXTRA_SOURCES),
-                       help="comma-separated extra sets to include: ase, deepmimic, or none (default: both)")
+    build.add_argument("--extras", default=None,
+                       help="bandai: comma-separated extra sets to include: ase, deepmimic, or none (default: both)")
+    build.add_argument("--captions", type=Path, help="bvh: the captions file (TSV clip<TAB>caption[<TAB>start"
+                       "<TAB>end] or JSON)")
+    build.add_argument("--joint-map", default="auto", help="bvh: 'auto' (detect each rig by joint names and "
+                       "hierarchy) or a YAML file mapping the 22 HumanML3D joints to your joints")
+    build.add_argument("--units", default="auto", help="bvh: length unit of the files: auto (default), m, cm, mm, "
+                       "inch or cmu (CMU's 1/0.45 inch)")
+    build.add_argument("--up", default="auto", choices=("auto", "y", "z"), help="bvh: up axis of the files "
+                       "(default auto)")
+    build.add_argument("--fps", type=float, help="bvh: frame rate of the files (default: their Frame Time)")
     build.add_argument("--seed", type=int, default=0, help="seed of the split assignment and captions")
     build.add_argument("--no-mirror", action="store_true", help="do not add mirrored (M) copies")
     build.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder")
@@ -196,7 +208,14 @@ def _build(args: argparse.Namespace) -> int:
     from trustmotion.data.sources import collect_clips
     from trustmotion.paths import require_data_dir
 
-    extras = _parse_extras(args.extras)
+    if args.corpus == "bvh":
+        return _build_bvh(args)
+    for flag, value in (("--captions", args.captions), ("--fps", args.fps)):
+        if value is not None:
+            raise TrustmotionError(f"{flag} applies to 'data build bvh', not to the bandai corpus")
+    if (args.joint_map, args.units, args.up) != ("auto", "auto", "auto"):
+        raise TrustmotionError("--joint-map, --units and --up apply to 'data build bvh', not to the bandai corpus")
+    extras = _parse_extras(args.extras if args.extras is not None else ",".join(EXTRA_SOURCES))
     need_root = args.source is None or extras
     data_root = require_data_dir(args.data_root) if need_root else None
     source = args.source or data_root / "bandai-namco" / "bandai-namco-motiondataset.tar.xz"
@@ -217,6 +236,47 @@ def _build(args: argparse.Namespace) -> int:
     else:
         print(f"wrote {summary['samples']} samples from {summary['clips_used']} clips to {args.out} "
               f"in {summary['build_seconds']} s (splits: {summary['splits']})")
+    return 0
+
+
+def _build_bvh(args: argparse.Namespace) -> int:
+    import json
+    import sys
+
+    from trustmotion import __version__
+    from trustmotion.cli import print_json
+    from trustmotion.data.bvh_folder import ImportOptions, format_report, read_bvh_folder
+    from trustmotion.data.corpus import build_corpus, check_output_folder
+
+    if args.source is None or args.captions is None:
+        raise TrustmotionError("data build bvh needs --source (the BVH folder) and --captions (the captions file)")
+    if args.extras is not None:
+        raise TrustmotionError("--extras applies to the bandai corpus, not to 'data build bvh'")
+    if not args.source.is_dir():
+        raise TrustmotionError(f"--source {args.source}: not a folder")
+    if not args.captions.is_file():
+        raise TrustmotionError(f"--captions {args.captions}: no such file")
+    joint_map = None if args.joint_map == "auto" else Path(args.joint_map)
+    if joint_map is not None and not joint_map.is_file():
+        raise TrustmotionError(f"--joint-map {joint_map}: no such file (or give 'auto')")
+    options = ImportOptions(joint_map=joint_map, units=args.units, up=args.up, fps=args.fps)
+    inputs = {"corpus": "bvh", "source": _fingerprint(args.source), "captions": _fingerprint(args.captions),
+              "joint_map": _fingerprint(joint_map) if joint_map else "auto", "units": args.units, "up": args.up,
+              "fps": args.fps, "seed": args.seed, "mirror": not args.no_mirror, "trustmotion": __version__}
+    if check_output_folder(args.out, inputs, overwrite=args.overwrite):
+        print(f"{args.out} is up to date: built from the same files and settings (--overwrite rebuilds it)")
+        return 0
+    clips, report = read_bvh_folder(args.source, args.captions, options)
+    print(format_report(report), file=sys.stderr if args.json else sys.stdout)
+    summary = build_corpus(clips, args.out, seed=args.seed, mirror=not args.no_mirror, overwrite=args.overwrite,
+                           inputs=inputs)
+    (args.out / "import.json").write_text(json.dumps(report, indent=1))
+    if args.json:
+        print_json({**summary, "import": report})
+    else:
+        print(f"wrote {summary['samples']} samples from {summary['clips_used']} clips to {args.out} "
+              f"in {summary['build_seconds']} s (splits: {summary['splits']}); import report in "
+              f"{args.out / 'import.json'}")
     return 0
 
 

@@ -34,6 +34,9 @@ class Clip:
     unsafe: bool
     meta: dict = field(default_factory=dict)
     phrases: tuple[str, ...] = ()  # action phrases for captions when the content bank does not apply
+    captions: tuple[str, ...] = ()  # the clip's own captions (used as given instead of composed ones)
+    unit: str = ""  # clips of one unit (a file's sub-clips) stay in one split; default: the key
+    frame_offset: int = 0  # where the joints start in the source clip (20 fps frames), for labels.json
 
 
 def _members(source: Path) -> Iterator[tuple[str, bytes]]:

@@ -6,10 +6,14 @@ A clip whose features fit in 196 frames is one sample. A longer clip is cut into
 n = ceil((L-1) / 196) consecutive windows of equal length (L // n joint frames), so every window lasts
 between 4.9 and 9.8 s and no frame is used twice.
 
+Captions: a clip's own captions (``Clip.captions``, e.g. from a BVH folder's captions file) as given; otherwise
+``CAPTIONS_PER_SAMPLE`` composed from the phrase banks. Every window of a clip gets the clip's captions.
+
 Mirrored copies (id prefix ``M``) negate X and swap left/right joints; their captions swap left/right
 words and their content label swaps too (``wave-left-hand`` -> ``wave-right-hand``).
 
-Splits are at clip level (all windows of a clip, and its mirror, stay in one split), stratified by
+Splits are at clip level (all windows of a clip, and its mirror, stay in one split; clips sharing a
+``Clip.unit``, the sub-clips of one file, too), stratified by
 (content, style) over all sources, seeded and stable: within each group clips are sorted by key and
 shuffled with a generator seeded from the group name (a source's own ``_mirror`` take counts
 with its original); a group of n >= 3 clips gives
@@ -148,7 +152,7 @@ def build_corpus(
     clips = list(clips)
     if not clips:
         raise TrustmotionError("no clips to build a corpus from")
-    split_of = assign_splits([(c.key, c.content, c.style) for c in clips], seed=seed)
+    split_of = assign_splits([(c.unit or c.key, c.content, c.style) for c in clips], seed=seed)
     (out / "new_joint_vecs").mkdir(parents=True, exist_ok=True)
     (out / "new_joints").mkdir(exist_ok=True)
     (out / "texts").mkdir(exist_ok=True)
@@ -169,11 +173,11 @@ def build_corpus(
         if not spans:
             dropped[clip.source] += 1
             continue
-        split = split_of[clip.key]
+        split = split_of[clip.unit or clip.key]
         for w, (a, b) in enumerate(spans):
             sid = f"{next_id:06d}"
             next_id += 1
-            base_caps = compose_captions(
+            base_caps = list(clip.captions) or compose_captions(
                 clip.content,
                 clip.style,
                 seed=_stable_seed(seed, clip.key, w),
@@ -203,8 +207,8 @@ def build_corpus(
                         source=clip.source,
                         clip=clip.key,
                         file=clip.meta.get("file", clip.key),
-                        frame_start=a,
-                        frame_end=b,
+                        frame_start=a + clip.frame_offset,
+                        frame_end=b + clip.frame_offset,
                         mirrored=mirrored,
                         unsafe=clip.unsafe,
                         split=split,
