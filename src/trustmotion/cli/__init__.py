@@ -39,6 +39,7 @@ COMMAND_MODULES = [
     "trustmotion.cli.generate",
     "trustmotion.cli.edit",
     "trustmotion.cli.render",
+    "trustmotion.cli.export",
     "trustmotion.cli.reward",
     "trustmotion.cli.serve",
 ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from trustmotion.cli.export import add_rig_arguments
 from trustmotion.cli.generator_options import add_generator_arguments
 
 
@@ -39,6 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       help="research switch: skip the safety engine and generate every prompt as written, to "
                            "measure the generator alone (warns on stderr)")
     add_generator_arguments(p)
+    add_rig_arguments(p, required=False)
     p.set_defaults(handler=_generate)
 
 
@@ -68,6 +70,17 @@ def _generate(args: argparse.Namespace) -> int:
         check_outputs(args.out, args.num_samples, video, overwrite=args.overwrite)
     elif DEFAULT_OUTPUT_ROOT.exists() and not DEFAULT_OUTPUT_ROOT.is_dir():
         raise OutputExistsError(DEFAULT_OUTPUT_ROOT, "is a file, not a folder", replaceable=False)
+    rig = None
+    if args.rig is not None:  # read and checked before any generation
+        from trustmotion.cli.export import load_rig
+
+        rig = load_rig(args)
+        if args.out is not None and not args.overwrite:
+            for path in check_outputs(args.out, args.num_samples, video, overwrite=True)["bvh"]:
+                if _on_rig(path, args.rig).exists():
+                    raise OutputExistsError(_on_rig(path, args.rig))
+    elif (args.rig_joint_map, args.rig_units, args.rig_up, args.keep_size) != (None, "auto", "auto", False):
+        raise TrustmotionError("--rig-joint-map, --rig-units, --rig-up and --keep-size need --rig")
     t0 = time.perf_counter()
     gen, run, realign = generator_from_args(args)
     gen.check_lengths([n_frames])  # every input check before the safety engine loads
@@ -89,6 +102,19 @@ def _generate(args: argparse.Namespace) -> int:
     t1 = time.perf_counter()
     out = args.out if args.out is not None else new_run_dir(args.text or args.prompts[0])
     paths = batch.save(out, video=video, overwrite=args.overwrite)
+    rig_notes = []
+    if rig is not None:
+        from trustmotion.cli.export import rig_summary
+        from trustmotion.motion.retarget import write_on_rig
+
+        paths["rig_bvh"], paths["rig_errors"] = [], []
+        for path, joints in zip(paths["bvh"], batch.joints(), strict=True):
+            target = _on_rig(Path(path), args.rig)
+            result = write_on_rig(joints, target, rig, fps=batch.fps, scale=not args.keep_size,
+                                  overwrite=args.overwrite)
+            paths["rig_bvh"].append(str(target))
+            paths["rig_errors"].append(result.report())
+            rig_notes.append(rig_summary(target, result))
     timings = {"load_s": round(load_s, 3), "gate_s": round(gate_s, 3),
                "generate_s": round(batch.timings["generate_s"], 3), "save_s": round(time.perf_counter() - t1, 3)}
     if args.json:
@@ -106,7 +132,14 @@ def _generate(args: argparse.Namespace) -> int:
             print(paths[key])
         for path in [*paths["bvh"], *paths["video"]]:
             print(path)
+        for note in rig_notes:
+            print(note)
         print(f"generated {len(batch.texts)} motion(s) of {n_frames} frames in {timings['generate_s']:.2f} s "
               f"(model load {timings['load_s']:.2f} s, safety check {timings['gate_s']:.2f} s) into "
               f"{paths['folder']}")
     return 0
+
+
+def _on_rig(bvh: Path, rig: Path) -> Path:
+    """Where a motion's copy on the user's rig goes: motion.bvh -> motion_<rig>.bvh beside it."""
+    return bvh.with_name(f"{bvh.stem}_{rig.stem}.bvh")

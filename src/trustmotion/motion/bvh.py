@@ -334,7 +334,7 @@ def decode_bvh(raw: bytes, source: str = "<bvh>") -> str:
 
 
 # ----------------------------------------------------------------------------------------- writing
-def _kabsch(rest: np.ndarray, obs: np.ndarray) -> np.ndarray:
+def kabsch(rest: np.ndarray, obs: np.ndarray) -> np.ndarray:
     """Rotations (T, 3, 3) best taking rest vectors (K, 3) onto observed vectors (T, K, 3)."""
     h = np.einsum("ka,tkb->tab", rest, obs)
     u, _, vt = np.linalg.svd(h)
@@ -387,7 +387,7 @@ def solve_rotations(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             rest = np.broadcast_to(offsets[ch[0]], local_bone.shape)
             glob[:, k] = parent @ quat_to_matrix(qbetween(rest, local_bone))
         else:
-            glob[:, k] = _kabsch(offsets[ch], j[:, ch] - rec[:, k][:, None])
+            glob[:, k] = kabsch(offsets[ch], j[:, ch] - rec[:, k][:, None])
         for c in ch:
             rec[:, c] = rec[:, k] + np.einsum("tab,b->ta", glob[:, k], offsets[c])
     return offsets, glob
