@@ -469,6 +469,11 @@ def test_joint_map_file_errors(tmp_path, xia_dir):
     bad("- a\n- b\n", "expected a mapping")
     with pytest.raises(TrustmotionError, match="cannot read the joint map"):
         read_joint_map(tmp_path / "none.yaml")
+    (tmp_path / "latin1.yaml").write_bytes("pelvis: H\u00fcfte\n".encode("latin-1"))
+    with pytest.raises(TrustmotionError, match="latin1.yaml: the joint map is not UTF-8 text"):
+        read_joint_map(tmp_path / "latin1.yaml")
+    (tmp_path / "bom.yaml").write_bytes(b"\xef\xbb\xbf" + ODD_MAP.encode())
+    assert read_joint_map(tmp_path / "bom.yaml")[0] == "Becken"
     rules = ODD_MAP.replace("left_foot: ZehenLi", "left_foot: {end_site: ZehenLi}").replace(
         "spine2: {midpoint: [Ruecken, Brust]}", "spine2: {blend: [[Ruecken, 0.5], [Brust, 0.5]]}")
     (tmp_path / "m.yaml").write_text(rules)
@@ -499,6 +504,11 @@ def test_caption_files_tsv_and_json(tmp_path):
     for path in (as_dict, as_list):
         assert [(s.clip, s.text, s.start, s.end) for s in read_caption_file(path)] == [
             (s.clip, s.text, s.start, s.end) for s in spans]
+    # a byte-order mark (as Windows editors write UTF-8) is not part of the first clip's name
+    for path, text in ((tmp_path / "bom.tsv", tsv.read_text()), (tmp_path / "bom.json", as_dict.read_text())):
+        path.write_bytes(b"\xef\xbb\xbf" + text.encode())
+        assert [(s.clip, s.text, s.start, s.end) for s in read_caption_file(path)] == [
+            (s.clip, s.text, s.start, s.end) for s in spans]
 
 
 @pytest.mark.parametrize(("text", "match"), [
@@ -508,6 +518,9 @@ def test_caption_files_tsv_and_json(tmp_path):
     ("walk\ta person # walks\n", "may not contain '#'"),
     ("walk\ta person walks\t2\t1\n", "start 2 s and end 1 s must satisfy"),
     ("walk\ta person walks\tx\t1\n", "start/end are not numbers"),
+    ('{"walk": [{"caption": "a person walks", "start": true, "end": 3}]}', "start/end are not numbers: True, 3"),
+    ('{"walk": [{"caption": "a person walks", "start": 0, "end": false}]}', "start/end are not numbers: 0, False"),
+    ('{"walk": [{"caption": "a person walks", "start": [1], "end": 3}]}', "start/end are not numbers"),
     ("walk\ta person walks\t\t1\n", "both start and end"),
     ('{"walk": "a person walks"}', "expected a list of captions"),
     ('[{"clip": "walk", "text": "a person walks"}]', r"unknown field\(s\) text"),

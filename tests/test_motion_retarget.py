@@ -131,6 +131,11 @@ def test_export_command(xia_dir, h3d_ref, tmp_path, capsys):  # noqa: F811
     assert main(["export", str(motion), "--rig", str(tmp_path / "none.bvh"), "--out", str(tmp_path / "x.bvh")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no such file" in err and not (tmp_path / "x.bvh").exists()
+    (tmp_path / "latin1.yaml").write_bytes("pelvis: H\u00fcfte\n".encode("latin-1"))
+    assert main(["export", str(motion), "--rig", str(rig), "--rig-joint-map", str(tmp_path / "latin1.yaml"),
+                 "--out", str(tmp_path / "x.bvh")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "latin1.yaml: the joint map is not UTF-8" in err
 
 
 def test_generate_writes_each_motion_onto_the_rig(xia_dir, tmp_path, capsys):  # noqa: F811

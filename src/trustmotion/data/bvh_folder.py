@@ -94,6 +94,8 @@ def _times(start: object, end: object, where: str) -> tuple[float | None, float 
         return None, None
     if start in (None, "") or end in (None, ""):
         raise TrustmotionError(f"{where}: give both start and end (seconds) or neither")
+    if isinstance(start, bool) or isinstance(end, bool):
+        raise TrustmotionError(f"{where}: start/end are not numbers: {start!r}, {end!r}")
     try:
         s, e = float(start), float(end)  # type: ignore[arg-type]
     except (TypeError, ValueError):
@@ -107,7 +109,7 @@ def read_caption_file(path: str | Path) -> list[CaptionSpan]:
     """The captions of a TSV or JSON captions file (by its content: JSON starts with '{' or '[')."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except OSError as e:
         raise TrustmotionError(f"{path}: cannot read the captions file ({e.strerror or e})") from None
     except UnicodeDecodeError as e:

@@ -497,9 +497,11 @@ def read_joint_map(path: str | Path) -> tuple[object, ...]:
 
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8-sig"))
     except OSError as e:
         raise TrustmotionError(f"{path}: cannot read the joint map ({e.strerror or e})") from None
+    except UnicodeDecodeError as e:
+        raise TrustmotionError(f"{path}: the joint map is not UTF-8 text (invalid byte at offset {e.start})") from None
     except yaml.YAMLError as e:
         raise TrustmotionError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
     return joint_map_from_dict(data, str(path))
