@@ -194,6 +194,23 @@ def test_detect_rig_spine_rules_and_refusals():
         detect_rig(_toy_rig(edges))
     with pytest.raises(TrustmotionError, match=r"2 joints could be the left wrist \(LeftHand, Hand_L\)"):
         detect_rig(_toy_rig(_cmu_like() + [("Hand_L", "LeftForeArm")]))
+    # an upper arm or thigh named with a word no rig list knows: "shoulder" and "hip" would take the joint above
+    # it (the collar, the hip joint), so the rig is refused rather than mapped with the collar as the upper arm
+    odd_arm = [(n.replace("LeftArm", "LeftUpArm"), p and p.replace("LeftArm", "LeftUpArm")) for n, p in _cmu_like()]
+    with pytest.raises(TrustmotionError, match=r"LeftUpArm lies between the left upper arm by name \(LeftShoulder\) "
+                       r"and the left elbow \(LeftForeArm\).*give a joint map"):
+        detect_rig(_toy_rig(odd_arm))
+    odd_leg = [("LeftHip", "Hips") if n == "LeftUpLeg" else (n, p) for n, p in _cmu_like()]
+    odd_leg.insert(odd_leg.index(("LeftLeg", "LeftUpLeg")), ("LeftUpperThigh", "LeftHip"))
+    odd_leg[odd_leg.index(("LeftLeg", "LeftUpLeg"))] = ("LeftLeg", "LeftUpperThigh")
+    with pytest.raises(TrustmotionError, match=r"LeftUpperThigh lies between the left thigh by name \(LeftHip\)"):
+        detect_rig(_toy_rig(odd_leg))
+    # a joint at the upper arm's own place between it and the elbow (a roll bone) is no reason to refuse
+    roll = _cmu_like() + [("LeftArmRoll", "LeftArm")]
+    roll[roll.index(("LeftForeArm", "LeftArm"))] = ("LeftForeArm", "LeftArmRoll")
+    rig = _toy_rig(roll)
+    rig.translations[:, rig.joint_names.index("LeftArmRoll")] = 0.0
+    assert detect_rig(rig).spec[16] == "LeftArm"
     no_neck = [(n, "Spine1" if n == "Head" else p) for n, p in _cmu_like() if n != "Neck"]
     with pytest.raises(TrustmotionError, match="no joint named Neck between Hips and Head"):
         detect_rig(_toy_rig(no_neck))

@@ -320,8 +320,10 @@ def detect_rig(motion) -> RigMap:
     neck (again leaving out those at their parent's place, as CMU's LowerBack): spine1 the first, spine3 the
     last, spine2 the middle one or the midpoint of the middle two (one or no spine joint: points along the
     pelvis-neck line). A collar at its parent's place (CMU's LeftShoulder) or missing is the midpoint of spine3
-    and the upper arm; a missing toe is the End Site below the ankle. Raises TrustmotionError saying what is
-    missing or inconsistent."""
+    and the upper arm; a missing toe is the End Site below the ankle. The thigh and the upper arm must be the
+    joints above the knee and the elbow (only joints at either one's place between them): a word like "shoulder"
+    or "hip" that finds the joint above an upper arm or thigh named otherwise refuses the rig. Raises
+    TrustmotionError saying what is missing or inconsistent."""
     names = list(motion.joint_names)
     parents = list(motion.parents)
     lengths = _bone_lengths(motion)
@@ -378,6 +380,15 @@ def detect_rig(motion) -> RigMap:
     leg = lengths[[k for k in ancestors(roles[("left", "ankle")]) if below(roles[("left", "thigh")], k)
                    or k == roles[("left", "ankle")]]].sum()
     tol = CO_LOCATED * leg
+    for side in ("left", "right"):  # a word can name the joint above the limb's root ("shoulder", "hip")
+        for upper, lower in (("thigh", "knee"), ("upper arm", "elbow")):
+            u, e = roles[(side, upper)], roles[(side, lower)]
+            between = list(reversed(ancestors(e)[1 : ancestors(e).index(u)]))  # u (excl.) -> e (excl.)
+            for i, k in enumerate(between):
+                if lengths[between[: i + 1]].sum() >= tol and lengths[between[i + 1 :] + [e]].sum() >= tol:
+                    raise TrustmotionError(f"cannot map automatically: {names[k]} lies between the {side} {upper} "
+                                           f"by name ({names[u]}) and the {side} {lower} ({names[e]}), so the "
+                                           f"{upper} is not the joint above the {lower} (give a joint map file)")
     if not below(pelvis, head):
         raise TrustmotionError(f"cannot map automatically: the head ({names[head]}) is not below the joint where "
                                f"the legs branch ({names[pelvis]})")
