@@ -242,7 +242,7 @@ def test_write_round_trip_humanml3d_sample(h3d_ref, tmp_path):
     _check_bvhio(tmp_path / "h.bvh", joints.shape[0])
     text = (tmp_path / "h.bvh").read_text()
     assert "CHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation" in text
-    assert text.count("CHANNELS 3 Zrotation Yrotation Xrotation") == 21 and "Frame Time: 0.0500000" in text
+    assert text.count("CHANNELS 3 Zrotation Yrotation Xrotation") == 21 and "Frame Time: 0.05\n" in text
 
 
 def test_written_euler_curves_avoid_gimbal_flips(h3d_ref, tmp_path):

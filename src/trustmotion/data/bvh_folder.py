@@ -27,20 +27,16 @@ import numpy as np
 
 from trustmotion.data.bandai import Clip
 from trustmotion.data.corpus import FPS, MIN_FEATURE_FRAMES
-from trustmotion.data.extras import canonicalize, facing_direction
+from trustmotion.data.extras import canonicalize
 from trustmotion.errors import TrustmotionError
 from trustmotion.motion.joint_map import (
     LENGTH_UNITS,
     REFERENCE_BODY_SIZE_M,
-    Z_UP_TO_Y_UP,
     RigMap,
-    apply_joint_map,
     body_size,
-    detect_rig,
-    detect_units,
-    detect_up,
-    missing_joints,
+    map_motion,
     read_joint_map,
+    rig_map_of,
 )
 
 SOURCE = "bvh"  # the corpus' source name for these clips (labels.json "source", keys "bvh/<file>")
@@ -223,13 +219,15 @@ class ImportedClip:
     joints: np.ndarray
     rig: RigMap
     info: dict = field(default_factory=dict)
+    source_fps: float | None = None  # the file's frame rate (or the one given), unrounded
 
 
 def import_bvh_clip(path: str | Path, options: ImportOptions = ImportOptions(), name: str | None = None,
                     spec: tuple[object, ...] | None = None) -> ImportedClip:  # fmt: skip
     """One BVH file in the 22 joints; a TrustmotionError says why a clip cannot be imported. ``spec`` (a joint
-    map already read, e.g. by ``read_joint_map``) overrides ``options.joint_map``."""
-    from trustmotion.motion.bvh import global_rotations, read_bvh, resample_motion
+    map already read, e.g. by ``read_joint_map``) overrides ``options.joint_map``. Mapping, units, up axis and
+    the checks are ``joint_map.map_motion``'s, as for a user's rig."""
+    from trustmotion.motion.bvh import read_bvh, resample_motion
 
     name = name or str(path)
     motion = read_bvh(path, name=name)
@@ -239,49 +237,14 @@ def import_bvh_clip(path: str | Path, options: ImportOptions = ImportOptions(), 
         raise TrustmotionError("a single frame is not a motion")
     if spec is None and options.joint_map is not None:
         spec = read_joint_map(options.joint_map)
-    if spec is not None:
-        lacking = missing_joints(motion.joint_names, spec)
-        if lacking:
-            raise TrustmotionError(f"the joint map names joints this skeleton lacks: {_listed(lacking)}")
-        rig = RigMap(f"joint map {options.joint_map}" if options.joint_map else "joint map", tuple(spec))
-    else:
-        rig = detect_rig(motion)
+    rig = rig_map_of(motion, spec, f"joint map {options.joint_map}" if options.joint_map else "joint map")
     src_fps, src_frames = motion.fps, motion.n_frames
-    motion = resample_motion(motion, FPS)
-    end_sites = {motion.joint_names[k]: v for k, v in motion.end_sites.items()}
-    joints = apply_joint_map(motion.positions, motion.joint_names, rig.spec, rotations=global_rotations(motion),
-                             source=name, end_sites=end_sites)  # fmt: skip
-    if options.units == "auto":
-        units, factor = detect_units(joints)
-    else:
-        units, factor = options.units, LENGTH_UNITS[options.units]
-    joints = joints * factor
-    up = detect_up(joints) if options.up == "auto" else options.up
-    if up == "z":
-        joints = joints @ Z_UP_TO_Y_UP.T
-    _check_body(joints, options, up)
-    info = {"rig": rig.convention, "units": units, "units_detected": options.units == "auto",
-            "body_size_m": round(body_size(joints), 3), "up": up, "up_detected": options.up == "auto",
+    mapped = map_motion(resample_motion(motion, FPS), rig, options.units, options.up)
+    info = {"rig": rig.convention, "units": mapped.units, "units_detected": options.units == "auto",
+            "body_size_m": round(body_size(mapped.joints), 3), "up": mapped.up, "up_detected": options.up == "auto",
             "fps": round(src_fps, 3), "fps_detected": options.fps is None,
             "frames": src_frames, "seconds": round((src_frames - 1) / src_fps, 3)}  # fmt: skip
-    return ImportedClip(joints, rig, info)
-
-
-def _check_body(joints: np.ndarray, options: ImportOptions, up: str) -> None:
-    """Refuse a clip whose conversion went wrong: not upright (a detected up axis only) or toes pointing back."""
-    if options.up == "auto":
-        spine = joints[:, 12] - joints[:, 0]
-        upright = np.median(spine[:, 1] / np.maximum(np.linalg.norm(spine, axis=-1), 1e-12))
-        if upright < 0.5:
-            raise TrustmotionError(f"the body is not upright with {up.upper()} up; give the up axis")
-    facing = facing_direction(joints)
-    toes = joints[:, [10, 11]] - joints[:, [7, 8]]
-    toes[..., 1] = 0.0
-    toes /= np.maximum(np.linalg.norm(toes, axis=-1, keepdims=True), 1e-12)
-    forward = float(np.median(np.einsum("tfa,ta->tf", toes, facing)))
-    if forward < 0:
-        raise TrustmotionError("the toes point backwards from where the hips and shoulders face: left and right "
-                               "look swapped (a mirrored file, or a joint map with the sides exchanged)")
+    return ImportedClip(mapped.joints, rig, info, src_fps)
 
 
 def _segments(spans: list[CaptionSpan]) -> dict[tuple[float | None, float | None], list[CaptionSpan]]:

@@ -1,4 +1,6 @@
-"""BVH reading (any skeleton, any rotation order, per-joint translation channels) and writing (22-joint SMPL).
+"""BVH reading and writing: any skeleton, any rotation order, per-joint translation channels (``read_bvh``,
+``format_motion_bvh``); a 22-joint motion is written as an SMPL-named skeleton through the same writer
+(``write_bvh``).
 
 Reading keeps the file's own units. Per-joint position channels *replace* the joint's OFFSET (the Bandai
 files store the offset itself in every non-root joint's position channels, and the root's absolute position
@@ -344,6 +346,20 @@ def kabsch(rest: np.ndarray, obs: np.ndarray) -> np.ndarray:
     return np.swapaxes(vt, 1, 2) @ fix @ np.swapaxes(u, 1, 2)
 
 
+def aim_rotation(parent: np.ndarray, rests: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """Global rotations (T, 3, 3) of a joint that turn rest vectors (K, 3), in its own frame, onto the vectors
+    (T, K, 3) seen in the world: for one vector the shortest arc from the rest vector, in the frame of its parent
+    (``parent``, (T, 3, 3) global rotations), so the joint adds no twist to its parent's; for several the best
+    rigid fit (Kabsch)."""
+    from trustmotion.motion.quaternion import qbetween, quat_to_matrix
+
+    rests = np.asarray(rests, dtype=np.float64)
+    if len(rests) > 1:
+        return kabsch(rests, seen)
+    local = np.einsum("tba,tb->ta", parent, seen[:, 0])  # parent^T · seen
+    return parent @ quat_to_matrix(qbetween(np.broadcast_to(rests[0], local.shape), local))
+
+
 def solve_rotations(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rest offsets (22, 3) and hierarchical global rotations (T, 22, 3, 3) reproducing (T, 22, 3) joints.
 
@@ -355,7 +371,7 @@ def solve_rotations(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     their children's mean heading-free geometry. Leaves copy their parent. Joints are reproduced exactly
     up to bone-length changes and non-rigidity of those two fans, and errors do not pile up along chains.
     """
-    from trustmotion.motion.quaternion import qbetween, quat_to_matrix
+    from trustmotion.motion.quaternion import quat_to_matrix
     from trustmotion.motion.skeleton import PARENTS, REST_DIRECTIONS, Skeleton
 
     j = np.asarray(joints, dtype=np.float64)
@@ -382,12 +398,7 @@ def solve_rotations(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if not ch:
             glob[:, k] = parent
             continue
-        if len(ch) == 1:
-            local_bone = np.einsum("tba,tb->ta", parent, j[:, ch[0]] - rec[:, k])  # parent^T · bone
-            rest = np.broadcast_to(offsets[ch[0]], local_bone.shape)
-            glob[:, k] = parent @ quat_to_matrix(qbetween(rest, local_bone))
-        else:
-            glob[:, k] = kabsch(offsets[ch], j[:, ch] - rec[:, k][:, None])
+        glob[:, k] = aim_rotation(parent, offsets[ch], j[:, ch] - rec[:, k][:, None])
         for c in ch:
             rec[:, c] = rec[:, k] + np.einsum("tab,b->ta", glob[:, k], offsets[c])
     return offsets, glob
@@ -458,38 +469,18 @@ def write_bvh(
     euler[:, 1:] = matrix_to_euler(local[:, 1:].reshape(-1, 3, 3), order).reshape(t, n - 1, 3)
     euler = np.degrees(np.unwrap(np.radians(euler), axis=0))  # continuous curves for interpolation
 
-    children = [[c for c in range(n) if PARENTS[c] == k] for k in range(n)]
-    lines = ["HIERARCHY"]
-    dfs: list[int] = []
-
-    def emit(k: int, depth: int) -> None:
-        pad = "  " * depth
-        dfs.append(k)
-        off = np.zeros(3) if k == 0 else offsets[k] * scale
-        lines.append(f"{pad}{'ROOT' if k == 0 else 'JOINT'} {JOINT_NAMES[k]}")
-        lines.append(f"{pad}{{")
-        lines.append(f"{pad}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
-        pos = "Xposition Yposition Zposition " if k == 0 else ""
-        rot_channels = " ".join(f"{a}rotation" for a in (root_order if k == 0 else order))
-        lines.append(f"{pad}  CHANNELS {6 if k == 0 else 3} {pos}{rot_channels}")
-        for c in children[k]:
-            emit(c, depth + 1)
-        if not children[k]:
-            # End Site half the joint's own bone length further along its rest direction.
-            end = offsets[k] * 0.5 * scale
-            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {end[0]:.6f} {end[1]:.6f} {end[2]:.6f}",
-                          f"{pad}  }}"])  # fmt: skip
-        lines.append(f"{pad}}}")
-
-    emit(0, 0)
-    lines += ["MOTION", f"Frames: {t}", f"Frame Time: {1.0 / fps:.7f}"]
-    frame = np.concatenate([joints[:, 0] * scale, euler[:, dfs].reshape(t, -1)], axis=1)
-    buf = io.StringIO()
-    np.savetxt(buf, frame, fmt="%.6f", delimiter=" ")
-    try:
-        path.write_text("\n".join(lines) + "\n" + buf.getvalue())
-    except OSError as e:
-        raise TrustmotionError(f"{path}: cannot write BVH ({e.strerror or e})") from None
+    offsets = offsets * scale
+    offsets[0] = 0.0
+    translations = np.broadcast_to(offsets, (t, n, 3)).copy()
+    translations[:, 0] = joints[:, 0] * scale
+    channels = [["Xposition", "Yposition", "Zposition", *(f"{a}rotation" for a in root_order)]] + [
+        [f"{a}rotation" for a in order] for _ in range(1, n)]
+    # an End Site half the joint's own bone length further along its rest direction
+    end_sites = {k: offsets[k] * 0.5 for k in range(n) if k not in PARENTS}
+    motion = Motion(list(JOINT_NAMES), list(PARENTS), offsets, channels, euler, [root_order] + [order] * (n - 1),
+                    translations, forward_kinematics(list(PARENTS), translations, local)[0], float(fps), str(path),
+                    end_sites)  # fmt: skip
+    write_motion_bvh(motion, path, overwrite=overwrite)
     return path
 
 

@@ -9,7 +9,8 @@ rules.
 
 `detect_rig` writes the spec of a skeleton it has not seen from its joint names and hierarchy (CMU/Motionbuilder,
 Mixamo, Bandai/Unity, SMPL and Unreal naming); `read_joint_map` reads one from a YAML file. `detect_units` and
-`detect_up` tell a clip's length unit and up axis from its 22 mapped joints.
+`detect_up` tell a clip's length unit and up axis from its 22 mapped joints. `rig_map_of` and `map_motion` are
+the one sequence (map -> units -> up -> checks) that importing a clip and reading a user's rig share.
 """
 
 from __future__ import annotations
@@ -573,3 +574,69 @@ def detect_up(joints: np.ndarray) -> str:
         raise TrustmotionError(f"the body points along {'-' if up[axis] < 0 else '+'}{'XYZ'[axis]}: only Y-up and "
                                "Z-up files are read")
     return "yz"[axis - 1]
+
+
+# ----------------------------------------------------------------------------------------- a clip in the 22 joints
+@dataclass(frozen=True)
+class MappedMotion:
+    """A clip in the 22 joints, (T, 22, 3) metres with Y up, and how it got there."""
+
+    map: RigMap
+    joints: np.ndarray
+    units: str
+    metres_per_unit: float
+    up: str  # the file's up axis, "y" or "z"
+
+
+def rig_map_of(motion, spec: Sequence[object] | None = None, map_name: str = "joint map") -> RigMap:
+    """The map of a ``bvh.Motion``: ``spec`` (a joint map already read) checked against its joints, else detected
+    (``detect_rig``)."""
+    if spec is None:
+        return detect_rig(motion)
+    lacking = missing_joints(motion.joint_names, spec)
+    if lacking:
+        raise TrustmotionError(f"the joint map names joints this skeleton lacks: {', '.join(lacking)}")
+    return RigMap(map_name, tuple(spec))
+
+
+def map_motion(motion, rig_map: RigMap, units: str = "auto", up: str = "auto") -> MappedMotion:
+    """A ``bvh.Motion``'s 22 joints in metres, Y up: mapped by ``rig_map``, ``units`` ("auto" or a name of
+    `LENGTH_UNITS`) and ``up`` ("auto", "y" or "z") detected or given, then checked: the body must stand upright
+    (when the up axis was detected) and its toes point the way its hips and shoulders face (else left and right
+    are swapped). Raises TrustmotionError saying what is wrong."""
+    from trustmotion.motion.bvh import global_rotations
+
+    if units != "auto" and units not in LENGTH_UNITS:
+        raise TrustmotionError(f"units must be auto or one of {', '.join(LENGTH_UNITS)}, not {units!r}")
+    if up not in ("auto", "y", "z"):
+        raise TrustmotionError(f"up must be auto, y or z, not {up!r}")
+    end_sites = {motion.joint_names[k]: v for k, v in motion.end_sites.items()}
+    joints = apply_joint_map(motion.positions, motion.joint_names, rig_map.spec, rotations=global_rotations(motion),
+                             source=motion.source, end_sites=end_sites)  # fmt: skip
+    unit, factor = detect_units(joints) if units == "auto" else (units, LENGTH_UNITS[units])
+    joints = joints * factor
+    axis = detect_up(joints) if up == "auto" else up
+    if axis == "z":
+        joints = joints @ Z_UP_TO_Y_UP.T
+    check_body(joints, up_detected=up == "auto", up=axis)
+    return MappedMotion(rig_map, joints, unit, factor, axis)
+
+
+def check_body(joints: np.ndarray, up_detected: bool = True, up: str = "y") -> None:
+    """Refuse (T, 22, 3) Y-up joints whose conversion went wrong: not upright (``up_detected`` only) or toes
+    pointing back from where the hips and shoulders face."""
+    from trustmotion.motion.skeleton import facing_direction
+
+    if up_detected:
+        spine = joints[:, 12] - joints[:, 0]
+        upright = np.median(spine[:, 1] / np.maximum(np.linalg.norm(spine, axis=-1), 1e-12))
+        if upright < 0.5:
+            raise TrustmotionError(f"the body is not upright with {up.upper()} up; give the up axis")
+    facing = np.asarray(facing_direction(joints))
+    toes = joints[:, [10, 11]] - joints[:, [7, 8]]
+    toes[..., 1] = 0.0
+    toes /= np.maximum(np.linalg.norm(toes, axis=-1, keepdims=True), 1e-12)
+    forward = float(np.median(np.einsum("tfa,ta->tf", toes, facing)))
+    if forward < 0:
+        raise TrustmotionError("the toes point backwards from where the hips and shoulders face: left and right "
+                               "look swapped (a mirrored file, or a joint map with the sides exchanged)")
