@@ -32,12 +32,21 @@ def load_rig(args: argparse.Namespace):
 
 
 def rig_summary(path: Path, result) -> str:
-    """One line on a motion written onto the rig: how well its bones and joints follow the motion's."""
+    """One line on a motion written onto the rig: how well its bones and joints follow the motion's, and why they
+    do not where they do not (joints whose rotation channels cannot follow, else differences of proportion)."""
     worst = max(result.errors_cm, key=lambda h: result.errors_cm[h]["max"])
     bone = max(result.bone_errors_deg, key=lambda h: result.bone_errors_deg[h]["max"])
+    if result.limited:
+        stiff = sorted(result.limited.items(), key=lambda item: -item[1])
+        why = ("too few rotation channels to follow the motion at " + ", ".join(
+            f"{name} (up to {deg:.1f} degrees off)" for name, deg in stiff))  # fmt: skip
+    elif result.max_error_cm < 0.05:
+        why = "as the motion's"
+    else:
+        why = "differences of proportion"
     return (f"{path}: on the rig, motion scaled x{result.scale:.3f}; bones within "
             f"{result.bone_errors_deg[bone]['max']:.1f} degrees of the motion's ({bone}), joints within "
-            f"{result.max_error_cm:.2f} cm ({worst}): differences of proportion (--json for every joint)")
+            f"{result.max_error_cm:.2f} cm ({worst}): {why} (--json for every joint)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -1,26 +1,32 @@
 """Motion on a user's own rig: 22 HumanML3D joints written onto any BVH skeleton (``trustmotion export --rig``).
 
-The rig file gives the skeleton: joint names, hierarchy, rest OFFSETs (bone lengths and rest pose), channel
+The rig file gives the skeleton: joint names, hierarchy, rest translations (bone lengths and rest pose: the
+OFFSETs, or for a joint with position channels the values in them, as ``bvh.read_bvh`` reads them), channel
 orders, End Sites, units and up axis (detected from its frames, often a single T-pose, or given). Its joints are
-mapped to the 22 by ``joint_map.detect_rig`` or a YAML joint map, as for importing. The motion is scaled to
-the rig's leg length (so a shorter character takes shorter steps, feet on the floor). Rotations are then solved
-top-down so the rig's bones point along the motion's: a joint turns the first mapped joints below it (its
-"anchors") to the directions they have in the motion from its own mapped joint (or the mapped joint it sits
-below), by the shortest arc from the rest direction when it has one anchor and by the best rigid fit (Kabsch)
-when it has several. Joints solved are the root, the mapped joints, joints where
-several anchors branch, and joints at their parent's place (CMU's LHipJoint, LowerBack, Neck, LeftShoulder:
-they take up what the rigid fit of their parent leaves); every other joint (fingers, twist bones, ends) keeps
-its rest pose relative to its parent. The root's position puts the pelvis where the motion has it.
+mapped to the 22 by ``joint_map.detect_rig`` or a YAML joint map, and converted and checked, as for importing
+(``joint_map.map_motion``). The motion is scaled to the rig's leg length (so a shorter character takes shorter
+steps, feet on the floor). Rotations are then solved top-down so the rig's bones point along the motion's: a
+joint turns its "anchors" -- the first mapped joints below it, and the points the map fixes in its own frame (an
+End Site standing in for a toe, a local point) -- to the directions they have in the motion from its own mapped
+joint (or the mapped joint it sits at), by the shortest arc from the rest direction when it has one anchor and by
+the best rigid fit (Kabsch) when it has several (``bvh.aim_rotation``). Joints solved are the root, the mapped
+joints, joints carrying a mapped point, joints where several anchors branch, and joints at their parent's place
+(CMU's LHipJoint, LowerBack, Neck, LeftShoulder: they take up what the rigid fit of their parent leaves); every
+other joint (fingers, twist bones, ends) keeps its rest pose relative to its parent. A joint with one or two
+rotation channels (a hinge) is turned as far as its axes allow toward the same directions (best angles about
+each axis in turn); one without rotation channels stays at rest. The root's position puts the pelvis where the
+motion has it.
 
 Where the rig's bones have the motion's lengths (a clip imported from the same rig) the joints come back to
 rounding; where they differ (a generated motion has HumanML3D's proportions) the pose is kept, bone by bone,
 and positions differ by the proportions: the distance of each of the 22 joints from the scaled motion's is
-reported in cm, and the angle of each bone from the motion's in degrees.
+reported in cm, and the angle of each bone from the motion's in degrees. Joints whose channels cannot turn
+their bones where the motion's point are reported apart (``Retargeted.limited``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,9 +34,9 @@ import numpy as np
 from trustmotion.errors import OutputExistsError, TrustmotionError
 from trustmotion.motion.bvh import (
     Motion,
+    aim_rotation,
+    euler_to_matrix,
     forward_kinematics,
-    global_rotations,
-    kabsch,
     matrix_to_euler,
     read_bvh,
     write_motion_bvh,
@@ -39,15 +45,14 @@ from trustmotion.motion.joint_map import (
     CO_LOCATED,
     H3D_JOINT_NAMES,
     H3D_PARENTS,
-    LENGTH_UNITS,
     Z_UP_TO_Y_UP,
+    EndSite,
+    LocalPoint,
     RigMap,
     apply_joint_map,
-    detect_rig,
-    detect_units,
-    detect_up,
-    missing_joints,
+    map_motion,
     read_joint_map,
+    rig_map_of,
 )
 
 
@@ -68,40 +73,20 @@ class Rig:
 
 
 def read_rig(path: str | Path, joint_map: str | Path | None = None, units: str = "auto", up: str = "auto") -> Rig:
-    """The rig in a BVH file; ``joint_map`` a YAML map (None: detect), ``units``/``up`` "auto" or given."""
+    """The rig in a BVH file; ``joint_map`` a YAML map (None: detect), ``units``/``up`` "auto" or given. Mapped,
+    converted and checked as an imported clip is (``joint_map.map_motion``)."""
     path = Path(path)
     skeleton = read_bvh(path)
-    if joint_map is not None:
-        spec = read_joint_map(joint_map)
-        lacking = missing_joints(skeleton.joint_names, spec)
-        if lacking:
-            raise TrustmotionError(f"{path}: the joint map {joint_map} names joints the rig lacks: "
-                                   + ", ".join(lacking))
-        rig_map = RigMap(f"joint map {joint_map}", spec)
-    else:
-        try:
-            rig_map = detect_rig(skeleton)
-        except TrustmotionError as e:
-            raise TrustmotionError(f"{path}: {e}") from None
-    root_channels = skeleton.channels[skeleton.parents.index(-1)]
-    if sum(c.endswith("position") for c in root_channels) != 3:
-        raise TrustmotionError(f"{path}: the rig's root has no X, Y and Z position channels, so it cannot move")
-    joints = _mapped(skeleton, rig_map, skeleton.positions, global_rotations(skeleton))
-    leg = leg_length(joints)
+    spec = read_joint_map(joint_map) if joint_map is not None else None
     try:
-        if units == "auto":
-            units, factor = detect_units(joints)
-        elif units in LENGTH_UNITS:
-            factor = LENGTH_UNITS[units]
-        else:
-            raise TrustmotionError(f"units must be auto or one of {', '.join(LENGTH_UNITS)}, not {units!r}")
-        if up == "auto":
-            up = detect_up(joints * factor)
-        elif up not in ("y", "z"):
-            raise TrustmotionError(f"up must be auto, y or z, not {up!r}")
+        rig_map = rig_map_of(skeleton, spec, f"joint map {joint_map}")
+        root_channels = skeleton.channels[skeleton.parents.index(-1)]
+        if sum(c.endswith("position") for c in root_channels) != 3:
+            raise TrustmotionError("the rig's root has no X, Y and Z position channels, so it cannot move")
+        mapped = map_motion(skeleton, rig_map, units, up)
     except TrustmotionError as e:
         raise TrustmotionError(f"{path}: {e}") from None
-    return Rig(skeleton, rig_map, units, factor, up, path, leg * factor)
+    return Rig(skeleton, rig_map, mapped.units, mapped.metres_per_unit, mapped.up, path, leg_length(mapped.joints))
 
 
 def _mapped(skeleton: Motion, rig_map: RigMap, positions: np.ndarray, rotations: np.ndarray) -> np.ndarray:
@@ -116,6 +101,9 @@ class Retargeted:
     errors_cm: dict[str, dict[str, float]]  # per HumanML3D joint: mean and max distance from the motion's
     bone_errors_deg: dict[str, dict[str, float]]  # per HumanML3D bone (named by its child): angle from the motion's
     scale: float  # the factor the motion was scaled by to the rig's size (1.0 without scaling)
+    # rig joints to be solved whose rotation channels (fewer than three) cannot point their bones as the motion's:
+    # the largest angle (degrees) between a bone they turn and the motion's
+    limited: dict[str, float] = field(default_factory=dict)
 
     @property
     def max_error_cm(self) -> float:
@@ -123,7 +111,7 @@ class Retargeted:
 
     def report(self) -> dict:
         return {"scale": round(self.scale, 4), "max_error_cm": self.max_error_cm, "errors_cm": self.errors_cm,
-                "bone_errors_deg": self.bone_errors_deg}
+                "bone_errors_deg": self.bone_errors_deg, "limited_joints_deg": self.limited}
 
 
 def leg_length(joints: np.ndarray) -> float:
@@ -132,12 +120,23 @@ def leg_length(joints: np.ndarray) -> float:
     return float(np.median(np.linalg.norm(j[:, 1] - j[:, 4], axis=-1) + np.linalg.norm(j[:, 4] - j[:, 7], axis=-1)))
 
 
+def rest_translations(skeleton: Motion) -> np.ndarray:
+    """(J, 3) each joint's rest translation from its parent: its OFFSET, or where it has position channels the
+    median of their values over the frames (Bandai's files keep the bone lengths there and zero OFFSETs would read
+    the same); the root's OFFSET for the root."""
+    rest = np.median(np.asarray(skeleton.translations, dtype=np.float64), axis=0)
+    root = skeleton.parents.index(-1)
+    rest[root] = skeleton.offsets[root]
+    return rest
+
+
+_LIMITED_DEG = 0.1  # a hinge whose bones are further than this from the motion's is reported
+
+
 def retarget(joints: np.ndarray, rig: Rig, fps: float = 20.0, scale: bool = True) -> Retargeted:
     """(T, 22, 3) joints in metres, Y up, onto ``rig`` (see the module doc). ``scale``: first scale the motion
     about the origin by the rig's leg length over the motion's, so a shorter character takes shorter steps and
     keeps its feet on the floor; errors are then measured against the scaled motion."""
-    from trustmotion.motion.quaternion import qbetween, quat_to_matrix
-
     j = np.asarray(joints, dtype=np.float64)
     if j.ndim != 3 or j.shape[1:] != (22, 3) or len(j) < 1 or not np.isfinite(j).all():
         raise TrustmotionError(f"retarget: expected finite (T, 22, 3) joints, got {j.shape}")
@@ -149,65 +148,93 @@ def retarget(joints: np.ndarray, rig: Rig, fps: float = 20.0, scale: bool = True
     # the motion in the rig's axes and units: Z up is (x, y, z) -> (x, -z, y), the inverse of the import's turn
     targets = (j @ Z_UP_TO_Y_UP if rig.up == "z" else j) / rig.metres_per_unit
     n, t = sk.n_joints, len(j)
-    target_of: dict[int, int] = {}
+    rest = rest_translations(sk)
+    lengths = np.linalg.norm(rest, axis=-1)
+    tol = CO_LOCATED * rig.leg / rig.metres_per_unit  # file units
+    target_of: dict[int, int] = {}  # rig joint -> the HumanML3D joint the map names it for
+    points_in: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(n)]  # points the map fixes in a joint's frame
     for h, entry in enumerate(rig.map.spec):
         if isinstance(entry, str):
             target_of.setdefault(sk.joint_names.index(entry), h)
+        elif isinstance(entry, (EndSite, LocalPoint)):
+            k = sk.joint_names.index(entry.joint)
+            local = sk.end_sites.get(k) if isinstance(entry, EndSite) else entry.offset
+            if local is not None:
+                points_in[k].append((h, np.asarray(local, dtype=np.float64)))
     children = [[c for c in range(n) if sk.parents[c] == k] for k in range(n)]
 
-    def anchors(k: int) -> list[tuple[int, np.ndarray]]:
-        """The first mapped joints below k, with their rest vectors from k (joints between them at rest)."""
-        out = []
+    def reach(k: int) -> list[tuple[int, np.ndarray]]:
+        out = [(h, v.copy()) for h, v in points_in[k]]
         for c in children[k]:
             if c in target_of:
-                out.append((c, sk.offsets[c].copy()))
+                out.append((target_of[c], rest[c].copy()))
             else:
-                out.extend((m, sk.offsets[c] + r) for m, r in anchors(c))
+                out.extend((h, rest[c] + r) for h, r in reach(c))
         return out
 
-    lengths = np.linalg.norm(sk.offsets, axis=-1)
+    def anchors(k: int) -> list[tuple[int, np.ndarray]]:
+        """(HumanML3D joint, rest vector from k) of the first mapped joints below k and the mapped points in the
+        frames of k and of the joints between (those at rest); none at k's own place, which give no direction."""
+        return [(h, r) for h, r in reach(k) if np.linalg.norm(r) >= tol]
+
     root = sk.parents.index(-1)
     pos = np.empty((t, n, 3))
     glob = np.empty((t, n, 3, 3))
-    translations = np.broadcast_to(sk.offsets, (t, n, 3)).copy()
+    local = np.empty((t, n, 3, 3))
+    rotations = np.zeros((t, n, 3))
+    translations = np.broadcast_to(rest, (t, n, 3)).copy()
     eye = np.broadcast_to(np.eye(3), (t, 3, 3))
-    base: list[int | None] = [None] * n
+    base: list[int | None] = [None] * n  # the mapped joint k is, or sits below
+    along = np.zeros(n)  # how far (bone lengths, file units) k is below it
+    limited: dict[str, float] = {}
     for k in range(n):  # parents come before children
         parent = sk.parents[k]
         g_parent = eye if parent < 0 else glob[:, parent]
         below = anchors(k)
-        at_parent = lengths[k] * rig.metres_per_unit < CO_LOCATED * rig.leg
-        solve = len(sk.rotation_orders[k]) == 3 and (k == root or k in target_of or len(below) >= 2 or at_parent)
+        order = sk.rotation_orders[k]
+        solve = k == root or k in target_of or bool(points_in[k]) or len(below) >= 2 or lengths[k] < tol
         if k == root:
             if k in target_of:
                 pos[:, k] = targets[:, target_of[k]]
             else:  # an unmapped root (Bandai's joint_Root, Unreal's root) moves so the first joint below lands
                 if not below:
                     raise TrustmotionError(f"{rig.path}: no mapped joint below the rig's root")
-                first, rest = below[0]
-                pos[:, k] = targets[:, target_of[first]] - rest
+                first, vec = below[0]
+                pos[:, k] = targets[:, first] - vec
                 solve = False
             translations[:, k] = pos[:, k]
         else:
-            pos[:, k] = pos[:, parent] + np.einsum("tab,b->ta", g_parent, sk.offsets[k])
-        # aim along the motion's own bones: from the target of k, or of the mapped joint k sits below
-        base[k] = k if k in target_of else (base[parent] if parent >= 0 else None)
-        origin = pos[:, k] if base[k] is None else targets[:, target_of[base[k]]]
+            pos[:, k] = pos[:, parent] + np.einsum("tab,b->ta", g_parent, rest[k])
+        if k in target_of:
+            base[k] = k
+        elif parent >= 0:
+            base[k], along[k] = base[parent], along[parent] + lengths[k]
+        # aim along the motion's own bones: from the target of k, or of the mapped joint k sits at
+        at_base = base[k] is not None and along[k] < tol
+        origin = targets[:, target_of[base[k]]] if at_base else pos[:, k]
         if not solve or not below:
-            glob[:, k] = g_parent
-        elif len(below) == 1:
-            (m, rest), = below
-            aim = np.einsum("tba,tb->ta", g_parent, targets[:, target_of[m]] - origin)  # parent^T · aim
-            glob[:, k] = g_parent @ quat_to_matrix(qbetween(np.broadcast_to(rest, aim.shape), aim))
+            local[:, k] = np.eye(3)
         else:
             rests = np.stack([r for _, r in below])
-            seen = np.stack([targets[:, target_of[m]] - origin for m, _ in below], axis=1)
-            glob[:, k] = kabsch(rests, seen)
-    local = glob.copy()
-    for k in range(n):
-        if sk.parents[k] >= 0:
-            local[:, k] = np.swapaxes(glob[:, sk.parents[k]], 1, 2) @ glob[:, k]
-    rotations = np.zeros((t, n, 3))
+            seen = np.stack([targets[:, h] - origin for h, _ in below], axis=1)
+            if len(order) == 3:
+                g = aim_rotation(g_parent, rests, seen)
+                hinge = below[0][0] if len(below) == 1 else None
+                c = next((c for c in children[k] if target_of.get(c) == hinge), None)
+                if c is not None and len(sk.rotation_orders[c]) == 1 and len(anchors(c)) == 1:
+                    # a one-axis hinge below: turn about the bone so the hinge's axis lets it reach its anchor
+                    (a, r_a), = anchors(c)
+                    axis = np.eye(3)["XYZ".index(sk.rotation_orders[c])]
+                    g = _twist_for_hinge(g, seen[:, 0], axis, r_a, targets[:, a] - targets[:, hinge])
+                local[:, k] = np.swapaxes(g_parent, 1, 2) @ g
+            else:  # a hinge (or a joint without rotation channels): as far as its axes turn
+                angles = _hinge_angles(order, np.einsum("tba,tkb->tka", g_parent, seen), rests)
+                rotations[:, k, : len(order)] = np.degrees(np.unwrap(angles, axis=0))
+                local[:, k] = euler_to_matrix(rotations[:, k, : len(order)], order)
+                off = _angle_deg(np.einsum("tab,tbc,kc->tka", g_parent, local[:, k], rests), seen)
+                if off > _LIMITED_DEG:
+                    limited[sk.joint_names[k]] = round(off, 2)
+        glob[:, k] = g_parent @ local[:, k]
     for order in set(sk.rotation_orders):
         ks = [k for k, o in enumerate(sk.rotation_orders) if o == order]
         if len(order) == 3:
@@ -227,7 +254,76 @@ def retarget(joints: np.ndarray, rig: Rig, fps: float = 20.0, scale: bool = True
         cos = (a * b).sum(-1) / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-12)
         deg = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
         bones[h] = {"mean": round(float(deg.mean()), 2), "max": round(float(deg.max()), 2)}
-    return Retargeted(motion, errors, bones, factor)
+    return Retargeted(motion, errors, bones, factor, limited)
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest angle (degrees) between vectors a and b (..., 3)."""
+    cos = (a * b).sum(-1) / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-12)
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
+
+
+def _twist_for_hinge(g: np.ndarray, bone: np.ndarray, axis: np.ndarray, rest: np.ndarray, aim: np.ndarray
+                     ) -> np.ndarray:  # fmt: skip
+    """A joint's rotations g (T, 3, 3) turned about its bone (T, 3) (world) so that a one-axis hinge below it
+    (``axis`` in the joint's frame) can turn its rest vector ``rest`` (3,) (hinge frame) along ``aim`` (T, 3):
+    the hinge keeps each vector's component along its axis, so the axis must make the same angle with ``aim``
+    as with ``rest``. Of the two turns that do it the smaller is taken (the other bends the hinge backwards)."""
+    from scipy.spatial.transform import Rotation
+
+    u = bone / np.maximum(np.linalg.norm(bone, axis=-1, keepdims=True), 1e-12)
+    aim = aim / np.maximum(np.linalg.norm(aim, axis=-1, keepdims=True), 1e-12)
+    want = float(axis @ rest) / max(float(np.linalg.norm(rest)), 1e-12)
+    e = g @ axis  # the hinge's axis in the world, before the turn
+    along = np.einsum("ta,ta->t", e, u)
+    p = np.einsum("ta,ta->t", e - along[:, None] * u, aim)
+    q = np.einsum("ta,ta->t", np.cross(u, e), aim)
+    w = along * np.einsum("ta,ta->t", u, aim)
+    rho = np.hypot(p, q)
+    spread = np.arccos(np.clip((want - w) / np.maximum(rho, 1e-12), -1.0, 1.0))
+    turns = np.angle(np.exp(1j * (np.arctan2(q, p)[:, None] + np.stack([spread, -spread], axis=1))))
+    psi = np.where(rho > 1e-9, turns[np.arange(len(turns)), np.abs(turns).argmin(axis=1)], 0.0)
+    return Rotation.from_rotvec(u * psi[:, None]).as_matrix() @ g
+
+
+def _axis_angle(axis: str, rests: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """(T,) angles (radians) about a coordinate axis best turning rest vectors (T, K, 3) onto seen (T, K, 3)."""
+    e = np.zeros(3)
+    e["XYZ".index(axis)] = 1.0
+    along = np.einsum("tka,a->tk", rests, e)[..., None] * e
+    cos = np.einsum("tka,tka->t", seen, rests - along)
+    sin = np.einsum("tka,tka->t", seen, np.cross(e, rests))
+    return np.arctan2(sin, cos)
+
+
+def _hinge_angles(order: str, seen: np.ndarray, rests: np.ndarray, sweeps: int = 200) -> np.ndarray:
+    """(T, len(order)) angles (radians) of a joint with fewer than three rotation channels (axes ``order``, as
+    ``bvh.euler_to_matrix`` composes them) best turning rest vectors (K, 3) onto ``seen`` (T, K, 3), both in
+    the parent's frame: the best angle about one axis in closed form; two axes in turn, from the two first
+    angles of the best free rotation, until they settle."""
+    t = len(seen)
+    if not order:
+        return np.zeros((t, 0))
+    r = np.broadcast_to(rests, seen.shape)
+    if len(order) == 1:
+        return _axis_angle(order, r, seen)[:, None]
+    third = next(a for a in "XYZ" if a not in order)
+    if order[0] == order[1]:
+        start = np.zeros((t, 2))
+    else:
+        free = aim_rotation(np.broadcast_to(np.eye(3), (t, 3, 3)), rests, seen)  # with all three axes
+        start = np.radians(matrix_to_euler(free, order + third)[:, :2])
+    a, b = start[:, 0], start[:, 1]
+    for _ in range(sweeps):
+        inner = np.einsum("tab,tkb->tka", euler_to_matrix(np.degrees(b)[:, None], order[1]), r)
+        a_new = _axis_angle(order[0], inner, seen)
+        outer = np.einsum("tba,tkb->tka", euler_to_matrix(np.degrees(a_new)[:, None], order[0]), seen)
+        b_new = _axis_angle(order[1], r, outer)
+        done = max(np.abs(np.angle(np.exp(1j * (a_new - a)))).max(), np.abs(np.angle(np.exp(1j * (b_new - b)))).max())
+        a, b = a_new, b_new
+        if done < 1e-10:
+            break
+    return np.stack([a, b], axis=1)
 
 
 def write_on_rig(joints: np.ndarray, path: str | Path, rig: Rig, fps: float = 20.0, scale: bool = True,
