@@ -217,13 +217,21 @@ def test_export_command(xia_dir, h3d_ref, tmp_path, capsys):  # noqa: F811
     rig = xia_dir / "neutral_01_000.bvh"
     assert main(["export", str(motion), "--rig", str(rig), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    out = tmp_path / "joints_00_neutral_01_000.bvh"
+    out = tmp_path / "joints_neutral_01_000.bvh"  # one motion: no sample number, as generate's motion.bvh
     assert report["path"] == str(out) and report["convention"] == "CMU/Motionbuilder"
     assert set(report["errors_cm"]) == set(H3D_JOINT_NAMES) and report["units"] == "cmu"
     written = read_bvh(out)
     assert written.joint_names == read_bvh(rig).joint_names and written.n_frames == 170
     assert main(["export", str(motion), "--rig", str(rig)]) == 2
     assert "exists; not replaced" in capsys.readouterr().err
+    # a file of several motions: the sample's number in the name, as generate's motion_01.bvh
+    from trustmotion.motion.results import save_results
+
+    joints = np.load(h3d_ref / "new_joints" / "012314.npy")
+    results = save_results(tmp_path / "results.npy", [joints[:40], joints[40:100]], ["a", "b"])
+    assert main(["export", str(results), "--sample", "1", "--rig", str(rig)]) == 0
+    assert "results_01_neutral_01_000.bvh: on the rig" in capsys.readouterr().out
+    assert read_bvh(tmp_path / "results_01_neutral_01_000.bvh").n_frames == 60
     assert main(["export", str(motion), "--rig", str(tmp_path / "none.bvh"), "--out", str(tmp_path / "x.bvh")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no such file" in err and not (tmp_path / "x.bvh").exists()

@@ -31,6 +31,13 @@ def load_rig(args: argparse.Namespace):
     return read_rig(args.rig, args.rig_joint_map, units=args.rig_units, up=args.rig_up)
 
 
+def default_rig_name(motion: Path, n_motions: int, sample: int, rig: Path) -> str:
+    """Where a motion's copy on the rig goes by default, as ``generate`` names its files: ``<motion>_<rig>.bvh``
+    for a file of one motion, ``<motion>_<NN>_<rig>.bvh`` (the sample) for a file of several."""
+    stem = motion.stem if n_motions == 1 else f"{motion.stem}_{sample:02d}"
+    return f"{stem}_{rig.stem}.bvh"
+
+
 def rig_summary(path: Path, result) -> str:
     """One line on a motion written onto the rig: how well its bones and joints follow the motion's, and why they
     do not where they do not (joints whose rotation channels cannot follow, else differences of proportion)."""
@@ -59,7 +66,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("motion", type=Path, help="results.npy, joints .npy, features .npy or a trustmotion .bvh")
     p.add_argument("--sample", type=int, default=0, help="which motion of a file holding several (default 0)")
-    p.add_argument("--out", type=Path, help="output .bvh (default: <motion>_<sample>_<rig>.bvh beside the motion)")
+    p.add_argument("--out", type=Path, help="output .bvh (default: <motion>_<rig>.bvh beside the motion, "
+                   "<motion>_<sample>_<rig>.bvh for a file of several motions)")
     p.add_argument("--fps", type=float, default=None, help="frame rate (default: the file's, else 20)")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.add_argument("--json", action="store_true", help="print the rig map and per-joint errors as JSON")
@@ -73,9 +81,10 @@ def _export(args: argparse.Namespace) -> int:
     from trustmotion.cli import print_json
     from trustmotion.errors import OutputExistsError
     from trustmotion.motion.retarget import write_on_rig
-    from trustmotion.motion.saved import load_motion
+    from trustmotion.motion.saved import load_motion, motion_count
 
-    out = args.out or args.motion.with_name(f"{args.motion.stem}_{args.sample:02d}_{args.rig.stem}.bvh")
+    out = args.out or args.motion.with_name(default_rig_name(args.motion, motion_count(args.motion), args.sample,
+                                                             args.rig))  # fmt: skip
     if out.exists() and not args.overwrite:
         raise OutputExistsError(out)
     rig = load_rig(args)

@@ -141,5 +141,6 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _on_rig(bvh: Path, rig: Path) -> Path:
-    """Where a motion's copy on the user's rig goes: motion.bvh -> motion_<rig>.bvh beside it."""
+    """Where a motion's copy on the user's rig goes: motion.bvh -> motion_<rig>.bvh beside it (motion_00.bvh ->
+    motion_00_<rig>.bvh for several)."""
     return bvh.with_name(f"{bvh.stem}_{rig.stem}.bvh")

@@ -52,6 +52,27 @@ def load_motion(path: str | Path, sample: int = 0) -> tuple[object, str | None, 
     return arr, None, None
 
 
+def motion_count(path: str | Path) -> int:
+    """How many motions a saved file holds (``load_motion``'s samples): those of a results.npy or a stacked
+    (N, T, 22, 3) joints .npy, else one."""
+    import numpy as np
+
+    path = Path(path)
+    if not path.is_file():
+        raise TrustmotionError(f"{path}: no such file")
+    if path.suffix.lower() != ".npy":
+        return 1
+    if path.name == "results.npy" or _is_pickled(path):
+        from trustmotion.motion.results import load_results
+
+        return len(load_results(path)["text"])
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except ValueError as exc:
+        raise TrustmotionError(f"{path}: not a readable numeric .npy ({exc})") from None
+    return int(arr.shape[0]) if arr.ndim == 4 else 1
+
+
 def _is_pickled(path: Path) -> bool:
     import numpy as np
 
