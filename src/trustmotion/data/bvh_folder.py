@@ -219,7 +219,6 @@ class ImportedClip:
     joints: np.ndarray
     rig: RigMap
     info: dict = field(default_factory=dict)
-    source_fps: float | None = None  # the file's frame rate (or the one given), unrounded
 
 
 def import_bvh_clip(path: str | Path, options: ImportOptions = ImportOptions(), name: str | None = None,
@@ -244,7 +243,7 @@ def import_bvh_clip(path: str | Path, options: ImportOptions = ImportOptions(), 
             "body_size_m": round(body_size(mapped.joints), 3), "up": mapped.up, "up_detected": options.up == "auto",
             "fps": round(src_fps, 3), "fps_detected": options.fps is None,
             "frames": src_frames, "seconds": round((src_frames - 1) / src_fps, 3)}  # fmt: skip
-    return ImportedClip(mapped.joints, rig, info, src_fps)
+    return ImportedClip(mapped.joints, rig, info)
 
 
 def _segments(spans: list[CaptionSpan]) -> dict[tuple[float | None, float | None], list[CaptionSpan]]:

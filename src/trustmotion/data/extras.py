@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from trustmotion.errors import TrustmotionError
-from trustmotion.motion.bvh import forward_kinematics
+from trustmotion.motion.bvh import forward_kinematics, read_bvh, resample_motion
 from trustmotion.motion.joint_map import (
     CMU_SPEC,
     Z_UP_TO_Y_UP,
@@ -50,7 +50,9 @@ from trustmotion.motion.joint_map import (
     LocalPoint,
     Midpoint,
     Offset,
+    RigMap,
     apply_joint_map,
+    map_motion,
 )
 from trustmotion.motion.resample import resample_at_times, resample_quaternions_at_times
 from trustmotion.paths import require_data_dir
@@ -426,14 +428,17 @@ def xia_action(stem: str) -> str:
 
 def load_xia_clip(path: str | Path) -> tuple[np.ndarray, dict]:
     """Xia style BVH (CMU skeleton, 120 fps, CMU length units) -> (joints (T, 22, 3) metres Y-up 20 fps, meta):
-    ``bvh_folder.import_bvh_clip`` with the CMU map, units and Y up given."""
-    from trustmotion.data.bvh_folder import ImportOptions, import_bvh_clip
-
+    read, resampled, mapped, converted and checked as ``bvh_folder.import_bvh_clip`` does any clip
+    (``joint_map.map_motion``), with the CMU map, units and Y up given."""
     path = Path(path)
+    motion = read_bvh(path)
+    src_frames, src_fps = motion.n_frames, motion.fps
+    if src_frames < 2:
+        raise TrustmotionError(f"{path}: needs at least 2 frames")
     try:
-        clip = import_bvh_clip(path, ImportOptions(units="cmu", up="y"), spec=CMU_SPEC)
+        mapped = map_motion(resample_motion(motion, TARGET_FPS), RigMap("CMU/Motionbuilder", CMU_SPEC), "cmu", "y")
     except TrustmotionError as e:
-        raise TrustmotionError(str(e) if str(e).startswith(str(path)) else f"{path}: {e}") from None
-    meta = {"dataset": "xia", "source": str(path), "src_fps": clip.source_fps, "src_frames": clip.info["frames"],
-            "src_up": "y", "style": path.stem.split("_")[0]}  # fmt: skip
-    return _finish(clip.joints, meta)
+        raise TrustmotionError(f"{path}: {e}") from None
+    meta = {"dataset": "xia", "source": str(path), "src_fps": src_fps, "src_frames": src_frames, "src_up": "y",
+            "style": path.stem.split("_")[0]}  # fmt: skip
+    return _finish(mapped.joints, meta)
