@@ -521,6 +521,7 @@ def test_caption_files_tsv_and_json(tmp_path):
     ('{"walk": [{"caption": "a person walks", "start": true, "end": 3}]}', "start/end are not numbers: True, 3"),
     ('{"walk": [{"caption": "a person walks", "start": 0, "end": false}]}', "start/end are not numbers: 0, False"),
     ('{"walk": [{"caption": "a person walks", "start": [1], "end": 3}]}', "start/end are not numbers"),
+    ('{"walk": [{"caption": "a person walks", "start": 1e400, "end": 3}]}', "start/end are not finite numbers: inf"),
     ("walk\ta person walks\t\t1\n", "both start and end"),
     ('{"walk": "a person walks"}', "expected a list of captions"),
     ('[{"clip": "walk", "text": "a person walks"}]', r"unknown field\(s\) text"),

@@ -96,7 +96,9 @@ def _times(start: object, end: object, where: str) -> tuple[float | None, float 
         s, e = float(start), float(end)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise TrustmotionError(f"{where}: start/end are not numbers: {start!r}, {end!r}") from None
-    if not (math.isfinite(s) and math.isfinite(e)) or s < 0 or e <= s:
+    if not (math.isfinite(s) and math.isfinite(e)):
+        raise TrustmotionError(f"{where}: start/end are not finite numbers: {start!r}, {end!r}")
+    if s < 0 or e <= s:
         raise TrustmotionError(f"{where}: start {s:g} s and end {e:g} s must satisfy 0 <= start < end")
     return s, e
 
