@@ -45,13 +45,14 @@ from trustmotion.errors import TrustmotionError
 from trustmotion.motion.bvh import forward_kinematics, read_bvh, resample_motion
 from trustmotion.motion.joint_map import (
     CMU_SPEC,
-    CMU_UNIT_TO_METRES,
     Z_UP_TO_Y_UP,
     AlongBone,
     LocalPoint,
     Midpoint,
     Offset,
+    RigMap,
     apply_joint_map,
+    map_motion,
 )
 from trustmotion.motion.resample import resample_at_times, resample_quaternions_at_times
 from trustmotion.paths import require_data_dir
@@ -426,14 +427,18 @@ def xia_action(stem: str) -> str:
 
 
 def load_xia_clip(path: str | Path) -> tuple[np.ndarray, dict]:
-    """Xia style BVH (CMU skeleton, 120 fps, CMU length units) -> (joints (T, 22, 3) metres Y-up 20 fps, meta)."""
+    """Xia style BVH (CMU skeleton, 120 fps, CMU length units) -> (joints (T, 22, 3) metres Y-up 20 fps, meta):
+    read, resampled, mapped, converted and checked as ``bvh_folder.import_bvh_clip`` does any clip
+    (``joint_map.map_motion``), with the CMU map, units and Y up given."""
     path = Path(path)
     motion = read_bvh(path)
     src_frames, src_fps = motion.n_frames, motion.fps
     if src_frames < 2:
         raise TrustmotionError(f"{path}: needs at least 2 frames")
-    motion = resample_motion(motion, TARGET_FPS)
-    joints = apply_joint_map(motion.positions * CMU_UNIT_TO_METRES, motion.joint_names, CMU_SPEC, source=str(path))
+    try:
+        mapped = map_motion(resample_motion(motion, TARGET_FPS), RigMap("CMU/Motionbuilder", CMU_SPEC), "cmu", "y")
+    except TrustmotionError as e:
+        raise TrustmotionError(f"{path}: {e}") from None
     meta = {"dataset": "xia", "source": str(path), "src_fps": src_fps, "src_frames": src_frames, "src_up": "y",
             "style": path.stem.split("_")[0]}  # fmt: skip
-    return _finish(joints, meta)
+    return _finish(mapped.joints, meta)
