@@ -663,3 +663,27 @@ def test_this_projects_own_bvh_imports_back(bandai_file, tmp_path):
         assert clip.rig.convention == "SMPL" and clip.rig.report()["mapped"] == dict(zip(
             H3D_JOINT_NAMES, H3D_JOINT_NAMES, strict=True))  # fmt: skip
         assert clip.info["units"] == units and np.abs(clip.joints - joints).max() < 1e-4
+
+
+def test_a_users_folder_trains_and_comes_back_on_the_users_rig(mocap_folder, tmp_path, capsys):
+    """The README's path end to end on a tiny budget: build the corpus, train a few steps, export the bundle,
+    generate onto the user's own Mixamo rig; bvhio reads the file with the rig's joint names."""
+    import bvhio
+
+    from trustmotion.cli import main
+
+    src, captions = mocap_folder
+    corpus, run, bundle, out = tmp_path / "corpus", tmp_path / "run", tmp_path / "mine.safetensors", tmp_path / "gen"
+    assert main(["data", "build", "bvh", "--source", str(src), "--captions", str(captions), "--out", str(corpus)]) == 0
+    assert main(["train", "generator", "--config", "dip_default", "--data", str(corpus), "--out", str(run),
+                 "--threads", "1", "--set", "steps=3", "val_every=3", "ckpt_every=3", "batch_size=4"]) == 0
+    assert main(["train", "export", str(run), "--data", str(corpus), "--out", str(bundle)]) == 0
+    rig = src / "mixamo" / "walk.bvh"
+    capsys.readouterr()
+    assert main(["generate", "a person walks forward", "--model", str(bundle), "--seconds", "2", "--rig", str(rig),
+                 "--out", str(out), "--video", "none", "--no-prompt-gate"]) == 0
+    written = out / "motion_walk.bvh"
+    assert str(written) in capsys.readouterr().out
+    names = [j.Name for j, _, _ in bvhio.readAsHierarchy(str(written)).layout()]
+    assert names == [j.Name for j, _, _ in bvhio.readAsHierarchy(str(rig)).layout()]
+    assert len(read_bvh(written).positions) == 40
