@@ -25,7 +25,7 @@ by its slice of the rest.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -378,11 +378,12 @@ def blend_seams(features: np.ndarray, constraint: Constraint, frames: int = SEAM
 # ------------------------------------------------------------------------------------------- with a Generator
 def edit_generate(gen: Any, prompts: Sequence[str | Sequence[str]], constraints: Sequence[Constraint], *,
                   seed: int = 0, guidance: float | None = None, steps: int | None = None, sampler: str = "ddpm",
-                  realign: Any = None, blend: int = SEAM_BLEND_FRAMES) -> Any:  # fmt: skip
+                  realign: Any = None, blend: int = SEAM_BLEND_FRAMES,
+                  progress: Callable[[int, int], None] | None = None) -> Any:  # fmt: skip
     """One motion per prompt (DiP: per-chunk prompts allowed) keeping its constraint, of the constraint's
     length, in one batch (a ``MotionBatch``; the prompt gate is the caller's). ``realign``: a
     ``methods.realign.ReAlign`` to guide the sampling too. ``blend``: frames of seam blending
-    (``blend_seams``; 0: none)."""
+    (``blend_seams``; 0: none). ``progress``: as in ``Generator.generate``."""
     from trustmotion.diffusion.schedule import cosine_schedule, respace
 
     if len(prompts) != len(constraints) or not prompts:
@@ -411,7 +412,7 @@ def edit_generate(gen: Any, prompts: Sequence[str | Sequence[str]], constraints:
     hook = InpaintHook(known, mask, schedule, chunk_len=int(gen.model.chunk_len) if gen.arch == "dip" else None,
                        generator=noise)
     kwargs: dict[str, Any] = {"seed": seed, "guidance": guidance, "steps": steps, "sampler": sampler,
-                              "step_hook": hook}
+                              "step_hook": hook, "progress": progress}
     if lead:
         kwargs["prefix"] = np.stack([c.known[:lead] for c in constraints])
     run = gen.generate if realign is None else (lambda *a, **k: realign.generate(gen, *a, **k))
@@ -424,13 +425,17 @@ def edit_generate(gen: Any, prompts: Sequence[str | Sequence[str]], constraints:
 
 
 MODES = ("inbetween", "complete", "body", "path")
+# the inputs of build_constraint each mode needs, and the ones it may take (they have a default)
+MODE_NEEDS = {"inbetween": ("motion", "end", "seconds"), "complete": ("motion", "seconds"), "body": ("motion",),
+              "path": ("path", "seconds")}
+MODE_OPTIONS = {"inbetween": (), "complete": ("before",), "body": ("keep",), "path": ()}
 
 
 def motion_features(source: Any, gen: Any, *, sample: int = 0, name: str = "motion") -> np.ndarray:
     """A given motion as features (T, 263): an array of features (T, 263) or joints (T, 22, 3) at 20 fps, or a
     file ``motion.saved.load_motion`` reads (MDM's results.npy with ``sample``, a joints or features .npy, a BVH
     this project wrote; another frame rate is resampled). Joints are put on the skeleton of ``gen``'s rest pose."""
-    from trustmotion.motion.features import features_to_joints, joints_to_features
+    from trustmotion.motion.features import features_to_joints, joints_to_features, validate_joints
     from trustmotion.motion.resample import resample
     from trustmotion.motion.saved import load_motion
     from trustmotion.motion.skeleton import Skeleton
@@ -448,12 +453,15 @@ def motion_features(source: Any, gen: Any, *, sample: int = 0, name: str = "moti
         return _motion(arr, name)
     if arr.ndim != 3 or arr.shape[1:] != (NUM_JOINTS, 3):
         raise TrustmotionError(f"{name}: expected features (frames, 263) or joints (frames, 22, 3), got "
-                               f"{arr.shape}")
-    joints = np.asarray(arr, dtype=np.float64)
+                               f"{arr.shape}", param=name)
+    joints = np.asarray(validate_joints(arr, name, min_frames=2), dtype=np.float64)
     if fps not in (None, 20):
         joints = resample(joints, float(fps), 20.0)
     rest = features_to_joints((gen.rest_pose * gen.std + gen.mean).double().numpy()[None])[0]
-    return joints_to_features(joints, target_offsets=Skeleton().get_offsets_from_joints(rest))
+    try:
+        return joints_to_features(joints, target_offsets=Skeleton().get_offsets_from_joints(rest))
+    except TrustmotionError as exc:  # e.g. a skeleton with no leg length: say which motion it was
+        raise TrustmotionError(f"{name}: {exc}", param=name) from None
 
 
 def build_constraint(mode: str, gen: Any, *, motion: Any = None, end: Any = None, seconds: float | None = None,
@@ -466,10 +474,8 @@ def build_constraint(mode: str, gen: Any, *, motion: Any = None, end: Any = None
 
     if mode not in MODES:
         raise TrustmotionError(f"edit mode must be one of {', '.join(MODES)}, got {mode!r}", param="mode")
-    needs = {"inbetween": ("motion", "end", "seconds"), "complete": ("motion", "seconds"), "body": ("motion",),
-             "path": ("path", "seconds")}[mode]
     given = {"motion": motion, "end": end, "seconds": seconds, "path": path}
-    for k in needs:
+    for k in MODE_NEEDS[mode]:
         if given[k] is None:
             raise TrustmotionError(f"edit mode {mode!r} needs {k}", param=k)
     n = seconds_to_frames(seconds) if seconds is not None else 0
@@ -536,9 +542,24 @@ def edit_with(gen: Any, mode: str, prompt: str | Sequence[str], *, motion: Any =
     if not prompt_gate:
         print(UNGATED_NOTE, file=sys.stderr)
     (used,), verdicts = gated_prompts([given], gate=prompt_gate, rewrite_unsafe=rewrite_unsafe, hint=refusal_hint)
-    batch = edit_generate(gen, [used] * num_samples, [constraint] * num_samples, seed=seed, guidance=guidance,
-                          steps=steps, sampler=sampler, realign=realign)
+    batch = edit_from_constraint(gen, mode, used, constraint, placement, path=path, seed=seed,
+                                 num_samples=num_samples, guidance=guidance, steps=steps, sampler=sampler,
+                                 realign=realign)
     batch.safety = [v.to_json() for v in verdicts]
+    return batch
+
+
+def edit_from_constraint(gen: Any, mode: str, prompt: str | list[str], constraint: Constraint,
+                         placement: tuple[float, float, float] | None, *, path: Any = None, seed: int = 0,
+                         num_samples: int = 1, guidance: float | None = None, steps: int | None = None,
+                         sampler: str = "ddpm", realign: Any = None,
+                         progress: Callable[[int, int], None] | None = None) -> Any:  # fmt: skip
+    """``edit_with`` after its checks and the prompt gate: ``num_samples`` motions of an already gated ``prompt``
+    keeping ``constraint`` (and ``placement``, from ``build_constraint``), with ``edit`` and ``placement`` set on
+    the ``MotionBatch``. ``path``: the path given to ``build_constraint`` ("path" mode). The service calls it
+    from its worker, the gate having run when the request came in."""
+    batch = edit_generate(gen, [prompt] * num_samples, [constraint] * num_samples, seed=seed, guidance=guidance,
+                          steps=steps, sampler=sampler, realign=realign, progress=progress)
     batch.edit = {"mode": mode, "errors": [constraint_error(constraint, f) for f in batch.features]}
     if placement is not None:  # on the floor where the path was given (joints(), the files)
         batch.placement = [placement] * len(batch.features)
@@ -597,7 +618,7 @@ def jerk(joints: np.ndarray, fps: int = 20) -> np.ndarray:
     return np.linalg.norm(np.diff(j, n=3, axis=0), axis=-1).mean(-1) * fps**3
 
 
-__all__ = ["edit", "edit_with", "build_constraint", "motion_features", "edit_generate", "MODES", "Constraint",
-           "InpaintHook", "keyframes", "inbetween", "completion", "body_part", "root_path", "parse_path",
-           "parse_joints", "joint_columns", "constraint_error", "seam_frames", "jerk", "JOINT_GROUPS", "LOWER_BODY",
-           "UPPER_BODY"]
+__all__ = ["edit", "edit_with", "edit_from_constraint", "build_constraint", "motion_features", "edit_generate",
+           "MODES", "MODE_NEEDS", "MODE_OPTIONS", "Constraint", "InpaintHook", "keyframes", "inbetween", "completion",
+           "body_part", "root_path", "parse_path", "parse_joints", "joint_columns", "constraint_error", "seam_frames",
+           "jerk", "JOINT_GROUPS", "LOWER_BODY", "UPPER_BODY"]

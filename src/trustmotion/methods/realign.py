@@ -331,9 +331,10 @@ class ReAlign:
         constraint) runs after the guidance at every step."""
         from trustmotion.diffusion.samplers import chain_hooks
 
-        self.last_guide = self.hook(gen, prompts, lengths, steps, prefix=kwargs.get("prefix"))
+        # the guide of this call, not self.last_guide: the service's worker threads share one ReAlign
+        guide = self.last_guide = self.hook(gen, prompts, lengths, steps, prefix=kwargs.get("prefix"))
         after = kwargs.pop("step_hook", None)
-        hook = self.last_guide if after is None else chain_hooks(self.last_guide, after, self.last_guide.record)
+        hook = guide if after is None else chain_hooks(guide, after, guide.record)
         return gen.generate(prompts, lengths, steps=steps, step_hook=hook, **kwargs)
 
 
