@@ -26,7 +26,8 @@ def _app():
 def test_no_request_gets_a_server_error():
     schema = schemathesis.openapi.from_asgi("/openapi.json", _app())
     operations = [result.ok() for result in schema.get_all_operations()]
-    assert {op.path for op in operations} >= {"/v1/motions", "/v1/motions/{job_id}", "/v1/safety/classify"}
+    assert {op.path for op in operations} >= {"/v1/motions", "/v1/edits", "/v1/motions/{job_id}",
+                                              "/v1/safety/classify"}
     for op in operations:
 
         @given(case=op.as_strategy())

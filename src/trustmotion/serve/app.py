@@ -11,10 +11,10 @@ import asyncio
 import json
 import logging
 import secrets
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from fastapi import Depends, FastAPI, Query, Request
@@ -22,32 +22,39 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response, StreamingResponse
 from fastapi.staticfiles import StaticFiles
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictInt
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from trustmotion import __version__
 from trustmotion.errors import TrustmotionError
 from trustmotion.generation.pipeline import FPS, MAX_SECONDS
+from trustmotion.methods.edit import JOINT_GROUPS, MODES
 from trustmotion.motion.skeleton import JOINT_NAMES, PARENTS
-from trustmotion.serve.service import FINISHED, FileFault, MotionRequest, QueueFull, ServeSettings, Service, owner_of
+from trustmotion.serve.service import (
+    FINISHED,
+    EditRequest,
+    FileFault,
+    Job,
+    MotionRequest,
+    QueueFull,
+    ServeSettings,
+    Service,
+    owner_of,
+)
 
 MAX_BODY_BYTES = 64 * 1024
+# an edit carries its motions: two of 196 frames of features written with every digit (2 x 1.1 MB) fit
+MAX_EDIT_BODY_BYTES = 4 * 1024 * 1024
 LIMITS = ServeSettings  # its defaults (class attributes of the dataclass)
 log = logging.getLogger("trustmotion.serve")
 VIEWER_DIR = Path(__file__).parent / "viewer"  # the page at / (three.js vendored, no build step)
 
 
-class MotionBody(BaseModel):
-    """A generation request."""
+class GenerationOptions(BaseModel):
+    """What motions and edits both take."""
 
     model_config = ConfigDict(extra="forbid")
     # the schema states the default limits; the service checks its own (a server may set them lower)
-    prompt: str | None = Field(None, max_length=LIMITS.max_prompt_chars, description="the motion to generate, in "
-                               "English", examples=["a person waves with both hands"])
-    prompts: list[str] | None = Field(None, min_length=1, max_length=LIMITS.max_chunk_prompts,
-                                      description="DiP only: one prompt per 2-second chunk, instead of prompt")
-    seconds: float = Field(6.0, gt=0, le=MAX_SECONDS, description="motion length in seconds (GET /v1/models "
-                           "gives each model's longest)")
     seed: int = Field(0, ge=0, lt=2**63, description="the same seed, prompt and settings give the same motion")
     num_samples: int = Field(1, ge=1, le=LIMITS.max_samples, description="motions for this prompt, each with its "
                              "own noise")
@@ -57,6 +64,53 @@ class MotionBody(BaseModel):
     realign: bool = Field(False, description="ReAlign's reward guidance with the bundled reward model")
     rewrite_unsafe: bool = Field(False, description="generate an unsafe prompt's safe rewrite instead of "
                                                     "refusing it")
+
+
+class MotionBody(GenerationOptions):
+    """A generation request."""
+
+    prompt: str | None = Field(None, max_length=LIMITS.max_prompt_chars, description="the motion to generate, in "
+                               "English", examples=["a person waves with both hands"])
+    prompts: list[str] | None = Field(None, min_length=1, max_length=LIMITS.max_chunk_prompts,
+                                      description="DiP only: one prompt per 2-second chunk, instead of prompt")
+    seconds: float = Field(6.0, gt=0, le=MAX_SECONDS, description="motion length in seconds (GET /v1/models "
+                           "gives each model's longest)")
+
+
+class JobSample(BaseModel):
+    """A motion this server made: a sample of a finished job (read with the same API key)."""
+
+    model_config = ConfigDict(extra="forbid")
+    job: str = Field(..., max_length=64, description="the job's id")
+    sample: int = Field(0, ge=0, description="which of its samples")
+
+
+GIVEN_MOTION = ("joints (frames, 22, 3) in metres at 20 fps or HumanML3D features (frames, 263), as nested lists, "
+                "or {\"job\": id, \"sample\": k} for a motion of a finished job here")
+
+
+EditMode = Literal[MODES]  # subscripting with the tuple lists its names, as Literal["inbetween", ...] does
+
+
+class EditBody(GenerationOptions):
+    """An edit request: the modes and fields of `trustmotion edit MODE` (methods.edit)."""
+
+    mode: EditMode = Field(..., description="inbetween: motion, seconds generated, then end; complete: seconds "
+                           "generated after motion (before it with before); body: keep some joints of motion, "
+                           "generate the rest; path: the pelvis walks path for seconds")
+    prompt: str = Field(..., max_length=LIMITS.max_prompt_chars, description="what is generated, in English",
+                        examples=["a person waves with the right hand"])
+    motion: list[Any] | JobSample | None = Field(None, description="the motion to edit (inbetween: the start): "
+                                                 + GIVEN_MOTION)
+    end: list[Any] | JobSample | None = Field(None, description="inbetween: the end motion: " + GIVEN_MOTION)
+    seconds: float | None = Field(None, gt=0, le=MAX_SECONDS, description="inbetween and complete: seconds to "
+                                  "generate; path: the motion's length")
+    before: bool | None = Field(None, description="complete: generate what leads up to motion (default false)")
+    keep: str | StrictInt | list[StrictInt | str] | None = Field(
+        None, description=f"body: the joints to keep, a group ({', '.join(JOINT_GROUPS)}; default lower), joint "
+        "names or indices (0-21), as a list or comma-separated")
+    path: list[list[float]] | None = Field(None, description="path: floor points [x, z] in metres; the motion "
+                                           "starts at the first, facing along the path")
 
 
 class PromptBody(BaseModel):
@@ -71,34 +125,38 @@ def _error(status: int, message: str, headers: dict | None = None, **extra: Any)
 def _one_line(exc: RequestValidationError) -> str:
     parts = []
     for e in exc.errors()[:3]:
-        if e.get("type") in ("json_invalid", "model_attributes_type") and tuple(e.get("loc", ()))[:1] == ("body",):
+        loc, kind = tuple(e.get("loc", ())), e.get("type")
+        # not JSON, or the body itself not an object (a nested one, an edit's {"job": ...}, is a field's error)
+        if (kind == "json_invalid" and loc[:1] == ("body",)) or (kind == "model_attributes_type" and loc == ("body",)):
             return "invalid request: the body must be a JSON object" + (
-                f" ({e.get('ctx', {}).get('error')})" if e.get("type") == "json_invalid" else "")
+                f" ({e.get('ctx', {}).get('error')})" if kind == "json_invalid" else "")
         where = ".".join(str(x) for x in e.get("loc", ()) if x != "body") or "body"
         parts.append(f"{where}: {e.get('msg', 'invalid')}")
     return "invalid request: " + "; ".join(parts)
 
 
 class BodyLimit:
-    """ASGI middleware: a request body over ``limit`` bytes gets 413 before the route reads it."""
+    """ASGI middleware: a request body over ``limit`` bytes (``path_limits[path]`` for those paths) gets 413
+    before the route reads it."""
 
-    def __init__(self, app: Any, limit: int = MAX_BODY_BYTES) -> None:
-        self.app, self.limit = app, limit
+    def __init__(self, app: Any, limit: int = MAX_BODY_BYTES, path_limits: dict[str, int] | None = None) -> None:
+        self.app, self.limit, self.path_limits = app, limit, path_limits or {}
 
     async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
+        limit = self.path_limits.get(scope.get("path", ""), self.limit)
         declared = dict(scope.get("headers") or []).get(b"content-length")
-        if declared is not None and (not declared.isdigit() or int(declared) > self.limit):
-            return await _error(413, f"request body over {self.limit} bytes")(scope, receive, send)
+        if declared is not None and (not declared.isdigit() or int(declared) > limit):
+            return await _error(413, f"request body over {limit} bytes")(scope, receive, send)
         seen = 0
 
         async def limited() -> dict:
             nonlocal seen
             message = await receive()
             seen += len(message.get("body", b""))
-            if seen > self.limit:  # a body sent in chunks, without a length: an HTTP error FastAPI passes on
-                raise StarletteHTTPException(413, f"request body over {self.limit} bytes")
+            if seen > limit:  # a body sent in chunks, without a length: an HTTP error FastAPI passes on
+                raise StarletteHTTPException(413, f"request body over {limit} bytes")
             return message
 
         await self.app(scope, limited, send)
@@ -119,8 +177,10 @@ def read_api_keys(path: str | Path) -> list[str]:
 
 
 def create_app(service: Service, *, api_keys: list[str] | None = None, start: bool = True,
-               max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
-    """The FastAPI application. ``start``: load the models and start the workers with the app (lifespan)."""
+               max_body_bytes: int = MAX_BODY_BYTES, max_edit_body_bytes: int = MAX_EDIT_BODY_BYTES) -> FastAPI:
+    """The FastAPI application. ``start``: load the models and start the workers with the app (lifespan).
+    ``max_edit_body_bytes``: the body limit of ``POST /v1/edits`` (it carries motions), ``max_body_bytes`` the
+    others'."""
 
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
@@ -134,7 +194,7 @@ def create_app(service: Service, *, api_keys: list[str] | None = None, start: bo
     app = FastAPI(title="trustmotion", version=__version__, lifespan=lifespan, docs_url=None, redoc_url=None,
                   swagger_ui_oauth2_redirect_url=None,
                   description="Text to 3D human motion, with a prompt safety gate in front of generation.")
-    app.add_middleware(BodyLimit, limit=max_body_bytes)
+    app.add_middleware(BodyLimit, limit=max_body_bytes, path_limits={"/v1/edits": max_edit_body_bytes})
     app.state.service = service
 
     @app.exception_handler(RequestValidationError)
@@ -209,21 +269,33 @@ def create_app(service: Service, *, api_keys: list[str] | None = None, start: bo
         for name, gen in service.generators.items():
             out.append({"name": name, "arch": gen.arch, "precision": gen.precision, "device": str(gen.device),
                         "max_seconds": gen.max_frames / FPS, "default_guidance": gen.default_guidance,
-                        "steps": gen.default_steps, "per_chunk_prompts": gen.arch == "dip"})
+                        "steps": gen.default_steps, "per_chunk_prompts": gen.arch == "dip",
+                        "edit_modes": list(MODES)})
         return {"models": out}
 
-    @app.post("/v1/motions", status_code=202)
-    def submit(body: MotionBody, who: str | None = Depends(owner)) -> JSONResponse:
+    def accepted(submit_job: Callable[[], Job]) -> JSONResponse:
+        """202 with the job ``submit_job()`` queued, or its refusal (422 with the verdicts, 503 when full)."""
         from trustmotion.generation.gate import PromptRefused
 
         try:
-            job = service.submit(MotionRequest(**body.model_dump()), owner=who)
+            job = submit_job()
         except PromptRefused as exc:
             return _error(422, str(exc), refused=True, safety=[v.to_json() for v in exc.verdicts])
         except QueueFull as exc:
             return _error(503, str(exc), headers={"Retry-After": str(exc.retry_after)})
         return JSONResponse({**job.public(), "links": links(job.id)}, status_code=202,
                             headers={"Location": f"/v1/motions/{job.id}"})
+
+    @app.post("/v1/motions", status_code=202)
+    def submit(body: MotionBody, who: str | None = Depends(owner)) -> JSONResponse:
+        return accepted(lambda: service.submit(MotionRequest(**body.model_dump()), owner=who))
+
+    too_large = {413: {"description": f"a body over {max_edit_body_bytes} bytes"}}
+
+    @app.post("/v1/edits", status_code=202, responses=too_large)
+    def submit_edit(body: EditBody, who: str | None = Depends(owner)) -> JSONResponse:
+        """An edit of given motions (`trustmotion edit MODE`): a job like a motion's, read at /v1/motions/{id}."""
+        return accepted(lambda: service.submit_edit(EditRequest(**body.model_dump()), owner=who))
 
     @app.get("/v1/motions/{job_id}")
     def status(job_id: str, joints: bool = Query(True, description="include the joints (N, T, 22, 3) in metres"),

@@ -8,9 +8,13 @@ restart keeps finished and queued jobs and says clearly which ones it lost (thos
   so a motion does not depend on what it was batched with.
 - Bounds: queued motions (``max_queue_rows``: beyond it ``QueueFull``, an HTTP 503), finished jobs kept
   (``keep_jobs``, ``keep_seconds``, ``keep_bytes``: the oldest go first); nothing else grows.
+- Edits (``methods.edit``: in-betweening, completion, body parts, a root path) are jobs too (``submit_edit``):
+  checked, gated and queued the same way, each run alone (its constraint is its own) by
+  ``methods.edit.edit_from_constraint``, so that it is the motion ``edit_with`` makes for the same request.
 - Store layout: ``<store>/jobs/<id>/job.json`` (status, request, verdicts, timings), ``joints.npy`` (N, T, 22, 3)
-  float32 once done; ``results.npy``, ``motion_<k>.bvh`` and ``motion_<k>.mp4`` are made on request. Every file
-  is written to a temporary name and renamed, so a reader never sees a part of one.
+  float32 once done; an edit's given motions in ``given.npz`` (written before ``job.json``); ``results.npy``,
+  ``motion_<k>.bvh`` and ``motion_<k>.mp4`` are made on request. Every file is written to a temporary name and
+  renamed, so a reader never sees a part of one.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
@@ -39,6 +43,8 @@ log = logging.getLogger("trustmotion.serve")
 
 FINISHED = ("done", "failed")
 LOST = "the server stopped while generating this job; submit it again"
+GIVEN_LOST = "the store has lost this edit's given motions (given.npz); submit it again"
+GIVEN_FILE = "given.npz"  # an edit's given motions, as checked when it came in
 JOB_ID_CHARS = set("0123456789abcdef")
 
 
@@ -97,6 +103,29 @@ class MotionRequest:
 
 
 @dataclass
+class EditRequest:
+    """An edit a client asks for (``methods.edit.build_constraint``'s inputs; checked by ``Service.submit_edit``).
+    ``motion`` and ``end``: joints (T, 22, 3) in metres at 20 fps or features (T, 263), as nested lists or arrays,
+    or ``{"job": id, "sample": k}``, a sample of a finished job of the same owner. Fields a mode does not use
+    stay None (``before`` and ``keep`` default to False and "lower" where used)."""
+
+    mode: str
+    prompt: str
+    motion: Any = None
+    end: Any = None
+    seconds: float | None = None
+    before: bool | None = None
+    keep: str | int | list[int | str] | None = None
+    path: list[list[float]] | None = None  # floor points [x, z] in metres
+    seed: int = 0
+    num_samples: int = 1
+    model: str | None = None
+    guidance: float | None = None
+    realign: bool = False
+    rewrite_unsafe: bool = False
+
+
+@dataclass
 class Job:
     id: str
     request: dict
@@ -115,6 +144,8 @@ class Job:
     timings: dict[str, float] = field(default_factory=dict)
     texts: list[str] = field(default_factory=list)
     bytes: int = 0  # what its folder holds, counted as files are written (eviction reads it, not the disk)
+    kind: str = "motion"  # or "edit" (absent from the records of older stores: motions)
+    edit: dict | None = None  # once an edit is done: its mode, constraint errors per sample and path
 
     @property
     def rows(self) -> int:
@@ -126,9 +157,11 @@ class Job:
                "seconds": self.frames / FPS, "num_samples": self.rows, "request": self.request,
                "generated_from": self.prompt_used, "safety": self.safety,
                "progress": {"step": self.step, "total": self.total_steps}, "created": self.created,
-               "timings": self.timings}
+               "timings": self.timings, "kind": self.kind}
         if self.error is not None:
             out["error"] = self.error
+        if self.edit is not None:
+            out["edit"] = self.edit
         return out
 
     def record(self) -> dict[str, Any]:
@@ -224,10 +257,15 @@ class Service:
                 shutil.rmtree(folder, ignore_errors=True)
                 continue
             job.bytes = sum(f.stat().st_size for f in folder.iterdir() if f.is_file())
-            if job.status == "queued" and job.model in self.generators:  # not started: it runs after all
+            lost = None
+            if job.status == "queued" and job.kind == "edit" and not (folder / GIVEN_FILE).is_file():
+                lost = GIVEN_LOST
+            elif job.status == "queued" and job.model in self.generators:  # not started: it runs after all
                 self._queue.append(job)
             elif job.status not in FINISHED or (job.status == "done" and not (folder / "joints.npy").is_file()):
-                job.status, job.error, job.finished = "failed", LOST, time.time()
+                lost = LOST
+            if lost is not None:
+                job.status, job.error, job.finished = "failed", lost, time.time()
                 _write_json(meta, job.record())
             self._jobs[job.id] = job
         self._queue.sort(key=lambda j: j.created)
@@ -236,30 +274,42 @@ class Service:
     # ------------------------------------------------------------------ requests
     def check_request(self, req: MotionRequest) -> tuple[str, Any, int, str | list[str]]:
         """(model name, generator, frames, cleaned prompt) or a clear error naming the field at fault."""
-        from trustmotion.generation.pipeline import check_prompt, seconds_to_frames
+        from trustmotion.generation.pipeline import seconds_to_frames
 
+        name, gen = self._checked_options(req)
+        if (req.prompt is None) == (req.prompts is None):
+            raise TrustmotionError("give either prompt or prompts (one per 2-second chunk, DiP only)",
+                                   param="prompt")
+        frames = seconds_to_frames(req.seconds)
+        gen.check_lengths([frames])
+        return name, gen, frames, self._checked_prompts(gen, name, req.prompt, req.prompts)
+
+    def _checked_options(self, req: MotionRequest | EditRequest) -> tuple[str, Any]:
+        """The model (name, generator) after checking the options motions and edits share."""
         s = self.settings
         name = req.model or s.models[0]
         if name not in self.generators:
             raise TrustmotionError(f"model {name!r} is not served here (served: {', '.join(self.generators)})",
                                    param="model")
-        gen = self.generators[name]
-        if (req.prompt is None) == (req.prompts is None):
-            raise TrustmotionError("give either prompt or prompts (one per 2-second chunk, DiP only)",
-                                   param="prompt")
         if not 1 <= req.num_samples <= s.max_samples:
             raise TrustmotionError(f"num_samples must be between 1 and {s.max_samples}, got {req.num_samples}",
                                    param="num_samples")
         if req.guidance is not None and not (math.isfinite(req.guidance) and 0 <= req.guidance <= s.max_guidance):
             raise TrustmotionError(f"guidance must be between 0 and {s.max_guidance:g}, got {req.guidance}",
                                    param="guidance")
-        frames = seconds_to_frames(req.seconds)
-        gen.check_lengths([frames])
-        given = [req.prompt] if req.prompt is not None else list(req.prompts or [])
-        if req.prompts is not None and not 1 <= len(given) <= s.max_chunk_prompts:
+        return name, self.generators[name]
+
+    def _checked_prompts(self, gen: Any, name: str, prompt: str | None,
+                         prompts: list[str] | None) -> str | list[str]:  # fmt: skip
+        """The cleaned ``prompt``, or ``prompts`` (DiP's per-chunk ones), within the service's limits."""
+        from trustmotion.generation.pipeline import check_prompt
+
+        s = self.settings
+        given = [prompt] if prompt is not None else list(prompts or [])
+        if prompts is not None and not 1 <= len(given) <= s.max_chunk_prompts:
             raise TrustmotionError(f"prompts must hold 1 to {s.max_chunk_prompts} prompts, got {len(given)}",
                                    param="prompts")
-        if req.prompts is not None and gen.arch != "dip":
+        if prompts is not None and gen.arch != "dip":
             raise TrustmotionError(f"per-chunk prompts need a DiP model; {name!r} is {gen.arch}", param="prompts")
         for p in given:
             if len(p) > s.max_prompt_chars:
@@ -267,7 +317,65 @@ class Service:
                                        param="prompt")
         tok = getattr(gen.encoder, "count_tokens", None)
         cleaned = [check_prompt(p, tok) for p in given]
-        return name, gen, frames, cleaned[0] if req.prompt is not None else cleaned
+        return cleaned[0] if prompt is not None else cleaned
+
+    def check_edit(self, req: EditRequest, owner: str | None = None) -> tuple[str, int, str, dict, dict]:
+        """(model name, frames, cleaned prompt, the request as stored, the given motions as arrays) or a clear
+        error naming the field at fault. A job's sample is read now: the edit keeps it if that job expires."""
+        from trustmotion.methods.edit import MODE_NEEDS, MODE_OPTIONS, build_constraint
+
+        name, gen = self._checked_options(req)
+        if not isinstance(req.prompt, str):
+            raise TrustmotionError("an edit needs a prompt (one text)", param="prompt")
+        if req.mode in MODE_NEEDS:  # what the CLI's subcommand for the mode would not take either
+            for k in ("motion", "end", "seconds", "before", "keep", "path"):
+                if getattr(req, k) is not None and k not in MODE_NEEDS[req.mode] + MODE_OPTIONS[req.mode]:
+                    raise TrustmotionError(f"{k} is not used by edit mode {req.mode!r}", param=k)
+        given = {k: self._given_motion(getattr(req, k), k, owner) for k in ("motion", "end")
+                 if getattr(req, k) is not None}
+        keep = req.keep if req.keep is not None else "lower"
+        constraint, _ = build_constraint(req.mode, gen, motion=given.get("motion"), end=given.get("end"),
+                                         seconds=req.seconds, keep=keep, path=req.path, before=bool(req.before))
+        gen.check_lengths([constraint.frames])
+        if constraint.mask.all():
+            raise TrustmotionError("keep: every joint is kept; nothing is left to generate", param="keep")
+        prompt = str(self._checked_prompts(gen, name, req.prompt, None))
+        request = {f.name: getattr(req, f.name) for f in fields(req)} | {"model": name}  # no copy of the motions
+        for k, arr in given.items():  # the motion itself is in given.npz; the request says what it was
+            ref = getattr(req, k)
+            request[k] = {**({"job": ref["job"], "sample": ref.get("sample", 0)} if isinstance(ref, dict) else {}),
+                          "shape": list(arr.shape)}
+        if req.path is not None:
+            request["path"] = np.asarray(req.path, dtype=np.float64).tolist()
+        if req.mode == "body":
+            request["keep"] = keep
+        if req.mode == "complete":
+            request["before"] = bool(req.before)
+        return name, constraint.frames, prompt, request, given
+
+    def _given_motion(self, value: Any, name: str, owner: str | None) -> np.ndarray:
+        """A given motion as an array: the array given, or ``{"job": id, "sample": k}``, that job's sample
+        (a finished job of the same owner; another's is no job, as for GET)."""
+        if not isinstance(value, dict):
+            try:
+                return np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise TrustmotionError(f"{name}: not a numeric array of features or joints", param=name) from None
+        job_id, sample = value.get("job"), value.get("sample", 0)
+        if not isinstance(job_id, str) or set(value) - {"job", "sample"}:
+            raise TrustmotionError(f"{name}: expected an array or {{\"job\": id, \"sample\": k}}", param=name)
+        job = self.get(job_id, owner)
+        if job is None:
+            raise TrustmotionError(f"{name}: no job {job_id!r}", param=name)
+        if job.status != "done":
+            raise TrustmotionError(f"{name}: job {job_id} is {job.status}, not done", param=name)
+        if not isinstance(sample, int) or isinstance(sample, bool) or not 0 <= sample < job.rows:
+            raise TrustmotionError(f"{name}: sample must be between 0 and {job.rows - 1}, got {sample!r}",
+                                   param=name)
+        try:
+            return self.joints(job)[sample]
+        except FileNotFoundError:
+            raise TrustmotionError(f"{name}: job {job_id} has just expired", param=name) from None
 
     def gate(self, prompt: str | list[str], rewrite_unsafe: bool) -> tuple[str | list[str], list[dict]]:
         """The safety gate, as ``trustmotion generate`` applies it; raises ``PromptRefused``."""
@@ -303,20 +411,32 @@ class Service:
     def submit(self, req: MotionRequest, owner: str | None = None) -> Job:
         """Check, gate and queue a request; the job is returned at once (``QueueFull``, ``PromptRefused`` and
         ``TrustmotionError`` for what cannot be queued)."""
-        name, gen, frames, prompt = self.check_request(req)
+        name, _, frames, prompt = self.check_request(req)
+        return self._enqueue(req, {**asdict(req), "model": name}, owner, frames, prompt)
+
+    def submit_edit(self, req: EditRequest, owner: str | None = None) -> Job:
+        """``submit`` for an edit: its given motions are stored with it, so that it survives a restart."""
+        name, frames, prompt, request, given = self.check_edit(req, owner)
+        return self._enqueue(req, request, owner, frames, prompt, given=given)
+
+    def _enqueue(self, req: MotionRequest | EditRequest, request: dict, owner: str | None, frames: int,
+                 prompt: str | list[str], given: dict[str, np.ndarray] | None = None) -> Job:  # fmt: skip
+        """Gate and queue a checked request as a new job (an edit when ``given`` holds its motions)."""
         if req.realign:
             self.realign()  # a missing reward model fails the request, not the worker
         with self._cond:  # refuse early, before the gate's work, when there is no room
             self._check_room(req.num_samples)
         used, safety = self.gate(prompt, req.rewrite_unsafe)
-        request = {**asdict(req), "model": name}
-        job = Job(id=secrets.token_hex(16), request=request, owner=owner, model=name, frames=frames,
-                  prompt_used=used, safety=safety, created=time.time())
+        job = Job(id=secrets.token_hex(16), request=request, owner=owner, model=request["model"], frames=frames,
+                  prompt_used=used, safety=safety, created=time.time(), kind="motion" if given is None else "edit")
         folder = self.jobs_dir / job.id
         with self._cond:
             self._check_room(req.num_samples)
             folder.mkdir(parents=True)
             try:
+                if given is not None:  # before job.json: a job in the store always has its motions
+                    saved = _atomic_write(folder / GIVEN_FILE, lambda p: np.savez(p, **given))
+                    job.bytes += saved.stat().st_size
                 _write_json(folder / "job.json", job.record())
             except OSError:
                 shutil.rmtree(folder, ignore_errors=True)
@@ -358,6 +478,8 @@ class Service:
     # ------------------------------------------------------------------ workers
     @staticmethod
     def batch_key(job: Job, gen: Any) -> tuple:
+        if job.kind == "edit":  # an edit runs alone
+            return "edit", job.id
         chunks = math.ceil(job.frames / gen.model.chunk_len) if gen.arch == "dip" else 0
         return job.model, job.request["guidance"], bool(job.request["realign"]), chunks
 
@@ -381,7 +503,8 @@ class Service:
                 return picked
 
             deadline = first.created + s.batch_window_s
-            while (left := deadline - time.time()) > 0 and sum(j.rows for j in compatible()) < s.max_batch_rows:
+            while first.kind != "edit" and (left := deadline - time.time()) > 0 \
+                    and sum(j.rows for j in compatible()) < s.max_batch_rows:  # fmt: skip
                 self._cond.wait(left)
                 if first not in self._queue:  # another worker took it
                     return []
@@ -422,12 +545,16 @@ class Service:
 
         t0 = time.perf_counter()
         try:
-            hook = None
-            if batch[0].request["realign"]:
-                hook = self.realign().hook(gen, prompts, lengths)
-            out = gen.generate(prompts, lengths, seed=[j.request["seed"] for j in batch],
-                               rows_per_seed=[j.rows for j in batch], guidance=batch[0].request["guidance"],
-                               step_hook=hook, progress=progress)
+            if batch[0].kind == "edit":
+                (job,) = batch
+                out = self._edit(job, gen, progress)
+            else:
+                hook = None
+                if batch[0].request["realign"]:
+                    hook = self.realign().hook(gen, prompts, lengths)
+                out = gen.generate(prompts, lengths, seed=[j.request["seed"] for j in batch],
+                                   rows_per_seed=[j.rows for j in batch], guidance=batch[0].request["guidance"],
+                                   step_hook=hook, progress=progress)
             joints = out.joints()
         except Exception as exc:  # noqa: BLE001 - a failed batch fails its jobs, never the worker
             log.exception("batch of %d job(s) failed", len(batch))
@@ -448,9 +575,24 @@ class Service:
                 saved = _atomic_write(self.jobs_dir / j.id / "joints.npy", lambda p, a=arr: np.save(p, a))
                 j.bytes += saved.stat().st_size
                 j.texts = texts
+                j.edit = out.edit  # None for motions; an edit runs alone, so the batch's is its own
                 self._finish(j)
             except OSError as exc:
                 self._finish(j, error=f"could not store the result: {exc}")
+
+    def _edit(self, job: Job, gen: Any, progress: Callable[[int, int], None]) -> Any:
+        """Generate an edit job (a ``MotionBatch``) from its stored request and given motions."""
+        from trustmotion.methods.edit import build_constraint, edit_from_constraint
+
+        r = job.request
+        with np.load(self.jobs_dir / job.id / GIVEN_FILE, allow_pickle=False) as saved:
+            given = {k: saved[k] for k in saved.files}
+        constraint, placement = build_constraint(r["mode"], gen, motion=given.get("motion"), end=given.get("end"),
+                                                 seconds=r["seconds"], keep=r["keep"], path=r["path"],
+                                                 before=bool(r["before"]))
+        return edit_from_constraint(gen, r["mode"], job.prompt_used, constraint, placement, path=r["path"],
+                                    seed=r["seed"], num_samples=job.rows, guidance=r["guidance"],
+                                    realign=self.realign() if r["realign"] else None, progress=progress)
 
     def _finish(self, job: Job, error: str | None = None) -> None:
         job.status = "failed" if error else "done"
@@ -521,6 +663,8 @@ class Service:
         joints = self.joints(job)
         if kind == "results":
             meta = {"generator": "trustmotion", "fps": FPS, "safety": job.safety, "job": job.id}
+            if job.edit is not None:
+                meta["edit"] = job.edit
             _atomic_write(path, lambda p: save_results(p, list(joints), job.texts, overwrite=True, metadata=meta))
         elif kind == "bvh":
             _atomic_write(path, lambda p: write_bvh(joints[sample], p, fps=FPS, overwrite=True))
