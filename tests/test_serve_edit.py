@@ -169,7 +169,7 @@ def bad_cases(joints: np.ndarray) -> list[tuple[dict, str]]:
         ({"mode": "body", "motion": given, "keep": "lower,upper"}, "every joint is kept; nothing is left to generate"),
         ({"mode": "path", "path": [[0, 0], [300, 0]], "seconds": 2}, "faster than 12 m/s"),
         ({"mode": "path", "path": [[0, 0]], "seconds": 2}, "at least two [x, z] points"),
-        ({"mode": "path", "path": [[0, 0, 0], [1, 1, 1]], "seconds": 2}, "at least two [x, z] points"),
+        ({"mode": "path", "path": [[0, 0, 0], [1, 1, 1]], "seconds": 2}, "path.0: List should have at most 2 items"),
         ({"mode": "complete", "motion": given, "seconds": 9, "model": "mdm"}, "exceeds this model's limit of 196"),
         ({"mode": "complete", "motion": given, "seconds": 60}, "exceeds this model's limit of 1200"),
         ({"mode": "complete", "motion": given, "seconds": 1e308}, "seconds: Input should be less than or equal"),
@@ -179,6 +179,9 @@ def bad_cases(joints: np.ndarray) -> list[tuple[dict, str]]:
         ({"mode": "body", "motion": given, "num_samples": 99}, "num_samples"),
         ({"mode": "body", "motion": given, "prompt": ""}, "prompt is empty"),
         ({"mode": "body", "motion": given, "prompt": None}, "prompt: Input should be a valid string"),
+        ({"mode": "body", "motion": given, "keep": ["\u00b2"]}, "unknown joint or group"),  # a digit int() refuses
+        ({"mode": "body", "motion": [[]] * 30_000}, "motion"),  # bounded before it unfolds: no 170 MB of lists
+        ({"mode": "path", "path": [[0, 0]] * 10_001, "seconds": 2}, "path"),
     ]
 
 

@@ -74,7 +74,7 @@ def parse_joints(spec: str | int | Sequence[int | str]) -> tuple[int, ...]:
             out.extend(JOINT_GROUPS[item])
         elif item in JOINT_NAMES:
             out.append(JOINT_NAMES.index(item))
-        elif isinstance(item, str) and item.isdigit():
+        elif isinstance(item, str) and item.isdecimal() and item.isascii():
             out.extend(parse_joints([int(item)]))
         else:
             raise TrustmotionError(f"unknown joint or group {item!r} (groups: {', '.join(JOINT_GROUPS)}; joints: "

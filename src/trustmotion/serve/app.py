@@ -14,7 +14,7 @@ import secrets
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import Depends, FastAPI, Query, Request
@@ -27,7 +27,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from trustmotion import __version__
 from trustmotion.errors import TrustmotionError
-from trustmotion.generation.pipeline import FPS, MAX_SECONDS
+from trustmotion.generation.pipeline import DIP_MAX_FRAMES, FPS, MAX_SECONDS
 from trustmotion.methods.edit import JOINT_GROUPS, MODES
 from trustmotion.motion.skeleton import JOINT_NAMES, PARENTS
 from trustmotion.serve.service import (
@@ -85,6 +85,12 @@ class JobSample(BaseModel):
     sample: int = Field(0, ge=0, description="which of its samples")
 
 
+# bounded nested lists: a body within the byte limit must not unfold into far more memory (a million empty frames)
+# before the shapes are checked; a joints file has one frame more than its features
+_Coord = Annotated[list[float], Field(max_length=3)]
+_Frame = Annotated[list[float], Field(max_length=263)] | Annotated[list[_Coord], Field(max_length=22)]
+GivenFrames = Annotated[list[_Frame], Field(min_length=1, max_length=DIP_MAX_FRAMES + 1)]
+MAX_PATH_POINTS = 10_000
 GIVEN_MOTION = ("joints (frames, 22, 3) in metres at 20 fps or HumanML3D features (frames, 263), as nested lists, "
                 "or {\"job\": id, \"sample\": k} for a motion of a finished job here")
 
@@ -100,17 +106,18 @@ class EditBody(GenerationOptions):
                            "generate the rest; path: the pelvis walks path for seconds")
     prompt: str = Field(..., max_length=LIMITS.max_prompt_chars, description="what is generated, in English",
                         examples=["a person waves with the right hand"])
-    motion: list[Any] | JobSample | None = Field(None, description="the motion to edit (inbetween: the start): "
+    motion: GivenFrames | JobSample | None = Field(None, description="the motion to edit (inbetween: the start): "
                                                  + GIVEN_MOTION)
-    end: list[Any] | JobSample | None = Field(None, description="inbetween: the end motion: " + GIVEN_MOTION)
+    end: GivenFrames | JobSample | None = Field(None, description="inbetween: the end motion: " + GIVEN_MOTION)
     seconds: float | None = Field(None, gt=0, le=MAX_SECONDS, description="inbetween and complete: seconds to "
                                   "generate; path: the motion's length")
     before: bool | None = Field(None, description="complete: generate what leads up to motion (default false)")
     keep: str | StrictInt | list[StrictInt | str] | None = Field(
         None, description=f"body: the joints to keep, a group ({', '.join(JOINT_GROUPS)}; default lower), joint "
         "names or indices (0-21), as a list or comma-separated")
-    path: list[list[float]] | None = Field(None, description="path: floor points [x, z] in metres; the motion "
-                                           "starts at the first, facing along the path")
+    path: Annotated[list[Annotated[list[float], Field(min_length=2, max_length=2)]],
+                    Field(max_length=MAX_PATH_POINTS)] | None = Field(
+        None, description="path: floor points [x, z] in metres; the motion starts at the first, facing along it")
 
 
 class PromptBody(BaseModel):
@@ -145,7 +152,11 @@ class BodyLimit:
     async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
-        limit = self.path_limits.get(scope.get("path", ""), self.limit)
+        path = scope.get("path", "")
+        root = scope.get("root_path", "")
+        if root and path.startswith(root):  # mounted behind a proxy prefix
+            path = path[len(root):]
+        limit = self.path_limits.get(path.rstrip("/") or "/", self.limit)
         declared = dict(scope.get("headers") or []).get(b"content-length")
         if declared is not None and (not declared.isdigit() or int(declared) > limit):
             return await _error(413, f"request body over {limit} bytes")(scope, receive, send)
