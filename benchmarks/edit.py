@@ -94,7 +94,9 @@ def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, blends: list[i
     prompts = [c[2] for c in clips]
     real = [c[1] for c in clips]
     text = evaluator.embed_texts([c[3] for c in clips])
-    travel = [k for k, c in enumerate(clips) if clip_path(c[1]) is not None]
+    paths = [clip_path(f) for f in real]
+    travel = [k for k, xz in enumerate(paths) if xz is not None]
+    real_joints = [features_to_joints(f) for f in real]  # for the real clips' jerk at each row's seams
     every = list(range(len(clips)))
 
     def generate(constraints: list[Any], idx: list[int]) -> list[np.ndarray]:
@@ -126,7 +128,7 @@ def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, blends: list[i
         out["jerk"] = float(np.mean([E.jerk(j).mean() for j in joints]))
         if seams is not None:
             out["seam_jerk"] = float(np.nanmean([seam_jerk(j, s) for j, s in zip(joints, seams, strict=True)]))
-            out["seam_jerk_real"] = float(np.nanmean([seam_jerk(features_to_joints(real[k]), s)
+            out["seam_jerk_real"] = float(np.nanmean([seam_jerk(real_joints[k], s)
                                                       for k, s in zip(idx, seams, strict=True)]))
         if constraints is not None:
             errs = [E.constraint_error(constraints[k], m) for k, m in zip(idx, motions, strict=True)]
@@ -139,7 +141,7 @@ def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, blends: list[i
     body = [E.body_part(f, "lower") for f in real]
     path: list[Any] = [None] * len(clips)
     for k in travel:
-        path[k] = E.root_path(clip_path(real[k]), len(real[k]))[0]
+        path[k] = E.root_path(paths[k], len(real[k]))[0]
     seams_inb, seams_com = [E.seam_frames(c) for c in inb], [E.seam_frames(c) for c in com]
     middle, rest = slice(KEEP_ENDS, -KEEP_ENDS), slice(KEEP_START, 0)
     free = plain(every)

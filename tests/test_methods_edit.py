@@ -19,6 +19,7 @@ from trustmotion.generation.pipeline import load_generator
 from trustmotion.methods import edit as E
 from trustmotion.motion.features import FEATURE_DIM, features_to_joints, recover_root
 from trustmotion.motion.results import load_results
+from trustmotion.motion.skeleton import rotate_xz
 
 torch.set_num_threads(2)
 REAL_CLIP = "humanml3d-reference/new_joint_vecs/012314.npy"  # a real HumanML3D clip, 170 frames
@@ -55,7 +56,7 @@ def test_root_path_features_integrate_back_to_the_placed_path():
     turn = placed[-1] - placed[np.argmin(np.abs(np.linalg.norm(placed - placed[-1], axis=1) - 2.0))]
     assert abs(np.dot(turn, placed[40] - placed[0])) < 0.1  # the second stretch is square to the first
     # the same path turned and moved elsewhere on the floor gives the same placed path
-    rot = E._rotate_xz(np.array([[0.0, 0], [3, 0], [3, 2]]), 0.7) + [5.0, -2.0]
+    rot = rotate_xz(np.array([[0.0, 0], [3, 0], [3, 2]]), 0.7) + [5.0, -2.0]
     _, placed2, where = E.root_path(rot.tolist(), 120)
     assert np.abs(placed2 - placed).max() < 1e-4
     assert (x, z) == (0, 0) and where[1:] == pytest.approx((5.0, -2.0)) and yaw == pytest.approx(np.pi / 2, abs=0.05)

@@ -41,7 +41,8 @@ def bandai_texts(data_root: Path) -> dict[str, str]:
     return out
 
 
-def _bvhio_positions(path: Path, frames: list[int]) -> np.ndarray:
+def bvhio_pose(path: Path, frames: list[int]) -> tuple[list[str], np.ndarray]:
+    """What bvhio reads from a BVH: its joint names and their world positions at ``frames``."""
     import bvhio
 
     root = bvhio.readAsHierarchy(str(path))
@@ -50,7 +51,11 @@ def _bvhio_positions(path: Path, frames: list[int]) -> np.ndarray:
     for f in frames:
         root.loadPose(f)
         out.append([[*j.PositionWorld] for j in joints])
-    return np.array(out)
+    return [j.Name for j in joints], np.array(out)
+
+
+def _bvhio_positions(path: Path, frames: list[int]) -> np.ndarray:
+    return bvhio_pose(path, frames)[1]
 
 
 def test_reads_real_bandai_with_translation_channels(bandai_texts, tmp_path):

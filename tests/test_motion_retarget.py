@@ -25,6 +25,7 @@ from tests.test_data_bvh_import import (  # noqa: F401
     write,
     xia_dir,
 )
+from tests.test_motion_bvh import bvhio_pose
 from trustmotion.cli.export import rig_summary
 from trustmotion.data.bvh_folder import ImportOptions, import_bvh_clip
 from trustmotion.errors import TrustmotionError
@@ -40,18 +41,6 @@ from trustmotion.motion.joint_map import H3D_JOINT_NAMES
 from trustmotion.motion.retarget import _mapped, read_rig, retarget, write_on_rig
 
 
-def _bvhio(path: Path, frames: list[int]) -> tuple[list[str], np.ndarray]:
-    import bvhio
-
-    root = bvhio.readAsHierarchy(str(path))
-    joints = [j for j, _, _ in root.layout()]
-    out = []
-    for f in frames:
-        root.loadPose(f)
-        out.append([[*j.PositionWorld] for j in joints])
-    return [j.Name for j in joints], np.array(out)
-
-
 def _round_trip(path: Path, tmp_path: Path, joint_map: Path | None = None) -> dict:
     """Import a clip, write it onto the rig it came from, and measure against the original (cm)."""
     clip = import_bvh_clip(path, ImportOptions(joint_map=joint_map))
@@ -62,7 +51,7 @@ def _round_trip(path: Path, tmp_path: Path, joint_map: Path | None = None) -> di
     written = read_bvh(out)
     named = [k for k, n in enumerate(original.joint_names) if n in rig.map.spec]
     frames = list(range(0, written.n_frames, 7))
-    names, seen = _bvhio(out, frames)
+    names, seen = bvhio_pose(out, frames)
     cm = rig.metres_per_unit * 100
     back = import_bvh_clip(out, ImportOptions(joint_map=joint_map))
     return {

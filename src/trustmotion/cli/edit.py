@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from trustmotion.cli import add_group
+from trustmotion.cli.generate import add_gate_arguments
 from trustmotion.cli.generator_options import add_generator_arguments
 
 MOTION_HELP = ("a BVH this project wrote, MDM's results.npy (--sample picks the motion), a joints (T, 22, 3) or "
@@ -55,11 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         p.add_argument("--video", choices=["mp4", "gif", "png", "none"], default="mp4", help="a video per motion")
         p.add_argument("--overwrite", action="store_true", help="replace files already in --out")
         p.add_argument("--json", action="store_true", help="print paths, timings, constraint errors as JSON")
-        gate = p.add_argument_group("prompt safety gate")
-        gate.add_argument("--rewrite-unsafe", action="store_true",
-                          help="generate a level-3 prompt from its safe rewrite instead of refusing it")
-        gate.add_argument("--no-prompt-gate", action="store_true",
-                          help="research switch: skip the safety engine (warns on stderr)")
+        add_gate_arguments(p)
         add_generator_arguments(p)
         p.set_defaults(handler=_edit, mode=mode)
 
@@ -68,21 +65,12 @@ def _edit(args: argparse.Namespace) -> int:
     import time
 
     from trustmotion.cli import print_json
+    from trustmotion.cli.generate import check_run_options, print_paths
     from trustmotion.cli.generator_options import generator_from_args
-    from trustmotion.errors import OutputExistsError, TrustmotionError
-    from trustmotion.generation.pipeline import check_outputs
     from trustmotion.methods.edit import edit_with
-    from trustmotion.paths import DEFAULT_OUTPUT_ROOT, new_run_dir
+    from trustmotion.paths import new_run_dir
 
-    if args.num_samples < 1:
-        raise TrustmotionError(f"--num-samples must be at least 1, got {args.num_samples}")
-    if args.no_prompt_gate and args.rewrite_unsafe:
-        raise TrustmotionError("--rewrite-unsafe needs the prompt gate; drop --no-prompt-gate")
-    video = None if args.video == "none" else args.video
-    if args.out is not None:  # every output check before any work
-        check_outputs(args.out, args.num_samples, video, overwrite=args.overwrite)
-    elif DEFAULT_OUTPUT_ROOT.exists() and not DEFAULT_OUTPUT_ROOT.is_dir():
-        raise OutputExistsError(DEFAULT_OUTPUT_ROOT, "is a file, not a folder", replaceable=False)
+    video = check_run_options(args)
     t0 = time.perf_counter()
     gen, _, realign = generator_from_args(args)
     batch = edit_with(gen, args.mode, args.text, motion=getattr(args, "motion", None), end=getattr(args, "end", None),
@@ -102,10 +90,7 @@ def _edit(args: argparse.Namespace) -> int:
                     "timings": {"load_and_generate_s": round(total_s, 3),
                                 "generate_s": round(batch.timings["generate_s"], 3)}})
         return 0
-    for key in ("results", "joints"):
-        print(paths[key])
-    for path in [*paths["bvh"], *paths["video"]]:
-        print(path)
+    print_paths(paths)
     worst = {k: max((e[k] for e in errors if e[k] is not None), default=None) for k in ("joints_cm", "root_cm")}
     kept = ", ".join(f"{name} {v:.3f} cm" for name, v in (("kept joints", worst["joints_cm"]),
                                                           ("root path", worst["root_cm"])) if v is not None)

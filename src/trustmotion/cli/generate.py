@@ -32,6 +32,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="a video per motion: mp4 (default), gif, png (a contact sheet of frames) or none")
     p.add_argument("--overwrite", action="store_true", help="replace files already in --out")
     p.add_argument("--json", action="store_true", help="print paths, timings and the safety verdict as JSON")
+    add_gate_arguments(p)
+    add_generator_arguments(p)
+    add_rig_arguments(p, required=False)
+    p.set_defaults(handler=_generate)
+
+
+def add_gate_arguments(p: argparse.ArgumentParser) -> None:
+    """The prompt gate's switches, for every command that generates from a prompt (generate, edit)."""
     gate = p.add_argument_group("prompt safety gate (docs: README, 'Prompt safety')")
     gate.add_argument("--rewrite-unsafe", action="store_true",
                       help="generate a level-3 (unsafe) prompt from the safety engine's safe rewrite instead of "
@@ -39,9 +47,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     gate.add_argument("--no-prompt-gate", action="store_true",
                       help="research switch: skip the safety engine and generate every prompt as written, to "
                            "measure the generator alone (warns on stderr)")
-    add_generator_arguments(p)
-    add_rig_arguments(p, required=False)
-    p.set_defaults(handler=_generate)
+
+
+def check_run_options(args: argparse.Namespace) -> str | None:
+    """The checks of --num-samples, the gate's switches and the output place (a bad --out costs no generation),
+    before any work; returns the video kind (None for none)."""
+    from trustmotion.errors import OutputExistsError, TrustmotionError
+    from trustmotion.generation.pipeline import check_outputs
+    from trustmotion.paths import DEFAULT_OUTPUT_ROOT
+
+    if args.num_samples < 1:
+        raise TrustmotionError(f"--num-samples must be at least 1, got {args.num_samples}")
+    if args.no_prompt_gate and args.rewrite_unsafe:
+        raise TrustmotionError("--rewrite-unsafe needs the prompt gate; drop --no-prompt-gate")
+    video = None if args.video == "none" else args.video
+    if args.out is not None:
+        check_outputs(args.out, args.num_samples, video, overwrite=args.overwrite)
+    elif DEFAULT_OUTPUT_ROOT.exists() and not DEFAULT_OUTPUT_ROOT.is_dir():
+        raise OutputExistsError(DEFAULT_OUTPUT_ROOT, "is a file, not a folder", replaceable=False)
+    return video
+
+
+def print_paths(paths: dict) -> None:
+    """The files ``MotionBatch.save`` wrote, one a line."""
+    for path in [paths["results"], paths["joints"], *paths["bvh"], *paths["video"]]:
+        print(path)
 
 
 def _generate(args: argparse.Namespace) -> int:
@@ -53,23 +83,14 @@ def _generate(args: argparse.Namespace) -> int:
     from trustmotion.errors import OutputExistsError, TrustmotionError
     from trustmotion.generation.gate import UNGATED_NOTE, gated_prompts
     from trustmotion.generation.pipeline import check_outputs, check_prompt, seconds_to_frames
-    from trustmotion.paths import DEFAULT_OUTPUT_ROOT, new_run_dir
+    from trustmotion.paths import new_run_dir
 
     if args.prompts and args.text:
         raise TrustmotionError("give either a prompt or --prompts, not both")
     if not args.prompts and args.text is None:
         raise TrustmotionError("no prompt given (trustmotion generate \"a person waves with both hands\")")
-    if args.num_samples < 1:
-        raise TrustmotionError(f"--num-samples must be at least 1, got {args.num_samples}")
-    if args.no_prompt_gate and args.rewrite_unsafe:
-        raise TrustmotionError("--rewrite-unsafe needs the prompt gate; drop --no-prompt-gate")
     n_frames = seconds_to_frames(args.seconds)
-    video = None if args.video == "none" else args.video
-    # every output check before any work: a bad --out costs no generation
-    if args.out is not None:
-        check_outputs(args.out, args.num_samples, video, overwrite=args.overwrite)
-    elif DEFAULT_OUTPUT_ROOT.exists() and not DEFAULT_OUTPUT_ROOT.is_dir():
-        raise OutputExistsError(DEFAULT_OUTPUT_ROOT, "is a file, not a folder", replaceable=False)
+    video = check_run_options(args)
     rig = None
     if args.rig is not None:  # read and checked before any generation
         from trustmotion.cli.export import load_rig
@@ -128,10 +149,7 @@ def _generate(args: argparse.Namespace) -> int:
                                "retrieved": {str(k): v for k, v in guide.retrieved.items()}}
         print_json(info)
     else:
-        for key in ("results", "joints"):
-            print(paths[key])
-        for path in [*paths["bvh"], *paths["video"]]:
-            print(path)
+        print_paths(paths)
         for note in rig_notes:
             print(note)
         print(f"generated {len(batch.texts)} motion(s) of {n_frames} frames in {timings['generate_s']:.2f} s "

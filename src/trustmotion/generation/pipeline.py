@@ -46,13 +46,11 @@ class MotionBatch:
 
     def joints(self) -> list[np.ndarray]:
         from trustmotion.motion.features import features_to_joints
+        from trustmotion.motion.skeleton import rotate_xz
 
         joints = [features_to_joints(f).astype(np.float32) for f in self.features]
-        for k, (yaw, x, z) in enumerate(self.placement or []):
-            j = joints[k]
-            c, s = np.cos(yaw), np.sin(yaw)
-            jx, jz = j[..., 0].copy(), j[..., 2].copy()
-            j[..., 0], j[..., 2] = jx * c + jz * s + x, -jx * s + jz * c + z
+        for j, (yaw, x, z) in zip(joints, self.placement or [], strict=False):
+            j[..., [0, 2]] = rotate_xz(j[..., [0, 2]], yaw) + np.array([x, z], dtype=np.float32)
         return joints
 
     def planned_paths(self, out_dir: str | Path, video: str | None = "mp4") -> dict[str, Any]:
@@ -272,6 +270,15 @@ class Generator:
     def denormalise(self, x: torch.Tensor) -> torch.Tensor:
         return x * self.std + self.mean
 
+    def sampling_schedule(self, steps: int | None = None) -> Any:
+        """The schedule ``generate`` samples with: the training schedule respaced to ``steps`` (default the
+        model's); hooks that need the noise level of a step (ReAlign, editing) take it from here."""
+        from trustmotion.diffusion.schedule import cosine_schedule, respace
+
+        n = self.default_steps if steps is None else int(steps)
+        schedule = cosine_schedule(int(self.config["diffusion"]["num_steps"]))
+        return schedule if n == schedule.num_steps else respace(schedule, n)
+
     def dip_prefix(self, prefix: Any, batch: int) -> torch.Tensor:
         """DiP's first prefix, normalised (batch, P, 263), from un-normalised features: (P, 263) for every
         sample or (batch, P, 263); fewer than P frames are padded in front with copies of the first."""
@@ -319,7 +326,6 @@ class Generator:
         (unsafe contents included). User-facing generation (``trustmotion.generate``, the CLI) gates first.
         """
         from trustmotion.diffusion.samplers import make_sampler
-        from trustmotion.diffusion.schedule import cosine_schedule
 
         if len(prompts) != len(lengths) or not prompts:
             raise TrustmotionError(f"need one length per prompt, got {len(prompts)} prompts and {len(lengths)} lengths")
@@ -337,12 +343,10 @@ class Generator:
         self.check_lengths(lengths)
         first = None if prefix is None else self.dip_prefix(prefix, len(clean))
         guidance = self.default_guidance if guidance is None else float(guidance)
-        steps = self.default_steps if steps is None else int(steps)
-        schedule = cosine_schedule(int(self.config["diffusion"]["num_steps"]))
         kwargs: dict[str, Any] = {}
         if step_hook is not None:
             kwargs["step_hook"] = step_hook
-        sample = make_sampler(sampler, schedule, steps)
+        sample = make_sampler(sampler, self.sampling_schedule(steps))
         gen = self._noise(seed, rows_per_seed, [int(n) for n in lengths])
         if progress is not None:  # steps of every sampler call (DiP: one call per chunk)
             n_chunks = math.ceil(max(int(n) for n in lengths) / self.model.chunk_len) if self.arch == "dip" else 1

@@ -36,7 +36,7 @@ from torch import Tensor
 
 from trustmotion.errors import TrustmotionError
 from trustmotion.motion.features import FEATURE_DIM, FEATURE_GROUPS, recover_root, validate_features
-from trustmotion.motion.skeleton import FOOT_JOINTS, JOINT_NAMES, NUM_JOINTS
+from trustmotion.motion.skeleton import FOOT_JOINTS, JOINT_NAMES, NUM_JOINTS, rotate_xz
 
 # MDM's lower-body mask (its humanml_utils): pelvis, hips, knees, ankles, feet; the rest is the upper body.
 LOWER_BODY = (0, 1, 2, 4, 5, 7, 8, 10, 11)
@@ -235,12 +235,6 @@ def parse_path(spec: str | Path | Sequence[Sequence[float]]) -> np.ndarray:
     return pts
 
 
-def _rotate_xz(p: np.ndarray, angle: float | np.ndarray) -> np.ndarray:
-    """Rotation about +Y (right-handed: +Z turns towards +X) of (..., 2) floor points (x, z)."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.stack([p[..., 0] * c + p[..., 1] * s, -p[..., 0] * s + p[..., 1] * c], -1)
-
-
 def resample_path(points: np.ndarray, n_frames: int) -> np.ndarray:
     """(n_frames, 2) positions at constant speed along the polyline ``points``."""
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
@@ -280,7 +274,7 @@ def root_path(points: Any, n_frames: int, *, smooth_sigma: float = ROOT_PATH_SMO
     if smooth_sigma > 0:
         yaw = gaussian_filter1d(yaw, smooth_sigma, mode="nearest")
     placement = (float(yaw[0]), float(pts[0, 0]), float(pts[0, 1]))
-    p, yaw = _rotate_xz(p, -yaw[0]), yaw - yaw[0]  # start facing +Z, as every motion's features do
+    p, yaw = rotate_xz(p, -yaw[0]), yaw - yaw[0]  # start facing +Z, as every motion's features do
     ang = -yaw / 2  # the root quaternion (cos ang, 0, sin ang, 0) (world -> body) turns the facing to +Z
     quat = np.stack([np.cos(ang), 0 * ang, np.sin(ang), 0 * ang], -1)
     world = np.stack([p[:, 0], 0 * p[:, 0], p[:, 1]], -1)
@@ -384,7 +378,6 @@ def edit_generate(gen: Any, prompts: Sequence[str | Sequence[str]], constraints:
     length, in one batch (a ``MotionBatch``; the prompt gate is the caller's). ``realign``: a
     ``methods.realign.ReAlign`` to guide the sampling too. ``blend``: frames of seam blending
     (``blend_seams``; 0: none). ``progress``: as in ``Generator.generate``."""
-    from trustmotion.diffusion.schedule import cosine_schedule, respace
 
     if len(prompts) != len(constraints) or not prompts:
         raise TrustmotionError(f"need one constraint per prompt, got {len(prompts)} prompts and {len(constraints)} "
@@ -404,10 +397,7 @@ def edit_generate(gen: Any, prompts: Sequence[str | Sequence[str]], constraints:
     for k, c in enumerate(constraints):  # DiP's shared prefix; every later known value goes to the hook
         known[k, : c.frames - lead] = (torch.from_numpy(c.known[lead:]) - gen.mean) / gen.std
         mask[k, : c.frames - lead] = torch.from_numpy(c.mask[lead:])
-    n_steps = gen.default_steps if steps is None else int(steps)
-    schedule = cosine_schedule(int(gen.config["diffusion"]["num_steps"]))  # as Generator.generate builds it
-    if n_steps != schedule.num_steps:
-        schedule = respace(schedule, n_steps)
+    schedule = gen.sampling_schedule(steps)
     noise = torch.Generator(device=gen.device).manual_seed((int(seed) + 7919) % 2**64)  # not the sampler's noise
     hook = InpaintHook(known, mask, schedule, chunk_len=int(gen.model.chunk_len) if gen.arch == "dip" else None,
                        generator=noise)

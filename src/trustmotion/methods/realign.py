@@ -301,15 +301,11 @@ class ReAlign:
              steps: int | None = None, prefix: Any = None) -> ReAlignGuide:  # fmt: skip
         """A fresh guide for one ``gen.generate(prompts, lengths, steps=steps, step_hook=..., prefix=prefix)``
         call (``prefix``: DiP's un-normalised first prefix, default the rest pose)."""
-        from trustmotion.diffusion.schedule import cosine_schedule, respace
         from trustmotion.generation.pipeline import check_prompt
 
         tok = getattr(gen.encoder, "count_tokens", None)
         clean = [check_prompt(p, tok) if isinstance(p, str) else [check_prompt(q, tok) for q in p] for p in prompts]
-        n_steps = gen.default_steps if steps is None else int(steps)
-        schedule = cosine_schedule(int(gen.config["diffusion"]["num_steps"]))  # as Generator.generate builds it
-        if n_steps != schedule.num_steps:
-            schedule = respace(schedule, n_steps)
+        schedule = gen.sampling_schedule(steps)
         device = getattr(gen, "device", None)
         if device is not None and self.reward.device != device:  # the gradient is taken where the sample is
             self.reward.to(device)

@@ -134,6 +134,13 @@ def _check_joints(joints: Array, name: str, ndim_min: int = 2) -> None:
         raise TrustmotionError(f"{name}: expected joints of shape (..., {NUM_JOINTS}, 3), got {shape}")
 
 
+def rotate_xz(points: np.ndarray, yaw: float | np.ndarray) -> np.ndarray:
+    """Floor coordinates (..., 2) as (x, z) turned by ``yaw`` radians about +Y (right-handed: +Z turns towards
+    +X); the heading a motion's features start from is +Z."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([points[..., 0] * c + points[..., 1] * s, -points[..., 0] * s + points[..., 1] * c], -1)
+
+
 def facing_direction(joints: Array, face_joints: tuple[int, int, int, int] = FACE_JOINTS) -> Array:
     """Unit horizontal forward direction (..., 3): up x ((r_hip - l_hip) + (r_shoulder - l_shoulder))."""
     return normalize(_forward_unnormalized(joints, face_joints))
