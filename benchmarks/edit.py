@@ -16,7 +16,7 @@ real clips (the project's evaluator, R-precision pool 32), the largest constrain
 (m/s^3, mean over joints) at the seams (the four jerk frames spanning each seam) against the real clip's at the
 same frames, and over the whole motion.
 
-    python benchmarks/edit.py measure --model dip --split val --blend 0 3 6 10 --reps 3 --store S   # choose
+    python benchmarks/edit.py measure --model dip --split val --smooth 0 12:0.01:10 6:0.03:3 --reps 3 --store S
     python benchmarks/edit.py measure --model dip --split test --reps 5 --store benchmarks/results/edit_dip.json
     python benchmarks/edit.py report benchmarks/results/edit_dip.json benchmarks/results/edit_mdm.json \\
         --out benchmarks/edit.md
@@ -86,7 +86,18 @@ def seam_jerk(joints: np.ndarray, seams: list[int]) -> float:
     return float(j[idx].mean()) if idx else float("nan")
 
 
-def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, blends: list[int], batch: int) -> dict[str, Any]:
+def parse_smooth(spec: str) -> tuple[int, float, float]:
+    """``frames[:near:far]`` (``methods.edit.smooth_seams``' arguments; left out: its defaults); ``0``: none."""
+    from trustmotion.methods.edit import SEAM_FAR_WEIGHT, SEAM_NEAR_WEIGHT
+
+    parts = spec.split(":")
+    if len(parts) not in (1, 3):
+        raise argparse.ArgumentTypeError(f"--smooth takes frames or frames:near:far, got {spec!r}")
+    near, far = (float(parts[1]), float(parts[2])) if len(parts) == 3 else (SEAM_NEAR_WEIGHT, SEAM_FAR_WEIGHT)
+    return int(parts[0]), near, far
+
+
+def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, smooths: list[str], batch: int) -> dict[str, Any]:
     from trustmotion.methods import edit as E
     from trustmotion.metrics import fid, r_precision
     from trustmotion.motion.features import features_to_joints
@@ -99,13 +110,13 @@ def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, blends: list[i
     real_joints = [features_to_joints(f) for f in real]  # for the real clips' jerk at each row's seams
     every = list(range(len(clips)))
 
-    def generate(constraints: list[Any], idx: list[int]) -> list[np.ndarray]:
+    def generate(constraints: list[Any], idx: list[int], default: bool = False) -> list[np.ndarray]:
         out: list[np.ndarray] = []
-        for a in range(0, len(idx), batch):  # unblended: blending is applied after, per row
+        for a in range(0, len(idx), batch):  # unsmoothed: smoothing is applied after, per row
             part = idx[a: a + batch]
             b = E.edit_generate(gen, [prompts[k] for k in part], [constraints[k] for k in part], seed=seed + a,
-                                blend=0)
-            out += b.features
+                                smooth=0)
+            out += [E.smooth_seams(f, constraints[k]) if default else f for f, k in zip(b.features, part, strict=True)]
         return out
 
     def plain(idx: list[int]) -> list[np.ndarray]:
@@ -149,13 +160,16 @@ def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, blends: list[i
     rows["unedited generator, middle frames"] = row(free, every, seams=seams_inb, part=middle)
     rows["baseline: linear in-betweening"] = row([linear_inbetween(f) for f in real], every, inb, seams_inb, middle)
     raw_inb, raw_com = generate(inb, every), generate(com, every)
-    for b in blends:
-        rows[f"in-betweening, blend {b}"] = row([E.blend_seams(x, c, b) for x, c in zip(raw_inb, inb, strict=True)],
-                                                every, inb, seams_inb, middle)
+
+    def smoothed(raw: list[np.ndarray], constraints: list[Any], spec: str) -> list[np.ndarray]:
+        frames, near, far = parse_smooth(spec)
+        return [E.smooth_seams(x, c, frames, near=near, far=far) for x, c in zip(raw, constraints, strict=True)]
+
+    for spec in smooths:
+        rows[f"in-betweening, smooth {spec}"] = row(smoothed(raw_inb, inb, spec), every, inb, seams_inb, middle)
     rows["unedited generator, frames after 2 s"] = row(free, every, seams=seams_com, part=rest)
-    for b in blends:
-        rows[f"completion, blend {b}"] = row([E.blend_seams(x, c, b) for x, c in zip(raw_com, com, strict=True)],
-                                             every, com, seams_com, rest)
+    for spec in smooths:
+        rows[f"completion, smooth {spec}"] = row(smoothed(raw_com, com, spec), every, com, seams_com, rest)
     pasted = []
     cols = E.joint_columns(E.LOWER_BODY)
     for f, g in zip(real, free, strict=True):
@@ -163,9 +177,9 @@ def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, blends: list[i
         x[:, cols] = f[:, cols]
         pasted.append(x)
     rows["baseline: copy-paste lower body"] = row(pasted, every, body)
-    rows["body part (lower kept)"] = row(generate(body, every), every, body)
+    rows["body part (lower kept)"] = row(generate(body, every, default=True), every, body)
     rows["unedited generator, travelling clips"] = row([free[k] for k in travel], travel)
-    rows["root path (travelling clips)"] = row(generate(path, travel), travel, path)
+    rows["root path (travelling clips)"] = row(generate(path, travel, default=True), travel, path)
     rows["real clips (seams at the in-betweening's)"] = row(real, every, seams=seams_inb)
     return rows
 
@@ -183,18 +197,18 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     evaluator = load_evaluator(DEFAULT_EVALUATOR)
     samples = load_split(args.data, args.split)
     store: dict[str, Any] = {"model": args.model, "generator": f"{gen.path.name} (step {gen.step})",
-                             "split": args.split, "n": args.n, "blends": args.blend, "precision": args.precision,
+                             "split": args.split, "n": args.n, "smooths": args.smooth, "precision": args.precision,
                              "seed": args.seed,
                              "per_rep": [], "seconds": 0.0}
     if args.resume and args.store.is_file():
         old = json.loads(args.store.read_text())
-        if any(old.get(k) != store[k] for k in ("model", "generator", "split", "n", "blends", "precision", "seed")):
+        if any(old.get(k) != store[k] for k in ("model", "generator", "split", "n", "smooths", "precision", "seed")):
             raise SystemExit(f"{args.store} was measured with other settings; remove it or drop --resume")
         store["per_rep"], store["seconds"] = old["per_rep"], old["seconds"]
     t0 = time.perf_counter() - store["seconds"]
     for rep in range(len(store["per_rep"]), args.reps):
         clips = draw_clips(samples, args.n, np.random.default_rng([args.seed, rep]))
-        store["per_rep"].append(measure_rep(gen, evaluator, clips, args.seed * 1000 + rep * 101, args.blend,
+        store["per_rep"].append(measure_rep(gen, evaluator, clips, args.seed * 1000 + rep * 101, args.smooth,
                                             args.batch))
         store.update(reps=len(store["per_rep"]), seconds=time.perf_counter() - t0, machine=machine_info(),
                      command=command_line("edit.py", args.argv))
@@ -250,8 +264,9 @@ def main(argv: list[str] | None = None) -> int:
     m.add_argument("--n", type=int, default=128)
     m.add_argument("--reps", type=int, default=5)
     m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--blend", type=int, nargs="+", default=[0, 6],
-                   help="seam blending frames, each a row (applied to the same generated motions)")
+    m.add_argument("--smooth", nargs="+", default=["0", "20:0.01:10"],
+                   help="seam smoothing, frames[:near:far] each (0: none), a row each (applied to the same generated "
+                        "motions); body part and root path rows use the default")
     m.add_argument("--precision", default="fp32")
     m.add_argument("--batch", type=int, default=64)
     m.add_argument("--threads", type=int, default=2)

@@ -85,31 +85,45 @@ def test_constraints_check_their_input():
     assert E.completion(np.ones((4, FEATURE_DIM)), 6, before=True).leading_frames == 0
 
 
-def test_seam_blending_takes_out_the_step_and_never_touches_known_values():
+def test_seam_smoothing_joins_the_seams_and_never_touches_known_values():
     rng = np.random.default_rng(0)
-    t = np.arange(60, dtype=np.float32)[:, None]
+    t = np.arange(100, dtype=np.float64)[:, None]
     smooth = np.sin(t / 9 + rng.random(FEATURE_DIM)).astype(np.float32)  # a smooth motion of every channel
-    c = E.inbetween(smooth[:20], smooth[-20:], 20)
+    c = E.inbetween(smooth[:20], smooth[-20:], 60)
     stepped = smooth.copy()
-    stepped[20:40] += 0.3  # the generated part lands 0.3 off at both seams
-    out = E.blend_seams(stepped, c, 6)
+    stepped[20:80] += 0.3  # the generated part lands 0.3 off at both seams
+    out = E.smooth_seams(stepped, c)
     assert np.array_equal(out[c.mask], stepped[c.mask])  # known frames as they were
     moved = np.ones(FEATURE_DIM, bool)
     moved[259:] = False  # foot contacts are flags: left alone
     assert np.array_equal(out[:, ~moved], stepped[:, ~moved])
-    assert np.abs(out[20, moved] - (2 * out[19] - out[18])[moved]).max() < 1e-5  # runs on from the known slope
-    assert np.abs(out[39, moved] - (2 * out[40] - out[41])[moved]).max() < 1e-5
-    assert np.array_equal(out[26:34], stepped[26:34])  # the middle, beyond 6 frames of either seam, untouched
-    # a gap shorter than two blends: both seams' steps come out together, each seam still runs on
-    short = E.inbetween(smooth[:20], smooth[23:43], 3)
-    gap = smooth[:43].copy()
-    gap[20:23] += 0.3
-    mended = E.blend_seams(gap, short, 6)
-    for a, b, c2 in ((20, 19, 18), (22, 23, 24)):
-        assert np.abs(mended[a, moved] - (2 * mended[b] - mended[c2])[moved]).max() < 1e-5
-    assert np.array_equal(E.blend_seams(stepped, c, 0), stepped)
-    body = E.body_part(smooth, "lower")  # no seam in time: nothing to blend
-    assert np.array_equal(E.blend_seams(stepped, body, 6), stepped)
+
+    def seam_jerk(x: np.ndarray) -> float:
+        third = np.abs(np.diff(x[:, moved], n=3, axis=0))
+        return float(third[[17, 18, 19, 20, 77, 78, 79, 80]].max())
+
+    assert seam_jerk(out) < seam_jerk(stepped) / 10  # the step is spread out where the weight is low
+    # far from the seams the pull back dominates: the generated motion (offset and all) stays
+    assert np.abs(out[40:60, moved] - stepped[40:60, moved]).max() < 0.015
+    # a motion with no jerk whose generated part already continues the known frames is a fixed point
+    quad = (0.5 * (t / 50) ** 2 - t / 80 + rng.random(FEATURE_DIM)).astype(np.float32)
+    assert np.abs(E.smooth_seams(quad, c) - quad).max() < 1e-5
+    # jitter in the generated part (the sampler's frame-to-frame noise) is taken out, the motion kept
+    jitter = smooth.copy()
+    jitter[20:80] += rng.normal(0, 0.01, (60, FEATURE_DIM)).astype(np.float32)
+    calm = E.smooth_seams(jitter, c)
+    inner = np.s_[25:72]
+    assert np.abs(np.diff(calm[inner, moved], n=3, axis=0)).mean() < np.abs(
+        np.diff(jitter[inner, moved], n=3, axis=0)).mean() / 3
+    # and the motion underneath kept: closer to it than the jittered frames were
+    assert np.abs(calm[inner, moved] - smooth[inner, moved]).mean() < np.abs(
+        jitter[inner, moved] - smooth[inner, moved]).mean()
+    assert np.array_equal(E.smooth_seams(stepped, c, 0), stepped)
+    # the lower body kept: only the upper body's columns may move, every frame of them
+    body = E.body_part(smooth, "lower")
+    out = E.smooth_seams(jitter, body)
+    assert np.array_equal(out[body.mask], jitter[body.mask])
+    assert not np.array_equal(out[~body.mask], jitter[~body.mask])
 
 
 def test_the_hook_puts_known_values_back_and_leaves_the_rest_alone():
@@ -213,16 +227,19 @@ def test_dip_completion_continues_from_the_given_motion(clip):
     calm = clip[110:150]  # the clip's last seconds: standing after a crouch
     c = E.completion(calm, 80)
     batch = E.edit_generate(gen, ["a person walks forward"] * 3, [c] * 3, seed=0)
-    raw = E.edit_generate(gen, ["a person walks forward"] * 3, [c] * 3, seed=0, blend=0)
+    raw = E.edit_generate(gen, ["a person walks forward"] * 3, [c] * 3, seed=0, smooth=0)
     for x, y in zip(batch.features, raw.features, strict=True):
-        assert np.array_equal(x[:40], calm) and np.array_equal(x[46:], y[46:])  # blending: 6 frames only
-        j = features_to_joints(x)
+        assert np.array_equal(x[:40], calm)
+        j, j_raw = features_to_joints(x), features_to_joints(y)
         assert j[-1, 0, 2] - j[40, 0, 2] > 1.5  # it walks on, forwards (measured 2.7-2.9 m in 4 s)
-        # jerk frames 37-40 span the seam (frames 37-43): with blending about DiP's own jerk a little later
-        # (measured 60-100 against 36 m/s^3), without it a step of 1-2 cm (about 1,100)
-        jerk, jerk_raw = E.jerk(j), E.jerk(features_to_joints(y))
-        later = np.median(jerk[50:])
-        assert jerk[37:41].mean() < 4 * later and jerk_raw[37:41].mean() > 10 * later, (jerk[37:41], later)
+        # away from the seam the smoothing keeps the generated pose (root-relative joints)
+        body, body_raw = j[60:] - j[60:, :1], j_raw[60:] - j_raw[60:, :1]
+        assert np.abs(body - body_raw).max() < 0.05  # measured 2.4-2.8 cm at most
+        # jerk frames 37-40 span the seam (frames 37-43): smoothed, about the given clip's own jerk (measured 50
+        # against its median 49 m/s^3); unsmoothed, a step of 1-2 cm (measured 860-900)
+        jerk, jerk_raw = E.jerk(j), E.jerk(j_raw)
+        own = np.median(E.jerk(features_to_joints(calm)))
+        assert jerk[37:41].mean() < 1.5 * own and jerk_raw[37:41].mean() > 10 * own, (jerk[37:41], own)
 
 
 def test_a_prefix_is_dip_only_and_checked():
@@ -247,7 +264,10 @@ def test_edit_composes_with_realign(clip):
     assert guide.trace and batch.edit["errors"][0]["joints_cm"] < 1.0
     assert np.array_equal(batch.features[0][:30], c.known[:30])
     # the reward saw, before each chunk, the frames DiP continued from: the known ones, then what it generated
-    norm = (torch.from_numpy(batch.features[0]) - gen.mean) / gen.std
+    # (before the seams were smoothed)
+    raw = E.edit_generate(gen, ["a person waves the right hand"], [c], realign=realign, smooth=0)
+    guide = realign.last_guide
+    norm = (torch.from_numpy(raw.features[0]) - gen.mean) / gen.std
     assert torch.allclose(guide.contexts[0][0], norm[10:30], atol=1e-5)
     assert torch.allclose(guide.contexts[1][0], norm[50:70], atol=1e-4)
 

@@ -338,46 +338,64 @@ class InpaintHook:
         return torch.where(mask, put.to(x.dtype), x)
 
 
-SEAM_BLEND_FRAMES = 6  # frames over which a seam's step is spread (0.3 s); 0 turns blending off
+# Seam smoothing (``smooth_seams``): the data weight rises from SEAM_NEAR_WEIGHT at a known frame to
+# SEAM_FAR_WEIGHT over SEAM_SMOOTH_FRAMES frames; weights and frames chosen on val (RESULTS.md, "Motion editing").
+SEAM_SMOOTH_FRAMES = 20  # 0 turns smoothing off
+SEAM_NEAR_WEIGHT = 0.01
+SEAM_FAR_WEIGHT = 10.0
 
 
-def blend_seams(features: np.ndarray, constraint: Constraint, frames: int = SEAM_BLEND_FRAMES) -> np.ndarray:
-    """The generated frames next to each seam moved so that the motion runs on through it without a step.
+def smooth_seams(features: np.ndarray, constraint: Constraint, frames: int = SEAM_SMOOTH_FRAMES, *,
+                 near: float = SEAM_NEAR_WEIGHT, far: float = SEAM_FAR_WEIGHT) -> np.ndarray:
+    """The generated values moved, least jerk first, so that the motion runs through its seams as real motion does.
 
-    The first frame a diffusion model generates after (or before) known frames lands near, not on, their
-    continuation: a step of a centimetre or two, small to the eye and large in jerk. At every seam the step is
-    measured against the known side's linear extrapolation and taken out of the generated side, fully at the
-    seam and fading to nothing over ``frames`` (a raised cosine; over a shorter gap, to nothing at the other seam).
-    The steps of all seams are measured first and then taken out together. Known values and the foot contacts
-    (flags, not positions) are never changed."""
-    x = np.array(features, dtype=np.float32, copy=True)
-    if frames <= 0:
-        return x
+    The first frames a diffusion model generates beside known ones land near, not on, their continuation: a step
+    of a centimetre or two and a kink in speed, small to the eye and large in jerk. Per channel, with the known
+    values fixed, the generated values ``g`` are replaced by the ``z`` that minimises
+
+        sum_t (z[t+3] - 3 z[t+2] + 3 z[t+1] - z[t])^2  +  sum_free w[t] (z[t] - g[t])^2,
+
+    the squared jerk of the whole channel plus a pull back to what was generated. The weight ``w`` is ``near``
+    at a known value of the channel (the seam may move freely to join it smoothly) and rises to ``far`` over
+    ``frames`` frames (a quintic step in log-weight); far from known values the pull dominates, and the motion
+    keeps its own movement with the sampler's frame-to-frame jitter taken out. One sparse solve per group of
+    channels that share a mask; known values and the foot contacts (flags, not positions) are never changed."""
+    x = np.array(features, dtype=np.float64, copy=True)
+    if frames <= 0 or len(x) < 4:
+        return x.astype(np.float32)
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
     n = len(x)
-    known = constraint.mask.all(axis=1)[:n]
-    free = ~constraint.mask[:n]
+    mask = constraint.mask[:n]
+    free = ~mask
     free[:, FEATURE_GROUPS["foot_contact"]] = False
-    shift = np.zeros_like(x)
-    for a, b in _runs(~known):  # each generated gap [a, b)
-        t = np.arange(b - a)
-        span = max(1, min(frames, b - a - 1))  # a short gap: each seam's weight is 0 at the other seam
-        w = 0.5 * (1 + np.cos(np.pi * np.minimum(t, span) / span)) if b - a > 1 else np.array([0.5])
-        if a >= 2 and known[a - 1] and known[a - 2]:  # known -> generated at a
-            shift[a:b] += w[:, None] * (x[a] - (2 * x[a - 1] - x[a - 2]))
-        if b + 1 < n and known[b] and known[b + 1]:  # generated -> known at b
-            shift[a:b] += w[::-1, None] * (x[b - 1] - (2 * x[b] - x[b + 1]))
-    return np.where(free, x - shift, x).astype(np.float32)
+    cols = np.nonzero(free.any(axis=0))[0]
+    third = sparse.diags([-1.0, 3.0, -3.0, 1.0], [0, 1, 2, 3], shape=(n - 3, n), format="csc")
+    patterns, group = np.unique(free[:, cols].T, axis=0, return_inverse=True)
+    for g, pattern in enumerate(patterns):  # channels free on the same frames share one factorisation
+        c = cols[group.ravel() == g]
+        f, k = np.nonzero(pattern)[0], np.nonzero(~pattern)[0]
+        dist = np.abs(f[:, None] - k[None, :]).min(axis=1) - 1.0 if len(k) else np.full(len(f), np.inf)
+        u = np.clip(dist / frames, 0.0, 1.0)
+        u = u**3 * (10 - 15 * u + 6 * u**2)
+        w = np.exp(np.log(near) + (np.log(far) - np.log(near)) * u)
+        d_free, d_known = third[:, f], third[:, k]
+        system = (d_free.T @ d_free + sparse.diags(w)).tocsc()
+        rhs = w[:, None] * x[np.ix_(f, c)] - d_free.T @ (d_known @ x[np.ix_(k, c)])
+        x[np.ix_(f, c)] = splu(system).solve(np.ascontiguousarray(rhs))
+    return np.where(free, x, features).astype(np.float32)
 
 
 # ------------------------------------------------------------------------------------------- with a Generator
 def edit_generate(gen: Any, prompts: Sequence[str | Sequence[str]], constraints: Sequence[Constraint], *,
                   seed: int = 0, guidance: float | None = None, steps: int | None = None, sampler: str = "ddpm",
-                  realign: Any = None, blend: int = SEAM_BLEND_FRAMES,
+                  realign: Any = None, smooth: int = SEAM_SMOOTH_FRAMES,
                   progress: Callable[[int, int], None] | None = None) -> Any:  # fmt: skip
     """One motion per prompt (DiP: per-chunk prompts allowed) keeping its constraint, of the constraint's
     length, in one batch (a ``MotionBatch``; the prompt gate is the caller's). ``realign``: a
-    ``methods.realign.ReAlign`` to guide the sampling too. ``blend``: frames of seam blending
-    (``blend_seams``; 0: none). ``progress``: as in ``Generator.generate``."""
+    ``methods.realign.ReAlign`` to guide the sampling too. ``smooth``: frames of seam smoothing
+    (``smooth_seams``; 0: none). ``progress``: as in ``Generator.generate``."""
 
     if len(prompts) != len(constraints) or not prompts:
         raise TrustmotionError(f"need one constraint per prompt, got {len(prompts)} prompts and {len(constraints)} "
@@ -410,7 +428,7 @@ def edit_generate(gen: Any, prompts: Sequence[str | Sequence[str]], constraints:
     if lead:
         batch.features = [np.concatenate([c.known[:lead], f]).astype(np.float32)
                           for c, f in zip(constraints, batch.features, strict=True)]
-    batch.features = [blend_seams(f, c, blend) for c, f in zip(constraints, batch.features, strict=True)]
+    batch.features = [smooth_seams(f, c, smooth) for c, f in zip(constraints, batch.features, strict=True)]
     return batch
 
 
@@ -611,4 +629,4 @@ def jerk(joints: np.ndarray, fps: int = 20) -> np.ndarray:
 __all__ = ["edit", "edit_with", "edit_from_constraint", "build_constraint", "motion_features", "edit_generate",
            "MODES", "MODE_NEEDS", "MODE_OPTIONS", "Constraint", "InpaintHook", "keyframes", "inbetween", "completion",
            "body_part", "root_path", "parse_path", "parse_joints", "joint_columns", "constraint_error", "seam_frames",
-           "jerk", "JOINT_GROUPS", "LOWER_BODY", "UPPER_BODY"]
+           "smooth_seams", "jerk", "JOINT_GROUPS", "LOWER_BODY", "UPPER_BODY"]
