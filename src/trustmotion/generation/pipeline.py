@@ -160,6 +160,17 @@ def check_prompt(text: str, count_tokens: Callable[[str], int] | None = None) ->
     return stripped
 
 
+def sampling_schedule(config: dict[str, Any], steps: int | None = None) -> Any:
+    """The schedule a generator of ``config`` samples with: its training schedule respaced to ``steps`` (default
+    the config's ``sample_steps``). ``Generator.sampling_schedule`` for a loaded bundle; a trainer that samples
+    from the network it trains (SoPo's online samples) takes it from here."""
+    from trustmotion.diffusion.schedule import cosine_schedule, respace
+
+    n = int(config["diffusion"]["sample_steps"]) if steps is None else int(steps)
+    schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
+    return schedule if n == schedule.num_steps else respace(schedule, n)
+
+
 class Generator:
     """A loaded bundle: ``generate(prompts, lengths, seed=...) -> MotionBatch``."""
 
@@ -273,11 +284,7 @@ class Generator:
     def sampling_schedule(self, steps: int | None = None) -> Any:
         """The schedule ``generate`` samples with: the training schedule respaced to ``steps`` (default the
         model's); hooks that need the noise level of a step (ReAlign, editing) take it from here."""
-        from trustmotion.diffusion.schedule import cosine_schedule, respace
-
-        n = self.default_steps if steps is None else int(steps)
-        schedule = cosine_schedule(int(self.config["diffusion"]["num_steps"]))
-        return schedule if n == schedule.num_steps else respace(schedule, n)
+        return sampling_schedule(self.config, steps)
 
     def dip_prefix(self, prefix: Any, batch: int) -> torch.Tensor:
         """DiP's first prefix, normalised (batch, P, 263), from un-normalised features: (P, 263) for every

@@ -145,6 +145,38 @@ def validate(
     return float(total[0] / total[1])
 
 
+def check_word_drop(model: nn.Module, cfg: TrainConfig) -> None:
+    """``word_drop`` is a rate, and only a DiP with the sentence slot can read a caption without its words."""
+    if not 0 <= cfg.word_drop <= 1:  # NaN too
+        raise TrustmotionError(f"word_drop must be in [0, 1], got {cfg.word_drop}", param="word_drop")
+    if cfg.word_drop and getattr(model, "sentence", None) is None:
+        raise TrustmotionError("word_drop needs a DiP with the sentence slot (model config sentence_token: true)",
+                               param="word_drop")
+
+
+def training_schedule(config: dict[str, Any], cfg: TrainConfig) -> Schedule:
+    """The schedule a denoiser of ``config`` trains on: all its steps, or the ``train_timesteps`` a sampler of as
+    many steps visits."""
+    schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
+    if not cfg.train_timesteps:
+        return schedule
+    if not 0 < cfg.train_timesteps <= schedule.num_steps:
+        raise TrustmotionError(f"train_timesteps must be in [1, {schedule.num_steps}] (or 0: every step), got "
+                               f"{cfg.train_timesteps}", param="train_timesteps")
+    return respace(schedule, cfg.train_timesteps)
+
+
+def training_autocast(cfg: TrainConfig, device: torch.device, note: bool = True) -> torch.autocast | None:
+    """The bf16 autocast the training forwards run under (``autocast_bf16``), or None; with ``note``, a line on
+    stderr where the device has no native bf16 (slower there)."""
+    if not cfg.autocast_bf16:
+        return None
+    message = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") if note else None
+    if message is not None:
+        print(message, file=sys.stderr)
+    return torch.autocast(device.type, dtype=torch.bfloat16)
+
+
 def train(
     config: dict[str, Any],
     train_set: MotionWindows,
@@ -176,11 +208,7 @@ def train(
 
     torch.manual_seed(cfg.seed)  # same initial weights on every rank (DDP broadcasts them too)
     model = build_model(config).to(device)
-    if not 0 <= cfg.word_drop <= 1:  # NaN too
-        raise TrustmotionError(f"word_drop must be in [0, 1], got {cfg.word_drop}", param="word_drop")
-    if cfg.word_drop and getattr(model, "sentence", None) is None:
-        raise TrustmotionError("word_drop needs a DiP with the sentence slot (model config sentence_token: true)",
-                               param="word_drop")
+    check_word_drop(model, cfg)
     resumed = latest_checkpoint(run_dir) if resume else None
     if resumed is not None:  # the run's own checkpoint wins: its start is the one it recorded
         recorded_config = json.loads((resumed / "state.json").read_text())["config"]
@@ -205,17 +233,8 @@ def train(
             full_config["init"] = recorded
     elif init is not None:
         full_config["init"] = start_from(model, init, config=config["model"])
-    schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
-    if cfg.train_timesteps:
-        if not 0 < cfg.train_timesteps <= schedule.num_steps:
-            raise TrustmotionError(f"train_timesteps must be in [1, {schedule.num_steps}] (or 0: every step), got "
-                                   f"{cfg.train_timesteps}", param="train_timesteps")
-        schedule = respace(schedule, cfg.train_timesteps)
-    note = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") \
-        if cfg.autocast_bf16 and is_main else None  # fmt: skip
-    if note is not None:
-        print(note, file=sys.stderr)
-    autocast = torch.autocast(device.type, dtype=torch.bfloat16) if cfg.autocast_bf16 else None
+    schedule = training_schedule(config, cfg)
+    autocast = training_autocast(cfg, device, note=is_main)
 
     weights = train_set.balanced_weights(cfg.content_balance)
 
@@ -272,6 +291,13 @@ def build_corpus_datasets(
     else:
         kw["prefix_len"], kw["chunk_len"] = int(model.get("prefix_len", 20)), int(model.get("chunk_len", 40))
     train_samples = load_split(data_root, "train")
+    if not train_samples:
+        from trustmotion.data.humanml3d import MAX_FRAMES_EXCLUSIVE, MIN_FRAMES, split_ids
+
+        listed = len(split_ids(data_root, "train"))
+        raise TrustmotionError(f"{data_root}: the train split is empty (train.txt lists no clip)" if not listed else
+                               f"{data_root}: none of the {listed} clips of train.txt has motion features, a "
+                               f"caption (texts/ID.txt) and {MIN_FRAMES}-{MAX_FRAMES_EXCLUSIVE - 1} frames")
     labels = load_labels(data_root)  # empty for a plain HumanML3D folder: no content labels
     contents = [(labels.get(getattr(s, "clip_id", s.id)) or {}).get("content") for s in train_samples]
     extra_kw: dict[str, Any] = {"contents": contents}
