@@ -36,6 +36,7 @@ COMMAND_MODULES = [
     "trustmotion.cli.text",
     "trustmotion.cli.evaluate",
     "trustmotion.cli.train",
+    "trustmotion.cli.sopo",
     "trustmotion.cli.generate",
     "trustmotion.cli.edit",
     "trustmotion.cli.render",
