@@ -262,6 +262,32 @@ def test_sopo_steps_train_from_log_2_and_resume_exactly(tmp_path, files, arch):
         train_sopo(files[other], data, tmp_path / "c", **kw)
 
 
+# captions of 1 to 14 words: a caption's reward embedding must not depend on the others it was first seen with
+UNEVEN = ["walk", "a person waves", "someone jumps up high twice", "a man runs forward then stops and turns around",
+          "the figure crouches low, crawls under something, stands up again and walks on to the left side",
+          "kick"]
+
+
+@pytest.mark.parametrize("arch", ["mdm", "dip"])
+def test_resume_is_exact_with_captions_of_different_lengths(tmp_path, files, arch):
+    data = windows(arch, captions=UNEVEN)
+    kw = {"mean": files["mean"], "std": files["std"], "cfg": options(files, steps=6, ckpt_every=3)}
+    straight = train_sopo(files[arch], data, tmp_path / "a", **kw)
+
+    def crash(step, terms):
+        if step == 4:
+            raise Crash
+
+    with pytest.raises(Crash):
+        train_sopo(files[arch], windows(arch, captions=UNEVEN), tmp_path / "b", **kw, on_step=crash)
+    resumed = train_sopo(files[arch], windows(arch, captions=UNEVEN), tmp_path / "b", **kw)
+    for a, b in ((straight["model"], resumed["model"]), (straight["ema"], resumed["ema"])):
+        assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
+    terms = ("loss", "delta_w", "delta_l", "l_used", "score_w", "score_l", "beta_w", "grad_norm")
+    rows = lambda run: [[r[k] for k in terms] for r in log_of(run)]  # noqa: E731
+    assert rows(tmp_path / "b") == rows(tmp_path / "a")
+
+
 def test_tau_picks_the_branch_and_the_ablations_train(tmp_path, files):
     data = windows("dip")
     kw = {"mean": files["mean"], "std": files["std"]}

@@ -383,10 +383,12 @@ def train_sopo(
     text_cache: dict[str, Tensor] = {}
 
     def text_embeddings(captions: list[str]) -> Tensor:
-        todo = sorted({c for c in captions if c not in text_cache})
-        if todo:
-            z = reward.text_embed(train_set.text.encode(todo))
-            text_cache.update(zip(todo, z, strict=True))
+        """The reward's caption embeddings, each caption embedded alone: padded to a group's longest it comes out
+        slightly different, so it would depend on the captions a sitting first met it with (a resumed run could
+        flip a τ branch or an argmin). One caption is one small forward; only the captions a run meets are done."""
+        for caption in dict.fromkeys(captions):
+            if caption not in text_cache:
+                text_cache[caption] = reward.text_embed(train_set.text.encode([caption]))[0]
         return torch.stack([text_cache[c] for c in captions])
 
     def motion_embeddings(batch: dict[str, Any], x: Tensor, mask: Tensor | None) -> Tensor:
