@@ -1,6 +1,7 @@
 """SoPo on tiny random generators and a tiny random reward model: the loss against hand-computed values, the
 reweighting, the pair choice of each ablation, the online and offline unpreferred motions, real optimisation
-steps of MDM and DiP through the engine with an exact resume, and the command line's one-line errors."""
+steps of MDM and DiP through the engine with an exact resume, the trainer's wiring against values recomputed
+from what the reward model saw, and the command line's one-line errors."""
 
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ from trustmotion.methods.sopo import (
     train_sopo,
 )
 from trustmotion.models.build import build_model
-from trustmotion.reward.model import RewardConfig, RewardModel, save_reward_model
+from trustmotion.reward.model import RewardConfig, RewardModel, load_reward_model, save_reward_model
 from trustmotion.train.dataset import TRAIN_STREAM, MotionWindows, TextBank, plan_batch
 from trustmotion.train.loop import batch_loss, diffusion_batch
 from trustmotion.train.synthetic import HashTextEncoder, statistics, synthetic_samples
@@ -286,6 +287,63 @@ def test_resume_is_exact_with_captions_of_different_lengths(tmp_path, files, arc
     terms = ("loss", "delta_w", "delta_l", "l_used", "score_w", "score_l", "beta_w", "grad_norm")
     rows = lambda run: [[r[k] for k in terms] for r in log_of(run)]  # noqa: E731
     assert rows(tmp_path / "b") == rows(tmp_path / "a")
+
+
+@pytest.mark.parametrize("arch", ["mdm", "dip"])
+def test_the_policy_samples_and_the_logged_terms_are_the_rewards_own(tmp_path, files, arch, monkeypatch):
+    """What the wiring must do, each checked against values recomputed here: the online samples come from the
+    module being trained, the reward sees DiP's prefix with the chunk, β_w measures x^w against the online
+    samples, and x^l is the lowest-scoring of them."""
+    import trustmotion.methods.sopo as sopo
+
+    data, cfg = windows(arch, captions=UNEVEN), options(files, k=3)
+    now = [0]  # the step being computed
+    drawn, embedded = [], []
+    sample, embed = sopo.online_samples, RewardModel.motion_embed
+
+    def spy_sample(model, batch, **kw):
+        drawn.append((now[0], model, {k: v.clone() for k, v in model.state_dict().items()}))
+        return sample(model, batch, **kw)
+
+    def spy_embed(self, x, mask=None, t=None):
+        z = embed(self, x, mask, t)
+        embedded.append((now[0], x.shape[1], z))
+        return z
+
+    monkeypatch.setattr(sopo, "online_samples", spy_sample)
+    monkeypatch.setattr(RewardModel, "motion_embed", spy_embed)
+    result = train_sopo(files[arch], data, tmp_path / "run", mean=files["mean"], std=files["std"], cfg=cfg,
+                        on_step=lambda done, terms: now.__setitem__(0, done))
+    log = log_of(tmp_path / "run")
+    # (a) the policy being trained draws them: the start at step 0, weights moved from it afterwards
+    start = Generator(files[arch]).model.state_dict()
+    assert [s for s, _, _ in drawn] == [0, 1, 2, 3] and all(m is result["model"] for _, m, _ in drawn)
+    assert all(torch.equal(drawn[0][2][k], start[k]) for k in drawn[0][2])
+    assert all(any(not torch.equal(w[k], start[k]) for k in w) for _, _, w in drawn[1:])
+    # (b) every motion the reward embeds is a whole window: DiP's prefix and chunk, MDM's clip
+    window = TINY["dip"]["prefix_len"] + TINY["dip"]["chunk_len"] if arch == "dip" else TINY["mdm"]["max_frames"]
+    assert {frames for _, frames, _ in embedded} == {window}
+    reward, _ = load_reward_model(files["reward"])
+    argmin_moved = False
+    for step, row in enumerate(log):
+        z_w, z_online = [z for s, _, z in embedded if s == step]  # x^w's (B rows), then the K samples' (B K)
+        n = z_w.shape[0]
+        z_online = z_online.reshape(n, cfg.k, -1)
+        # (c) β_w = β (C - least cosine of x^w's embedding to its K samples')
+        least = torch.stack([torch.stack([torch.dot(z_w[j], z_online[j, i]) / (z_w[j].norm() * z_online[j, i].norm())
+                                          for i in range(cfg.k)]).min() for j in range(n)])
+        assert row["beta_w"] == pytest.approx(float((cfg.beta * (cfg.reweight_c - least)).mean()), abs=1e-6)
+        # (d) x^l is the lowest-scoring of the K samples under the item's caption
+        captions = [data.items[i][2][0] for i, _ in plan_batch(cfg.seed, TRAIN_STREAM, step, len(data), n)]
+        with torch.no_grad():
+            z_text = torch.cat([reward.text_embed(data.text.encode([c])) for c in captions])
+        score = lambda z, zt=z_text: torch.nn.functional.cosine_similarity(z, zt, dim=-1) / 2 + 0.5  # noqa: E731
+        scores = torch.stack([score(z_online[:, i]) for i in range(cfg.k)], dim=1)
+        assert row["score_l"] == pytest.approx(float(scores.min(1).values.mean()), abs=1e-6)
+        assert row["score_w"] == pytest.approx(float(score(z_w).mean()), abs=1e-6)
+        assert row["l_used"] == pytest.approx(float((scores.min(1).values < cfg.tau).float().mean()))
+        argmin_moved |= bool((scores.argmin(1) != 0).any())
+    assert argmin_moved  # else taking the first sample would pass too
 
 
 def test_tau_picks_the_branch_and_the_ablations_train(tmp_path, files):
