@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests.test_train_cli import BAD_OPTIONS, assert_one_line_naming
 from tests.test_train_corpus import write_corpus
 from trustmotion.cli import main
 from trustmotion.diffusion.samplers import make_sampler
@@ -451,3 +452,13 @@ def test_cli_errors_are_one_line(tmp_path, capsys, corpus_files, files):
     assert "set reweight=false" in error(_sopo(corpus, tmp_path / "r", bundle, "--set", "pairs=offline"))
     assert "reward model not found" in error(_sopo(corpus, tmp_path / "r", bundle, "--set",
                                                    f"reward={tmp_path / 'none.safetensors'}"))
+
+
+@pytest.mark.parametrize("setting", BAD_OPTIONS)
+def test_cli_bad_training_options_are_one_line_naming_the_option(tmp_path, capsys, monkeypatch, corpus_files, files,
+                                                                 setting):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)  # device=cuda is unavailable on every machine
+    corpus, bundle = corpus_files
+    assert_one_line_naming(capsys, _sopo(corpus, tmp_path / "r", bundle, "--set", f"reward={files['reward']}",
+                                         "steps=1", "k=2", "online_steps=1", "progress=false", setting), setting)
+    assert not (tmp_path / "r").exists()  # refused before anything was written

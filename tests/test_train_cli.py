@@ -4,6 +4,7 @@ import json
 import shutil
 
 import numpy as np
+import pytest
 import torch
 import yaml
 
@@ -91,3 +92,38 @@ def test_a_word_dropout_run_exports_to_read_the_sentence_slot_alone(tmp_path, ca
     assert main(["train", "export", str(tmp_path / "plain"), "--data", corpus, "--out", str(tmp_path / "p.safetensors"),
                  "--sentence-only"]) == 2
     assert "needs a DiP with the sentence slot" in capsys.readouterr().err
+
+
+# a bad value of each kind for the trainer's options: one line naming the option, before any data is read
+BAD_OPTIONS = [
+    "lr=.nan", "lr=abc", "lr=-1", "weight_decay=.nan", "ema_decay=.nan", "ema_decay=1", "steps=abc", "steps=0",
+    "steps=2.5", "steps=true", "seed=abc", "seed=-1", "warmup_steps=abc", "time_budget_s=abc", "time_budget_s=0",
+    "train_timesteps=abc", "train_timesteps=-2", "device=cuda", "device=nonsense", "device=3", "grad_clip=.nan",
+    "grad_clip=0", "batch_size=0", "log_every=abc", "val_every=0", "ckpt_every=.inf", "keep_checkpoints=0",
+    "val_batches=0", "patience=-1", "progress=maybe", "autocast_bf16=2", "cond_drop=abc", "content_balance=abc",
+    "word_drop=2",
+]
+
+
+def assert_one_line_naming(capsys, argv, setting):
+    option = setting.partition("=")[0]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    assert f"training option {option} " in err and "(--set)" in err, err  # the option as --set names it
+    assert "--steps" not in err and "--lr" not in err, err  # flags of other commands
+    return err
+
+
+@pytest.mark.parametrize("setting", BAD_OPTIONS)
+def test_bad_training_options_are_one_line_naming_the_option(tmp_path, capsys, monkeypatch, setting):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)  # device=cuda is unavailable on every machine
+    write_corpus(tmp_path / "corpus")
+    config = {"model": {"arch": "dip", "d_model": 16, "layers": 1, "heads": 2, "ff": 32, "dropout": 0.0},
+              "diffusion": {"num_steps": 1000, "sample_steps": 3, "guidance": 2.0},
+              "train": {"batch_size": 4, "steps": 2, "progress": False}}
+    (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(config))
+    assert_one_line_naming(capsys, ["train", "generator", "--config", str(tmp_path / "tiny.yaml"), "--data",
+                                    str(tmp_path / "corpus"), "--out", str(tmp_path / "run"), "--threads", "1",
+                                    "--set", setting], setting)
+    assert not (tmp_path / "run").exists()  # refused before anything was written

@@ -98,7 +98,7 @@ class SoPoConfig(TrainConfig):
     reward: str | None = None  # the reward model file; None: the bundled one
 
     def check(self) -> None:
-        """A clear error for a value SoPo cannot train with."""
+        """A clear error for a value SoPo cannot train with (the generator trainer's options first)."""
         def bad(name: str, why: str) -> TrustmotionError:
             return TrustmotionError(f"SoPo option {name} {why}, got {getattr(self, name)!r}", param="set")
 
@@ -106,10 +106,9 @@ class SoPoConfig(TrainConfig):
             value = getattr(self, name)
             return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
+        super().check()
         if self.pairs not in PAIRS:
             raise bad("pairs", f"must be one of {', '.join(PAIRS)}")
-        if not isinstance(self.batch_size, int) or isinstance(self.batch_size, bool) or self.batch_size < 1:
-            raise bad("batch_size", "must be a positive integer")
         if not isinstance(self.k, int) or isinstance(self.k, bool) or self.k < (2 if self.pairs == "online" else 1):
             raise bad("k", "must be an integer of at least " + ("2 (best and worst of K)" if self.pairs == "online"
                                                                  else "1"))
@@ -133,8 +132,6 @@ class SoPoConfig(TrainConfig):
             raise bad("online_guidance", "must be a finite number (or null: the generator's default)")
         if self.online_precision not in PRECISIONS:
             raise bad("online_precision", f"must be one of {', '.join(PRECISIONS)}")
-        if not number("cond_drop") or not 0.0 <= self.cond_drop <= 1.0:
-            raise bad("cond_drop", "must be in [0, 1]")
 
 
 def load_sopo_config(name_or_path: str | Path) -> dict[str, Any]:

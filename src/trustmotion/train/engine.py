@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import copy
 import json
+import math
+import numbers
 import shutil
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -59,6 +61,44 @@ class FitConfig:
     time_budget_s: float | None = None  # stop (with a checkpoint) after this long: one "sitting"
     patience: int = 0  # with fit(select=...): stop after this many validations without a better score (0: never)
     progress: bool = True
+
+    def check(self) -> None:
+        """A one-line error naming the option for a value of the wrong type or out of range (an option file's
+        or ``--set``'s value is any YAML scalar)."""
+        for name in ("steps", "log_every", "val_every", "ckpt_every", "keep_checkpoints"):
+            check_integer(self, name, 1)
+        check_integer(self, "warmup_steps", 0)
+        check_integer(self, "patience", 0)
+        check_number(self, "lr", lambda v: v >= 0, "must be a finite number of at least 0")
+        check_number(self, "weight_decay", lambda v: v >= 0, "must be a finite number of at least 0")
+        check_number(self, "grad_clip", lambda v: v > 0, "must be a positive finite number")
+        check_number(self, "ema_decay", lambda v: 0 <= v < 1, "must be a number in [0, 1)")
+        if self.time_budget_s is not None:
+            check_number(self, "time_budget_s", lambda v: v > 0, "must be a positive number of seconds (or null)")
+        check_flag(self, "progress")
+
+
+def option_error(name: str, value: Any, why: str) -> TrustmotionError:
+    """The error of a bad training option: the CLI adds that ``--set`` sets it."""
+    return TrustmotionError(f"training option {name} {why}, got {value!r}", param="set")
+
+
+def check_integer(cfg: Any, name: str, low: int) -> None:
+    value = getattr(cfg, name)
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < low:
+        raise option_error(name, value, f"must be an integer of at least {low}")
+
+
+def check_number(cfg: Any, name: str, ok: Callable[[float], bool], why: str) -> None:
+    """A finite real number (not a bool) for which ``ok`` holds."""
+    value = getattr(cfg, name)
+    if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value) or not ok(value):
+        raise option_error(name, value, why)
+
+
+def check_flag(cfg: Any, name: str) -> None:
+    if not isinstance(getattr(cfg, name), bool):
+        raise option_error(name, getattr(cfg, name), "must be true or false")
 
 
 def lr_at(cfg: Any, step: int) -> float:
@@ -336,4 +376,5 @@ def fit(
                      best.stopped)
 
 
-__all__ = ["FitConfig", "FitResult", "fit", "frozen_copy", "lr_at", "start_from", "trim_log"]
+__all__ = ["FitConfig", "FitResult", "check_flag", "check_integer", "check_number", "fit", "frozen_copy", "lr_at",
+           "option_error", "start_from", "trim_log"]

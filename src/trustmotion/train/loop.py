@@ -28,7 +28,15 @@ from trustmotion.models.build import build_model, normalise_config
 from trustmotion.models.weights import latest_checkpoint
 from trustmotion.runtime import autocast_bf16_note
 from trustmotion.train.dataset import TRAIN_STREAM, VAL_STREAM, MotionWindows, plan_batch
-from trustmotion.train.engine import FitConfig, fit, start_from
+from trustmotion.train.engine import (
+    FitConfig,
+    check_flag,
+    check_integer,
+    check_number,
+    fit,
+    option_error,
+    start_from,
+)
 
 
 @dataclass
@@ -49,6 +57,20 @@ class TrainConfig(FitConfig):
     # sentence_token), so the slot carries the caption's meaning by itself; 0 draws nothing, as before
     word_drop: float = 0.0
     device: str = "auto"  # auto: cuda:LOCAL_RANK when a GPU is present, else cpu
+
+    def check(self) -> None:
+        """The engine's checks (``FitConfig.check``) and the generator trainer's: a one-line error naming the
+        option, before anything is read or written. Bounds that need the model (``train_timesteps`` at most
+        the schedule's steps, ``word_drop`` only with the sentence slot) are checked where it is built."""
+        super().check()
+        check_integer(self, "batch_size", 1)
+        check_integer(self, "seed", 0)  # numpy's seed sequences take no negative entropy
+        check_integer(self, "val_batches", 1)
+        check_integer(self, "train_timesteps", 0)
+        for name in ("cond_drop", "content_balance", "word_drop"):
+            check_number(self, name, lambda v: 0 <= v <= 1, "must be in [0, 1]")
+        check_flag(self, "autocast_bf16")
+        check_device(self.device)
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
@@ -109,6 +131,27 @@ def pick_device(name: str) -> torch.device:
             return torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         return torch.device("cpu")
     return torch.device(name)
+
+
+def check_device(name: Any) -> None:
+    """``device`` names one this machine has: auto, cpu, cuda, cuda:N or mps."""
+    if name == "auto":
+        return
+    try:
+        device = torch.device(name) if isinstance(name, str) else None
+    except (RuntimeError, ValueError):
+        device = None
+    if device is None or device.type not in ("cpu", "cuda", "mps"):
+        raise option_error("device", name, "must be auto, cpu, cuda, cuda:N or mps")
+    if device.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if not count:
+            raise option_error("device", name, "names a CUDA GPU but this machine has none (auto or cpu train here)")
+        if (device.index or 0) >= count:
+            raise option_error("device", name, f"names a CUDA GPU this machine lacks (it has {count}: cuda:0 to "
+                                               f"cuda:{count - 1})")
+    if device.type == "mps" and not torch.backends.mps.is_available():
+        raise option_error("device", name, "names Apple's MPS, which this machine lacks (auto or cpu train here)")
 
 
 def _dist_info() -> tuple[int, int]:
@@ -196,6 +239,7 @@ def train(
     """
     config = normalise_config(config)
     cfg = cfg or TrainConfig.from_dict(config["train"])
+    cfg.check()
     run_dir = Path(run_dir)
     rank, world = _dist_info()
     device = pick_device(cfg.device)
@@ -371,6 +415,7 @@ def train_from_corpus(
                                    param="extra_captions") from exc
         config["captions"] = {"extra": str(extra_captions), "sha256": digest, "prob": float(extra_caption_prob)}
     cfg = TrainConfig.from_dict({**config["train"], **parse_overrides(overrides)})
+    cfg.check()
     if init is not None and (fresh or latest_checkpoint(run_dir) is None):  # a resumed run keeps its own start
         check_statistics(init, data_root)
     train_set, val_set = build_corpus_datasets(config, data_root)
