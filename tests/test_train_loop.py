@@ -13,7 +13,7 @@ from trustmotion.models.weights import export_model, latest_checkpoint, load_che
 from trustmotion.train.checkpoint import restore, save_checkpoint
 from trustmotion.train.dataset import TRAIN_STREAM, MotionWindows, TextBank, plan_batch
 from trustmotion.train.ema import EMA
-from trustmotion.train.loop import TrainConfig, diffusion_batch, train, validate
+from trustmotion.train.loop import TrainConfig, diffusion_batch, pick_device, train, validate
 from trustmotion.train.synthetic import HashTextEncoder, statistics, synthetic_samples
 
 torch.set_num_threads(1)  # the CI machine is shared: 1 thread avoids OpenMP stalls
@@ -264,3 +264,10 @@ def test_fine_tuning_starts_from_the_weights_of_another_run(tmp_path):
     assert all(torch.all(state[k] == 0) for k in state if k.startswith("sentence."))
     assert json.loads((tmp_path / "e" / "config.json").read_text())["init"]["added"] == \
         ["sentence.bias", "sentence.weight"]
+
+
+def test_device_cuda_without_an_index_is_this_process_gpu(monkeypatch):
+    assert pick_device("cuda") == torch.device("cuda", 0)  # torch.cuda.set_device refuses a device without one
+    monkeypatch.setenv("LOCAL_RANK", "1")
+    assert pick_device("cuda") == torch.device("cuda", 1) and pick_device("cuda:0") == torch.device("cuda", 0)
+    assert pick_device("cpu") == torch.device("cpu")
