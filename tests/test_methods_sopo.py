@@ -450,6 +450,9 @@ def test_cli_errors_are_one_line(tmp_path, capsys, corpus_files, files):
            str(bundle)]
     assert "holds a mdm generator, not dip (--init)" in error(dip)
     assert "set reweight=false" in error(_sopo(corpus, tmp_path / "r", bundle, "--set", "pairs=offline"))
+    # C < 1 would give a negative β_w (S ≤ 1), turning the preferred term into an unpreferred one
+    assert "SoPo option reweight_c must be at least 1 (C - S >= 0), got 0.5 (--set)" in \
+        error(_sopo(corpus, tmp_path / "r", bundle, "--set", "reweight_c=0.5"))  # fmt: skip
     assert "reward model not found" in error(_sopo(corpus, tmp_path / "r", bundle, "--set",
                                                    f"reward={tmp_path / 'none.safetensors'}"))
 

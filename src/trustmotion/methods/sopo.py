@@ -16,7 +16,7 @@ step-aware reward model (default: the bundled one) at t = 0: the scale τ = 0.45
 (Eq. 14), with z the reward model's motion embeddings at t = 0:
 
     S(x^w)   = min_k cos(z_{x^w}, z_{x^k})      over the K online samples
-    β_w(x^w) = β (C − S(x^w)),  C = 2, β = 1    (``reweight: false``: β_w = β)
+    β_w(x^w) = β (C − S(x^w)),  C = 2, β = 1    (C ≥ 1 keeps β_w ≥ 0; ``reweight: false``: β_w = β)
 
 Loss (Eq. 17, in Diffusion-DPO's form; our denoisers predict x0). x^w and x^l are noised with the same t and
 the same ε; L(θ, x_t) is the policy's masked x0 error (``train.loop.batch_loss(per_sample=True)``), L(ref, x_t)
@@ -90,7 +90,7 @@ class SoPoConfig(TrainConfig):
     tau: float = 0.45  # an unpreferred scoring below τ is used (scores in [0, 1])
     beta: float = 1.0
     reweight: bool = True  # β_w = β (C − S(x^w)); false: β_w = β
-    reweight_c: float = 2.0  # C
+    reweight_c: float = 2.0  # C, at least 1
     dpo_scale: float | None = None  # T ω_t; None: T, the training schedule's number of steps
     online_steps: int | None = None  # sampler steps of the online samples; None: the generator's own
     online_guidance: float | None = None  # None: the generator's default guidance
@@ -119,6 +119,8 @@ class SoPoConfig(TrainConfig):
                 raise bad(name, "must be a finite number")
         if self.beta <= 0:
             raise bad("beta", "must be positive")
+        if self.reweight_c < 1:  # S ≤ 1, so C ≥ 1 keeps β_w ≥ 0 (Eq. 14); a negative β_w flips the preference
+            raise bad("reweight_c", "must be at least 1 (C - S >= 0)")
         if not isinstance(self.reweight, bool):
             raise bad("reweight", "must be true or false")
         if self.reweight and self.pairs == "offline":
