@@ -294,13 +294,14 @@ def test_resume_is_exact_with_captions_of_different_lengths(tmp_path, files, arc
 def test_the_policy_samples_and_the_logged_terms_are_the_rewards_own(tmp_path, files, arch, monkeypatch):
     """What the wiring must do, each checked against values recomputed here: the online samples come from the
     module being trained, the reward sees DiP's prefix with the chunk, β_w measures x^w against the online
-    samples, and x^l is the lowest-scoring of them."""
+    samples, x^l is the lowest-scoring of them, and δ_l is the mean over the items whose x^l term is used."""
     import trustmotion.methods.sopo as sopo
+    from trustmotion.train import loop
 
-    data, cfg = windows(arch, captions=UNEVEN), options(files, k=3)
+    data, cfg = windows(arch, captions=UNEVEN), options(files, k=3, tau=0.85)  # τ amid the tiny reward's scores
     now = [0]  # the step being computed
-    drawn, embedded = [], []
-    sample, embed = sopo.online_samples, RewardModel.motion_embed
+    drawn, embedded, errors = [], [], []
+    sample, embed, loss = sopo.online_samples, RewardModel.motion_embed, loop.batch_loss
 
     def spy_sample(model, batch, **kw):
         drawn.append((now[0], model, {k: v.clone() for k, v in model.state_dict().items()}))
@@ -311,7 +312,13 @@ def test_the_policy_samples_and_the_logged_terms_are_the_rewards_own(tmp_path, f
         embedded.append((now[0], x.shape[1], z))
         return z
 
+    def spy_loss(model, schedule, batch, per_sample=False):
+        out = loss(model, schedule, batch, per_sample)
+        errors.append((now[0], out.detach()))
+        return out
+
     monkeypatch.setattr(sopo, "online_samples", spy_sample)
+    monkeypatch.setattr(loop, "batch_loss", spy_loss)
     monkeypatch.setattr(RewardModel, "motion_embed", spy_embed)
     result = train_sopo(files[arch], data, tmp_path / "run", mean=files["mean"], std=files["std"], cfg=cfg,
                         on_step=lambda done, terms: now.__setitem__(0, done))
@@ -325,7 +332,7 @@ def test_the_policy_samples_and_the_logged_terms_are_the_rewards_own(tmp_path, f
     window = TINY["dip"]["prefix_len"] + TINY["dip"]["chunk_len"] if arch == "dip" else TINY["mdm"]["max_frames"]
     assert {frames for _, frames, _ in embedded} == {window}
     reward, _ = load_reward_model(files["reward"])
-    argmin_moved = False
+    argmin_moved = some_used = False
     for step, row in enumerate(log):
         z_w, z_online = [z for s, _, z in embedded if s == step]  # x^w's (B rows), then the K samples' (B K)
         n = z_w.shape[0]
@@ -342,16 +349,25 @@ def test_the_policy_samples_and_the_logged_terms_are_the_rewards_own(tmp_path, f
         scores = torch.stack([score(z_online[:, i]) for i in range(cfg.k)], dim=1)
         assert row["score_l"] == pytest.approx(float(scores.min(1).values.mean()), abs=1e-6)
         assert row["score_w"] == pytest.approx(float(score(z_w).mean()), abs=1e-6)
-        assert row["l_used"] == pytest.approx(float((scores.min(1).values < cfg.tau).float().mean()))
+        used = scores.min(1).values < cfg.tau
+        assert row["l_used"] == pytest.approx(float(used.float().mean()))
         argmin_moved |= bool((scores.argmin(1) != 0).any())
-    assert argmin_moved  # else taking the first sample would pass too
+        some_used |= 0 < int(used.sum()) < n
+        # δ_w over every item, δ_l over those whose x^l term is used (the policy's errors, then the reference's)
+        policy, ref = [e for s, e in errors if s == step]
+        delta = policy - ref
+        assert row["delta_w"] == pytest.approx(float(delta[:n].mean()), abs=1e-7)
+        assert row["delta_l"] == pytest.approx(float(delta[n:][used].mean()) if used.any() else 0.0, abs=1e-7)
+    assert argmin_moved and some_used  # else taking the first sample, or δ_l over all items, would pass too
 
 
 def test_tau_picks_the_branch_and_the_ablations_train(tmp_path, files):
     data = windows("dip")
     kw = {"mean": files["mean"], "std": files["std"]}
     train_sopo(files["dip"], data, tmp_path / "never", cfg=options(files, steps=2, tau=0.0), **kw)
-    assert [r["l_used"] for r in log_of(tmp_path / "never")] == [0.0, 0.0]  # no score is below 0
+    never = log_of(tmp_path / "never")
+    assert [r["l_used"] for r in never] == [0.0, 0.0]  # no score is below 0
+    assert [r["delta_l"] for r in never] == [0.0, 0.0]  # no unpreferred term: none to average
     train_sopo(files["dip"], data, tmp_path / "off", cfg=options(files, steps=2, pairs="offline", reweight=False), **kw)
     off = log_of(tmp_path / "off")
     assert all(r["l_used"] == 1.0 and r["online_s"] < 0.01 and r["beta_w"] == 1.0 for r in off)  # no sampling

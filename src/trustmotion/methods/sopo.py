@@ -44,8 +44,9 @@ Two choices the paper does not state: the policy's loss forward runs without dro
 (dropout in one of the two would put noise into their difference, and at the start the difference is exactly
 0); the caption is not dropped (``cond_drop: 0``): a preference between two motions is one under their caption.
 
-Each step logs, besides the loss, the mean L(θ, ref, x_t) of x^w and x^l (``delta_w``, ``delta_l``), the share
-of items whose unpreferred term is used (``l_used``), the mean scores of x^w and x^l (``score_w``, ``score_l``),
+Each step logs, besides the loss, the mean L(θ, ref, x_t) of x^w (``delta_w``) and of the x^l whose term is used
+(``delta_l``; 0.0 when none is, so every record has it), the share of items whose unpreferred term is used
+(``l_used``), the mean scores of x^w and x^l (``score_w``, ``score_l``),
 the mean β_w (``beta_w``), the seconds spent drawing the online samples (``online_s``) and those spent scoring
 and embedding the pair's motions with the reward model (``reward_s``).
 """
@@ -444,7 +445,8 @@ def train_sopo(
         loss = sopo_loss(policy[:n], policy[n:], ref[:n], ref[n:], beta_w=beta_w, beta=cfg.beta, used=used,
                          scale=scale).mean()
         delta = (policy - ref).detach()
-        return {"loss": loss, "delta_w": float(delta[:n].mean()), "delta_l": float(delta[n:].mean()),
+        delta_l = float(delta[n:][used].mean()) if bool(used.any()) else 0.0  # an unused x^l has no term
+        return {"loss": loss, "delta_w": float(delta[:n].mean()), "delta_l": delta_l,
                 "l_used": float(used.float().mean()), "score_w": float(score_w.mean()),
                 "score_l": float(score_l.mean()), "beta_w": float(beta_w.mean()), "online_s": online_s,
                 "reward_s": reward_s}
