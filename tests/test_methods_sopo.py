@@ -383,6 +383,8 @@ def test_tau_picks_the_branch_and_the_ablations_train(tmp_path, files):
         options(files, pairs="both").check()
     with pytest.raises(TrustmotionError, match="online_precision must be one of fp32, bf16-autocast, bf16"):
         options(files, online_precision="fp16").check()
+    with pytest.raises(TrustmotionError, match="online_steps must be a positive integer"):
+        options(files, online_steps=True).check()  # YAML's true is no step count
 
 
 def test_the_packaged_configs_are_sopo_options():

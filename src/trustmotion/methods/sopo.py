@@ -46,9 +46,9 @@ Two choices the paper does not state: the policy's loss forward runs without dro
 
 Each step logs, besides the loss, the mean L(θ, ref, x_t) of x^w (``delta_w``) and of the x^l whose term is used
 (``delta_l``; 0.0 when none is, so every record has it), the share of items whose unpreferred term is used
-(``l_used``), the mean scores of x^w and x^l (``score_w``, ``score_l``),
-the mean β_w (``beta_w``), the seconds spent drawing the online samples (``online_s``) and those spent scoring
-and embedding the pair's motions with the reward model (``reward_s``).
+(``l_used``), the mean scores of x^w and x^l (``score_w``, ``score_l``), the mean β_w (``beta_w``), the seconds
+spent drawing the online samples (``online_s``) and those spent scoring and embedding the pair's motions with the
+reward model (``reward_s``).
 """
 
 from __future__ import annotations
@@ -129,7 +129,8 @@ class SoPoConfig(TrainConfig):
                                    "does not draw: set reweight=false", param="set")
         if self.dpo_scale is not None and (not number("dpo_scale") or self.dpo_scale <= 0):
             raise bad("dpo_scale", "must be a positive number (or null: T)")
-        if self.online_steps is not None and (not isinstance(self.online_steps, int) or self.online_steps < 1):
+        steps = self.online_steps
+        if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
             raise bad("online_steps", "must be a positive integer (or null: the generator's own)")
         if self.online_guidance is not None and not number("online_guidance"):
             raise bad("online_guidance", "must be a finite number (or null: the generator's default)")
