@@ -25,10 +25,11 @@ the reference's at the same x_t, and L(θ, ref, x_t) = L(θ, x_t) − L(ref, x_t
     if r(x^l, c) < τ:  −log σ(−T ω_t (β_w L(θ, ref, x_t^w) − β L(θ, ref, x_t^l)))
     otherwise:         −log σ(−T ω_t β_w L(θ, ref, x_t^w))
 
-and the batch's loss is their mean. ω_t = 1 for every t, as Diffusion-DPO's released code has it (the paper
-leaves ω_t unspecified in its main text); T is the number of steps of the training schedule. Their product is
-the config's ``dpo_scale`` (default T), to be tuned on val. At the start the policy is the reference, so every
-item's loss is log 2.
+and the batch's loss is their mean. The weight on these x0 errors is one constant, ``dpo_scale`` = T ω (default
+T, the number of steps of the training schedule; to be tuned on val). As ε̂ − ε = √SNR_t (x0 − x̂0) at x_t, with
+SNR_t = ᾱ_t / (1 − ᾱ_t), a constant weight on the x0 error is a weight ∝ 1/SNR_t on the ε error: noisier steps
+weigh more than under the constant ε-error weight of Diffusion-DPO's released code (the paper leaves ω_t
+unspecified in its main text). At the start the policy is the reference, so every item's loss is log 2.
 
 DiP: a pair is one chunk with its prefix, as DiP generates. x^w is a training window (prefix + chunk) as DiP's
 training draws it; the K online samples continue that same dataset prefix under the same caption, so x^l
