@@ -361,6 +361,16 @@ def test_the_policy_samples_and_the_logged_terms_are_the_rewards_own(tmp_path, f
     assert argmin_moved and some_used  # else taking the first sample, or δ_l over all items, would pass too
 
 
+def test_the_statistics_given_must_be_the_bundles(tmp_path, files):
+    """The windows are normalised with the statistics given; a bundle trained on others would read them on another
+    scale, and the reward's features (denormalised with them) would be wrong too."""
+    for mean, std in ((files["mean"] + 0.5, files["std"]), (files["mean"], files["std"] * 2),
+                      (files["mean"][:100], files["std"][:100])):
+        with pytest.raises(TrustmotionError, match="was trained on features normalised with other statistics"):
+            train_sopo(files["mdm"], windows("mdm"), tmp_path / "x", mean=mean, std=std, cfg=options(files))
+    assert not (tmp_path / "x").exists()
+
+
 def test_tau_picks_the_branch_and_the_ablations_train(tmp_path, files):
     data = windows("dip")
     kw = {"mean": files["mean"], "std": files["std"]}

@@ -319,7 +319,8 @@ def train_sopo(
     on_step: Callable[[int, dict[str, float]], None] | None = None,
 ) -> dict[str, Any]:
     """Fine-tune the generator of ``init`` (a bundle, run or checkpoint; also the frozen reference) with SoPo
-    on ``train_set`` (windows normalised with ``mean``/``std``, the generator's statistics); returns a summary.
+    on ``train_set`` (windows normalised with ``mean``/``std``, the generator's statistics: a bundle's own are
+    compared with them; a run or checkpoint carries none); returns a summary.
 
     ``run_dir`` is resumed from its latest checkpoint unless ``resume`` is false; its checkpoints hold the model
     config, so ``trustmotion train export`` makes a bundle of them. ``val_set``: the EMA weights' x0 loss on it
@@ -338,6 +339,7 @@ def train_sopo(
         check_word_drop,
         diffusion_batch,
         pick_device,
+        same_statistics,
         training_autocast,
         training_schedule,
         validate,
@@ -348,9 +350,12 @@ def train_sopo(
         raise TrustmotionError("SoPo trains in one process (no torchrun)")
     run_dir = Path(run_dir)
     device = pick_device(cfg.device)
-    saved, _, _ = read_weights(init, what="generator to fine-tune")
+    saved, saved_weights, _ = read_weights(init, what="generator to fine-tune")
     if "model" not in saved:
         raise TrustmotionError(f"{init}: holds no generator config", param="init")
+    if not same_statistics(saved_weights, mean, std):  # a run keeps none: the caller's word is taken
+        raise TrustmotionError(f"{init} was trained on features normalised with other statistics than the mean "
+                               "and std given", param="init")
     config = normalise_config({"model": saved["model"], "diffusion": saved.get("diffusion", {})})
     arch = config["model"]["arch"]
     if train_set.mode != arch:

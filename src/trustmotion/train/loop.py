@@ -388,10 +388,19 @@ def check_statistics(init: str | Path, data_root: str | Path) -> None:
     if "stats.mean" not in weights:
         return  # a run or checkpoint keeps no statistics: that it came from this corpus is the caller's word
     mean, std = load_statistics(data_root)
-    if not (np.allclose(weights["stats.mean"].numpy(), mean, atol=1e-4)
-            and np.allclose(weights["stats.std"].numpy(), std, atol=1e-4)):  # fmt: skip
+    if not same_statistics(weights, mean, std):
         raise TrustmotionError(f"{init} was trained on a corpus with other statistics (Mean/Std) than {data_root}",
                                param="init")
+
+
+def same_statistics(weights: dict[str, Tensor], mean: np.ndarray, std: np.ndarray) -> bool:
+    """Whether a bundle's weights carry the statistics ``mean``/``std`` (True where they carry none: a run or
+    checkpoint keeps no statistics)."""
+    if "stats.mean" not in weights:
+        return True
+    own = weights["stats.mean"].numpy(), weights["stats.std"].numpy()
+    return all(np.shape(given) == saved.shape and np.allclose(saved, given, atol=1e-4)
+               for saved, given in zip(own, (mean, std), strict=True))
 
 
 def train_from_corpus(
