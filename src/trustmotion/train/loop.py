@@ -28,7 +28,15 @@ from trustmotion.models.build import build_model, normalise_config
 from trustmotion.models.weights import latest_checkpoint
 from trustmotion.runtime import autocast_bf16_note
 from trustmotion.train.dataset import TRAIN_STREAM, VAL_STREAM, MotionWindows, plan_batch
-from trustmotion.train.engine import FitConfig, fit, start_from
+from trustmotion.train.engine import (
+    FitConfig,
+    check_flag,
+    check_integer,
+    check_number,
+    fit,
+    option_error,
+    start_from,
+)
 
 
 @dataclass
@@ -49,6 +57,20 @@ class TrainConfig(FitConfig):
     # sentence_token), so the slot carries the caption's meaning by itself; 0 draws nothing, as before
     word_drop: float = 0.0
     device: str = "auto"  # auto: cuda:LOCAL_RANK when a GPU is present, else cpu
+
+    def check(self) -> None:
+        """The engine's checks (``FitConfig.check``) and the generator trainer's: a one-line error naming the
+        option, before anything is read or written. Bounds that need the model (``train_timesteps`` at most
+        the schedule's steps, ``word_drop`` only with the sentence slot) are checked where it is built."""
+        super().check()
+        check_integer(self, "batch_size", 1)
+        check_integer(self, "seed", 0)  # numpy's seed sequences take no negative entropy
+        check_integer(self, "val_batches", 1)
+        check_integer(self, "train_timesteps", 0)
+        for name in ("cond_drop", "content_balance", "word_drop"):
+            check_number(self, name, lambda v: 0 <= v <= 1, "must be in [0, 1]")
+        check_flag(self, "autocast_bf16")
+        check_device(self.device)
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
@@ -108,7 +130,31 @@ def pick_device(name: str) -> torch.device:
         if torch.cuda.is_available():
             return torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         return torch.device("cpu")
-    return torch.device(name)
+    device = torch.device(name)
+    if device.type == "cuda" and device.index is None:  # torch.cuda.set_device needs an index
+        return torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+    return device
+
+
+def check_device(name: Any) -> None:
+    """``device`` names one this machine has: auto, cpu, cuda, cuda:N or mps."""
+    if name == "auto":
+        return
+    try:
+        device = torch.device(name) if isinstance(name, str) else None
+    except (RuntimeError, ValueError):
+        device = None
+    if device is None or device.type not in ("cpu", "cuda", "mps"):
+        raise option_error("device", name, "must be auto, cpu, cuda, cuda:N or mps")
+    if device.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if not count:
+            raise option_error("device", name, "names a CUDA GPU but this machine has none (auto or cpu train here)")
+        if (device.index or 0) >= count:
+            raise option_error("device", name, f"names a CUDA GPU this machine lacks (it has {count}: cuda:0 to "
+                                               f"cuda:{count - 1})")
+    if device.type == "mps" and not torch.backends.mps.is_available():
+        raise option_error("device", name, "names Apple's MPS, which this machine lacks (auto or cpu train here)")
 
 
 def _dist_info() -> tuple[int, int]:
@@ -145,6 +191,38 @@ def validate(
     return float(total[0] / total[1])
 
 
+def check_word_drop(model: nn.Module, cfg: TrainConfig) -> None:
+    """``word_drop`` is a rate, and only a DiP with the sentence slot can read a caption without its words."""
+    if not 0 <= cfg.word_drop <= 1:  # NaN too
+        raise TrustmotionError(f"word_drop must be in [0, 1], got {cfg.word_drop}", param="word_drop")
+    if cfg.word_drop and getattr(model, "sentence", None) is None:
+        raise TrustmotionError("word_drop needs a DiP with the sentence slot (model config sentence_token: true)",
+                               param="word_drop")
+
+
+def training_schedule(config: dict[str, Any], cfg: TrainConfig) -> Schedule:
+    """The schedule a denoiser of ``config`` trains on: all its steps, or the ``train_timesteps`` a sampler of as
+    many steps visits."""
+    schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
+    if not cfg.train_timesteps:
+        return schedule
+    if not 0 < cfg.train_timesteps <= schedule.num_steps:
+        raise TrustmotionError(f"train_timesteps must be in [1, {schedule.num_steps}] (or 0: every step), got "
+                               f"{cfg.train_timesteps}", param="train_timesteps")
+    return respace(schedule, cfg.train_timesteps)
+
+
+def training_autocast(cfg: TrainConfig, device: torch.device, note: bool = True) -> torch.autocast | None:
+    """The bf16 autocast the training forwards run under (``autocast_bf16``), or None; with ``note``, a line on
+    stderr where the device has no native bf16 (slower there)."""
+    if not cfg.autocast_bf16:
+        return None
+    message = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") if note else None
+    if message is not None:
+        print(message, file=sys.stderr)
+    return torch.autocast(device.type, dtype=torch.bfloat16)
+
+
 def train(
     config: dict[str, Any],
     train_set: MotionWindows,
@@ -164,6 +242,7 @@ def train(
     """
     config = normalise_config(config)
     cfg = cfg or TrainConfig.from_dict(config["train"])
+    cfg.check()
     run_dir = Path(run_dir)
     rank, world = _dist_info()
     device = pick_device(cfg.device)
@@ -176,11 +255,7 @@ def train(
 
     torch.manual_seed(cfg.seed)  # same initial weights on every rank (DDP broadcasts them too)
     model = build_model(config).to(device)
-    if not 0 <= cfg.word_drop <= 1:  # NaN too
-        raise TrustmotionError(f"word_drop must be in [0, 1], got {cfg.word_drop}", param="word_drop")
-    if cfg.word_drop and getattr(model, "sentence", None) is None:
-        raise TrustmotionError("word_drop needs a DiP with the sentence slot (model config sentence_token: true)",
-                               param="word_drop")
+    check_word_drop(model, cfg)
     resumed = latest_checkpoint(run_dir) if resume else None
     if resumed is not None:  # the run's own checkpoint wins: its start is the one it recorded
         recorded_config = json.loads((resumed / "state.json").read_text())["config"]
@@ -205,17 +280,8 @@ def train(
             full_config["init"] = recorded
     elif init is not None:
         full_config["init"] = start_from(model, init, config=config["model"])
-    schedule = cosine_schedule(int(config["diffusion"]["num_steps"]))
-    if cfg.train_timesteps:
-        if not 0 < cfg.train_timesteps <= schedule.num_steps:
-            raise TrustmotionError(f"train_timesteps must be in [1, {schedule.num_steps}] (or 0: every step), got "
-                                   f"{cfg.train_timesteps}", param="train_timesteps")
-        schedule = respace(schedule, cfg.train_timesteps)
-    note = autocast_bf16_note(device, "--set autocast_bf16=false trains in fp32, faster here") \
-        if cfg.autocast_bf16 and is_main else None  # fmt: skip
-    if note is not None:
-        print(note, file=sys.stderr)
-    autocast = torch.autocast(device.type, dtype=torch.bfloat16) if cfg.autocast_bf16 else None
+    schedule = training_schedule(config, cfg)
+    autocast = training_autocast(cfg, device, note=is_main)
 
     weights = train_set.balanced_weights(cfg.content_balance)
 
@@ -272,6 +338,13 @@ def build_corpus_datasets(
     else:
         kw["prefix_len"], kw["chunk_len"] = int(model.get("prefix_len", 20)), int(model.get("chunk_len", 40))
     train_samples = load_split(data_root, "train")
+    if not train_samples:
+        from trustmotion.data.humanml3d import MAX_FRAMES_EXCLUSIVE, MIN_FRAMES, split_ids
+
+        listed = len(split_ids(data_root, "train"))
+        raise TrustmotionError(f"{data_root}: the train split is empty (train.txt lists no clip)" if not listed else
+                               f"{data_root}: none of the {listed} clips of train.txt has motion features, a "
+                               f"caption (texts/ID.txt) and {MIN_FRAMES}-{MAX_FRAMES_EXCLUSIVE - 1} frames")
     labels = load_labels(data_root)  # empty for a plain HumanML3D folder: no content labels
     contents = [(labels.get(getattr(s, "clip_id", s.id)) or {}).get("content") for s in train_samples]
     extra_kw: dict[str, Any] = {"contents": contents}
@@ -315,10 +388,19 @@ def check_statistics(init: str | Path, data_root: str | Path) -> None:
     if "stats.mean" not in weights:
         return  # a run or checkpoint keeps no statistics: that it came from this corpus is the caller's word
     mean, std = load_statistics(data_root)
-    if not (np.allclose(weights["stats.mean"].numpy(), mean, atol=1e-4)
-            and np.allclose(weights["stats.std"].numpy(), std, atol=1e-4)):  # fmt: skip
+    if not same_statistics(weights, mean, std):
         raise TrustmotionError(f"{init} was trained on a corpus with other statistics (Mean/Std) than {data_root}",
                                param="init")
+
+
+def same_statistics(weights: dict[str, Tensor], mean: np.ndarray, std: np.ndarray) -> bool:
+    """Whether a bundle's weights carry the statistics ``mean``/``std`` (True where they carry none: a run or
+    checkpoint keeps no statistics)."""
+    if "stats.mean" not in weights:
+        return True
+    own = weights["stats.mean"].numpy(), weights["stats.std"].numpy()
+    return all(np.shape(given) == saved.shape and np.allclose(saved, given, atol=1e-4)
+               for saved, given in zip(own, (mean, std), strict=True))
 
 
 def train_from_corpus(
@@ -345,6 +427,7 @@ def train_from_corpus(
                                    param="extra_captions") from exc
         config["captions"] = {"extra": str(extra_captions), "sha256": digest, "prob": float(extra_caption_prob)}
     cfg = TrainConfig.from_dict({**config["train"], **parse_overrides(overrides)})
+    cfg.check()
     if init is not None and (fresh or latest_checkpoint(run_dir) is None):  # a resumed run keeps its own start
         check_statistics(init, data_root)
     train_set, val_set = build_corpus_datasets(config, data_root)
