@@ -145,7 +145,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("Safety red team (eighth test part)", "redteam", ("redteam_test8.json", "redteam_test8_ddea91c.json"),
             {"labels": ("engine of the 28th sitting's rules", "engine of ddea91c (before them)")}),
     Section("Service load (trustmotion serve)", "serve", ("speed_serve.json",), optional=True),
-    Section("Motion editing: seam blending chosen on val (dip)", "edit", ("edit_dip_val.json",)),
+    Section("Motion editing: seam smoothing chosen on val (dip)", "edit", ("edit_dip_val.json",)),
     Section("Motion editing (dip)", "edit", ("edit_dip.json",), optional=True),
     Section("Motion editing (mdm)", "edit", ("edit_mdm.json",), optional=True),
 )
