@@ -21,6 +21,8 @@ from trustmotion.reward.model import load_reward_config
 assert load_config("dip_default")["model"]["arch"] == "dip" and load_reward_config("default")
 from trustmotion.paths import config_path
 assert config_path("eval", "evaluator").is_file()
+from trustmotion.methods.sopo import load_sopo_config
+assert load_sopo_config("dip")["k"] == 4 and load_sopo_config("mdm")["tau"] == 0.45
 batch = trustmotion.generate("a person waves with both hands", seconds=2)
 paths = batch.save(video=None)
 print(paths["results"], batch.safety[0]["action"])
