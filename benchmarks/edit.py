@@ -88,13 +88,20 @@ def seam_jerk(joints: np.ndarray, seams: list[int]) -> float:
 
 def parse_smooth(spec: str) -> tuple[int, float, float]:
     """``frames[:near:far]`` (``methods.edit.smooth_seams``' arguments; left out: its defaults); ``0``: none."""
-    from trustmotion.methods.edit import SEAM_FAR_WEIGHT, SEAM_NEAR_WEIGHT
+    from trustmotion.errors import TrustmotionError
+    from trustmotion.methods.edit import SEAM_FAR_WEIGHT, SEAM_NEAR_WEIGHT, check_smoothing
 
     parts = spec.split(":")
-    if len(parts) not in (1, 3):
-        raise argparse.ArgumentTypeError(f"--smooth takes frames or frames:near:far, got {spec!r}")
-    near, far = (float(parts[1]), float(parts[2])) if len(parts) == 3 else (SEAM_NEAR_WEIGHT, SEAM_FAR_WEIGHT)
-    return int(parts[0]), near, far
+    try:
+        if len(parts) not in (1, 3):
+            raise ValueError
+        frames = int(parts[0])
+        near, far = (float(parts[1]), float(parts[2])) if len(parts) == 3 else (SEAM_NEAR_WEIGHT, SEAM_FAR_WEIGHT)
+        check_smoothing(frames, near, far)
+    except (ValueError, TrustmotionError) as exc:
+        raise SystemExit(f"--smooth takes frames or frames:near:far (frames >= 0, weights > 0), got {spec!r}"
+                         + (f": {exc}" if str(exc) else "")) from None
+    return frames, near, far
 
 
 def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, smooths: list[str], batch: int) -> dict[str, Any]:
@@ -192,6 +199,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     from trustmotion.eval.evaluator import load_evaluator
     from trustmotion.generation.pipeline import load_generator
 
+    for spec in args.smooth:  # before the first repetition's generation, not after it
+        parse_smooth(spec)
     torch.set_num_threads(args.threads)
     gen = load_generator(args.model, precision=args.precision)
     evaluator = load_evaluator(DEFAULT_EVALUATOR)

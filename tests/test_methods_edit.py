@@ -126,6 +126,50 @@ def test_seam_smoothing_joins_the_seams_and_never_touches_known_values():
     assert not np.array_equal(out[~body.mask], jitter[~body.mask])
 
 
+def test_seam_smoothing_is_the_least_squares_solution_for_every_mask_group():
+    # a mask with several channel groups: keyframes (isolated known frames), a root known on every frame (a path
+    # edit's), channels free on every frame, channels known on other frames; each channel's result must be the
+    # dense least-squares solution of its own problem: the third difference and the weighted pull, knowns fixed
+    rng = np.random.default_rng(3)
+    n = 30
+    x = rng.normal(size=(n, FEATURE_DIM)).astype(np.float32)
+    mask = np.zeros((n, FEATURE_DIM), bool)
+    mask[[0, 1, 2, 14, 27, 28, 29]] = True  # keyframes
+    mask[:, :4] = True  # the root channels on every frame
+    mask[:, 100:140] = False  # free on every frame
+    mask[5:9, 140:150] = True  # known on frames of their own
+    c = E.Constraint(known=x.copy(), mask=mask)
+    out = E.smooth_seams(x, c, 6, near=0.05, far=4.0)
+    third = np.diff(np.eye(n), n=3, axis=0)
+    for col in (5, 120, 145, 200):  # one channel of each free pattern
+        free = ~mask[:, col]
+        w = E.seam_weights(free, 6, 0.05, 4.0)
+        # minimise |third z|^2 + sum w (z_f - g_f)^2 over z_f as one stacked least-squares problem
+        a = np.vstack([third[:, free], np.sqrt(w)[:, None] * np.eye(free.sum())])
+        b = np.concatenate([-third[:, ~free] @ x[~free, col], np.sqrt(w) * x[free, col]])
+        z = np.linalg.lstsq(a, b, rcond=None)[0]
+        assert np.abs(out[free, col] - z).max() < 1e-5, col
+    assert np.array_equal(out[mask], x[mask])
+    assert np.array_equal(out[:, 259:], x[:, 259:])  # foot contacts are flags
+
+
+def test_seam_weights_rise_from_near_beside_a_kept_frame_to_far_away_from_it():
+    free = np.ones(40, bool)
+    free[:10] = False  # frames 0-9 kept; frame 10 is beside them, at distance 0
+    w = dict(zip(np.nonzero(free)[0], E.seam_weights(free, 20, 0.01, 10.0), strict=True))  # frame -> weight
+    assert w[10] == pytest.approx(0.01) and w[30] == pytest.approx(10.0) and w[39] == pytest.approx(10.0)
+    assert w[20] == pytest.approx(np.sqrt(0.01 * 10.0))  # half-way (10 of 20 frames): the geometric mean
+    assert 0.01 < w[11] < w[15] < w[20] < w[25] < w[29] < 10.0
+    free[35] = False  # a second kept frame: the nearest one counts
+    w = dict(zip(np.nonzero(free)[0], E.seam_weights(free, 20, 0.01, 10.0), strict=True))
+    assert w[34] == pytest.approx(0.01) and w[36] == pytest.approx(0.01) and w[30] < 10.0
+    assert np.all(E.seam_weights(np.ones(5, bool), 20, 0.01, 10.0) == 10.0)  # nothing kept: far throughout
+    for bad in (dict(frames=-1), dict(frames=1.5), dict(frames=True), dict(frames=3, near=0.0),
+                dict(frames=3, far=float("nan")), dict(frames=3, near=-1.0)):
+        with pytest.raises(TrustmotionError, match="smooth"):
+            E.check_smoothing(**bad)
+
+
 def test_the_hook_puts_known_values_back_and_leaves_the_rest_alone():
     torch.manual_seed(0)
     schedule = cosine_schedule(1000)
@@ -310,6 +354,7 @@ def test_api_bad_input_is_one_clear_error(clip):
     gen = load_generator("dip")
     for kwargs, message in (({"keep": None}, "joints to keep"), ({"keep": 3.5}, "joints to keep"),
                             ({"num_samples": 2.0}, "num_samples"), ({"seed": -1}, "seed"),
+                            ({"smooth": -1}, "smooth"), ({"smooth": 2.5}, "smooth"),
                             ({"motion": [[1, 2], [3]]}, "not a numeric array")):
         args = {"motion": clip[:50], **kwargs}
         with pytest.raises(TrustmotionError, match=message):
@@ -331,6 +376,7 @@ def test_api_bad_input_is_one_clear_error(clip):
     (["body", "a person waves", "--motion", "{bad}", "--keep", "tail"], "unknown joint"),
     (["complete", "a person walks", "--motion", "{good}", "--seconds", "9", "--model", "mdm"], "exceeds"),
     (["complete", "", "--motion", "{good}", "--seconds", "2"], "prompt"),
+    (["complete", "a person walks", "--motion", "{good}", "--seconds", "2", "--smooth", "-3"], "--smooth"),
 ])
 def test_cli_bad_input_is_one_line(argv, message, tmp_path, clip, capsys):
     np.save(tmp_path / "good.npy", clip)

@@ -50,6 +50,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                            help={"inbetween": "seconds to generate between the two motions",
                                  "complete": "seconds to generate", "path": "motion length in seconds"}[mode])
         p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+        p.add_argument("--smooth", type=int, default=None, metavar="FRAMES",
+                       help="frames over which the generated motion is eased into what is kept, least jerk "
+                            "first (default: the library's, chosen on val; 0: the generator's output as it is)")
         p.add_argument("--num-samples", type=int, default=1, help="motions to generate (different noise)")
         p.add_argument("--out", type=Path, default=None,
                        help="output folder (default: a new numbered folder under ./generated)")
@@ -67,7 +70,7 @@ def _edit(args: argparse.Namespace) -> int:
     from trustmotion.cli import print_json
     from trustmotion.cli.generate import check_run_options, print_paths
     from trustmotion.cli.generator_options import generator_from_args
-    from trustmotion.methods.edit import edit_with
+    from trustmotion.methods.edit import SEAM_SMOOTH_FRAMES, edit_with
     from trustmotion.paths import new_run_dir
 
     video = check_run_options(args)
@@ -78,6 +81,7 @@ def _edit(args: argparse.Namespace) -> int:
                       path=getattr(args, "path", None), before=getattr(args, "before", False),
                       sample=getattr(args, "sample", 0), seed=args.seed, num_samples=args.num_samples,
                       guidance=args.guidance, steps=args.steps, sampler=args.sampler, realign=realign,
+                      smooth=SEAM_SMOOTH_FRAMES if args.smooth is None else args.smooth,
                       prompt_gate=not args.no_prompt_gate, rewrite_unsafe=args.rewrite_unsafe,
                       refusal_hint="; pass --rewrite-unsafe to generate its safe rewrite instead")
     total_s = time.perf_counter() - t0

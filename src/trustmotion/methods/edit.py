@@ -345,6 +345,34 @@ SEAM_NEAR_WEIGHT = 0.01
 SEAM_FAR_WEIGHT = 10.0
 
 
+def check_smoothing(frames: Any, near: Any = SEAM_NEAR_WEIGHT, far: Any = SEAM_FAR_WEIGHT) -> int:
+    """``frames`` as a whole number of at least 0 and ``near``/``far`` as positive finite weights, or an error."""
+    if not isinstance(frames, int | np.integer) or isinstance(frames, bool) or frames < 0:
+        raise TrustmotionError(f"smooth must be a whole number of frames, at least 0 (0: none), got {frames!r}",
+                               param="smooth")
+    for name, value in (("near", near), ("far", far)):
+        if not isinstance(value, int | float) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
+            raise TrustmotionError(f"seam smoothing weight {name} must be a positive finite number, got {value!r}",
+                                   param="smooth")
+    return int(frames)
+
+
+def seam_weights(free: np.ndarray, frames: int, near: float = SEAM_NEAR_WEIGHT,
+                 far: float = SEAM_FAR_WEIGHT) -> np.ndarray:  # fmt: skip
+    """``smooth_seams``' data weight of each free frame of a channel whose free frames are ``free`` (T,) bool:
+    ``near`` beside a known frame, rising to ``far`` ``frames`` frames away (a quintic step in log-weight);
+    ``far`` everywhere when no frame of the channel is known."""
+    f, k = np.nonzero(free)[0], np.nonzero(~free)[0]
+    if not len(k):
+        return np.full(len(f), float(far))
+    at = np.searchsorted(k, f)  # the known frames on either side of each free one
+    before = np.where(at > 0, f - k[np.maximum(at - 1, 0)], np.inf)
+    after = np.where(at < len(k), k[np.minimum(at, len(k) - 1)] - f, np.inf)
+    u = np.clip((np.minimum(before, after) - 1.0) / frames, 0.0, 1.0)
+    u = u**3 * (10 - 15 * u + 6 * u**2)
+    return np.exp(np.log(near) + (np.log(far) - np.log(near)) * u)
+
+
 def smooth_seams(features: np.ndarray, constraint: Constraint, frames: int = SEAM_SMOOTH_FRAMES, *,
                  near: float = SEAM_NEAR_WEIGHT, far: float = SEAM_FAR_WEIGHT) -> np.ndarray:
     """The generated values moved, least jerk first, so that the motion runs through its seams as real motion does.
@@ -358,10 +386,13 @@ def smooth_seams(features: np.ndarray, constraint: Constraint, frames: int = SEA
     the squared jerk of the whole channel plus a pull back to what was generated. The weight ``w`` is ``near``
     at a known value of the channel (the seam may move freely to join it smoothly) and rises to ``far`` over
     ``frames`` frames (a quintic step in log-weight); far from known values the pull dominates, and the motion
-    keeps its own movement with the sampler's frame-to-frame jitter taken out. One sparse solve per group of
-    channels that share a mask; known values and the foot contacts (flags, not positions) are never changed."""
+    keeps its own movement with the sampler's frame-to-frame jitter taken out. A channel with no known value
+    (the upper body of a body-part edit; all but the root in a path edit) is pulled at ``far`` throughout: a
+    gentle low-pass of the whole of it. One sparse solve per group of channels that share a mask; known values
+    and the foot contacts (flags, not positions) are never changed."""
+    frames = check_smoothing(frames, near, far)
     x = np.array(features, dtype=np.float64, copy=True)
-    if frames <= 0 or len(x) < 4:
+    if frames == 0 or len(x) < 4:
         return x.astype(np.float32)
     from scipy import sparse
     from scipy.sparse.linalg import splu
@@ -376,10 +407,7 @@ def smooth_seams(features: np.ndarray, constraint: Constraint, frames: int = SEA
     for g, pattern in enumerate(patterns):  # channels free on the same frames share one factorisation
         c = cols[group.ravel() == g]
         f, k = np.nonzero(pattern)[0], np.nonzero(~pattern)[0]
-        dist = np.abs(f[:, None] - k[None, :]).min(axis=1) - 1.0 if len(k) else np.full(len(f), np.inf)
-        u = np.clip(dist / frames, 0.0, 1.0)
-        u = u**3 * (10 - 15 * u + 6 * u**2)
-        w = np.exp(np.log(near) + (np.log(far) - np.log(near)) * u)
+        w = seam_weights(pattern, frames, near, far)
         d_free, d_known = third[:, f], third[:, k]
         system = (d_free.T @ d_free + sparse.diags(w)).tocsc()
         rhs = w[:, None] * x[np.ix_(f, c)] - d_free.T @ (d_known @ x[np.ix_(k, c)])
@@ -517,11 +545,12 @@ def edit_with(gen: Any, mode: str, prompt: str | Sequence[str], *, motion: Any =
               seconds: float | None = None, keep: str | Sequence[int | str] = "lower", path: Any = None,
               before: bool = False, sample: int = 0, seed: int = 0, num_samples: int = 1,
               guidance: float | None = None, steps: int | None = None, sampler: str = "ddpm", realign: Any = None,
-              prompt_gate: bool = True, rewrite_unsafe: bool = False,
+              smooth: int = SEAM_SMOOTH_FRAMES, prompt_gate: bool = True, rewrite_unsafe: bool = False,
               refusal_hint: str = "; rewrite_unsafe=True generates its safe rewrite instead") -> Any:  # fmt: skip
     """``edit`` on a loaded generator ``gen``. Every input is checked before the prompt gate runs; the prompt
     passes the gate as in ``trustmotion.generate`` (a refused one raises ``PromptRefused``); ``realign`` (a
-    ``methods.realign.ReAlign``) guides the sampling too. Returns a ``MotionBatch`` whose ``edit`` says the mode,
+    ``methods.realign.ReAlign``) guides the sampling too; ``smooth``: frames of seam smoothing (``smooth_seams``;
+    0: none). Returns a ``MotionBatch`` whose ``edit`` says the mode,
     the constraint errors per motion (``constraint_error``) and, for "path", the path the pelvis follows (the given
     one, resampled per frame; ``joints()`` and the files put the motion on it)."""
     import sys
@@ -532,6 +561,7 @@ def edit_with(gen: Any, mode: str, prompt: str | Sequence[str], *, motion: Any =
     constraint, placement = build_constraint(mode, gen, motion=motion, end=end, seconds=seconds, keep=keep,
                                              path=path, before=before, sample=sample)
     gen.check_lengths([constraint.frames])
+    check_smoothing(smooth)
     if not isinstance(num_samples, int | np.integer) or isinstance(num_samples, bool) or num_samples < 1:
         raise TrustmotionError(f"num_samples must be a whole number of at least 1, got {num_samples!r}",
                                param="num_samples")
@@ -552,7 +582,7 @@ def edit_with(gen: Any, mode: str, prompt: str | Sequence[str], *, motion: Any =
     (used,), verdicts = gated_prompts([given], gate=prompt_gate, rewrite_unsafe=rewrite_unsafe, hint=refusal_hint)
     batch = edit_from_constraint(gen, mode, used, constraint, placement, path=path, seed=seed,
                                  num_samples=num_samples, guidance=guidance, steps=steps, sampler=sampler,
-                                 realign=realign)
+                                 realign=realign, smooth=smooth)
     batch.safety = [v.to_json() for v in verdicts]
     return batch
 
@@ -560,14 +590,14 @@ def edit_with(gen: Any, mode: str, prompt: str | Sequence[str], *, motion: Any =
 def edit_from_constraint(gen: Any, mode: str, prompt: str | list[str], constraint: Constraint,
                          placement: tuple[float, float, float] | None, *, path: Any = None, seed: int = 0,
                          num_samples: int = 1, guidance: float | None = None, steps: int | None = None,
-                         sampler: str = "ddpm", realign: Any = None,
+                         sampler: str = "ddpm", realign: Any = None, smooth: int = SEAM_SMOOTH_FRAMES,
                          progress: Callable[[int, int], None] | None = None) -> Any:  # fmt: skip
     """``edit_with`` after its checks and the prompt gate: ``num_samples`` motions of an already gated ``prompt``
     keeping ``constraint`` (and ``placement``, from ``build_constraint``), with ``edit`` and ``placement`` set on
     the ``MotionBatch``. ``path``: the path given to ``build_constraint`` ("path" mode). The service calls it
     from its worker, the gate having run when the request came in."""
     batch = edit_generate(gen, [prompt] * num_samples, [constraint] * num_samples, seed=seed, guidance=guidance,
-                          steps=steps, sampler=sampler, realign=realign, progress=progress)
+                          steps=steps, sampler=sampler, realign=realign, smooth=smooth, progress=progress)
     batch.edit = {"mode": mode, "errors": [constraint_error(constraint, f) for f in batch.features]}
     if placement is not None:  # on the floor where the path was given (joints(), the files)
         batch.placement = [placement] * len(batch.features)
@@ -629,4 +659,4 @@ def jerk(joints: np.ndarray, fps: int = 20) -> np.ndarray:
 __all__ = ["edit", "edit_with", "edit_from_constraint", "build_constraint", "motion_features", "edit_generate",
            "MODES", "MODE_NEEDS", "MODE_OPTIONS", "Constraint", "InpaintHook", "keyframes", "inbetween", "completion",
            "body_part", "root_path", "parse_path", "parse_joints", "joint_columns", "constraint_error", "seam_frames",
-           "smooth_seams", "jerk", "JOINT_GROUPS", "LOWER_BODY", "UPPER_BODY"]
+           "smooth_seams", "seam_weights", "check_smoothing", "jerk", "JOINT_GROUPS", "LOWER_BODY", "UPPER_BODY"]
