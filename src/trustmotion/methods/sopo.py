@@ -56,7 +56,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -72,6 +71,7 @@ from torch import Tensor, nn
 from trustmotion.errors import TrustmotionError
 from trustmotion.models.build import PRECISIONS
 from trustmotion.train.dataset import TRAIN_STREAM, MotionWindows
+from trustmotion.train.engine import check_flag, check_integer, check_number, option_error
 from trustmotion.train.loop import TrainConfig
 
 PAIRS = ("sopo", "offline", "online")
@@ -101,42 +101,37 @@ class SoPoConfig(TrainConfig):
 
     def check(self) -> None:
         """A clear error for a value SoPo cannot train with (the generator trainer's options first)."""
-        def bad(name: str, why: str) -> TrustmotionError:
-            return TrustmotionError(f"SoPo option {name} {why}, got {getattr(self, name)!r}", param="set")
+        def finite(value: float) -> bool:
+            return True  # check_number itself refuses non-numbers and NaN/inf
 
-        def number(name: str) -> bool:
-            value = getattr(self, name)
-            return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
+        kind = "SoPo option"
         super().check()
         if self.pairs not in PAIRS:
-            raise bad("pairs", f"must be one of {', '.join(PAIRS)}")
-        if not isinstance(self.k, int) or isinstance(self.k, bool) or self.k < (2 if self.pairs == "online" else 1):
-            raise bad("k", "must be an integer of at least " + ("2 (best and worst of K)" if self.pairs == "online"
-                                                                 else "1"))
-        if not number("tau") or not 0.0 <= self.tau <= 1.0:
-            raise bad("tau", "must be a number in [0, 1] (the reward's score scale)")
+            raise option_error("pairs", self.pairs, f"must be one of {', '.join(PAIRS)}", kind)
+        least = 2 if self.pairs == "online" else 1
+        check_integer(self, "k", least, kind, "must be an integer of at least " + (
+            "2 (best and worst of K)" if self.pairs == "online" else "1"))
+        check_number(self, "tau", lambda v: 0.0 <= v <= 1.0, "must be a number in [0, 1] (the reward's score scale)",
+                     kind)
         for name in ("beta", "reweight_c"):
-            if not number(name):
-                raise bad(name, "must be a finite number")
-        if self.beta <= 0:
-            raise bad("beta", "must be positive")
-        if self.reweight_c < 1:  # S ≤ 1, so C ≥ 1 keeps β_w ≥ 0 (Eq. 14); a negative β_w flips the preference
-            raise bad("reweight_c", "must be at least 1 (C - S >= 0)")
-        if not isinstance(self.reweight, bool):
-            raise bad("reweight", "must be true or false")
+            check_number(self, name, finite, "must be a finite number", kind)
+        check_number(self, "beta", lambda v: v > 0, "must be positive", kind)
+        # S ≤ 1, so C ≥ 1 keeps β_w ≥ 0 (Eq. 14); a negative β_w flips the preference
+        check_number(self, "reweight_c", lambda v: v >= 1, "must be at least 1 (C - S >= 0)", kind)
+        check_flag(self, "reweight", kind)
         if self.reweight and self.pairs == "offline":
             raise TrustmotionError("SoPo's reweighting measures x^w against the online samples, which pairs=offline "
                                    "does not draw: set reweight=false", param="set")
-        if self.dpo_scale is not None and (not number("dpo_scale") or self.dpo_scale <= 0):
-            raise bad("dpo_scale", "must be a positive number (or null: T)")
-        steps = self.online_steps
-        if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
-            raise bad("online_steps", "must be a positive integer (or null: the generator's own)")
-        if self.online_guidance is not None and not number("online_guidance"):
-            raise bad("online_guidance", "must be a finite number (or null: the generator's default)")
+        if self.dpo_scale is not None:
+            check_number(self, "dpo_scale", lambda v: v > 0, "must be a positive number (or null: T)", kind)
+        if self.online_steps is not None:
+            check_integer(self, "online_steps", 1, kind, "must be a positive integer (or null: the generator's own)")
+        if self.online_guidance is not None:
+            check_number(self, "online_guidance", finite,
+                         "must be a finite number (or null: the generator's default)", kind)
         if self.online_precision not in PRECISIONS:
-            raise bad("online_precision", f"must be one of {', '.join(PRECISIONS)}")
+            raise option_error("online_precision", self.online_precision, f"must be one of {', '.join(PRECISIONS)}",
+                               kind)
 
 
 def load_sopo_config(name_or_path: str | Path) -> dict[str, Any]:

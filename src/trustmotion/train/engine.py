@@ -78,27 +78,27 @@ class FitConfig:
         check_flag(self, "progress")
 
 
-def option_error(name: str, value: Any, why: str) -> TrustmotionError:
-    """The error of a bad training option: the CLI adds that ``--set`` sets it."""
-    return TrustmotionError(f"training option {name} {why}, got {value!r}", param="set")
+def option_error(name: str, value: Any, why: str, kind: str = "training option") -> TrustmotionError:
+    """The error of a bad option (``kind``: whose option it is): the CLI adds that ``--set`` sets it."""
+    return TrustmotionError(f"{kind} {name} {why}, got {value!r}", param="set")
 
 
-def check_integer(cfg: Any, name: str, low: int) -> None:
+def check_integer(cfg: Any, name: str, low: int, kind: str = "training option", why: str | None = None) -> None:
     value = getattr(cfg, name)
     if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < low:
-        raise option_error(name, value, f"must be an integer of at least {low}")
+        raise option_error(name, value, why or f"must be an integer of at least {low}", kind)
 
 
-def check_number(cfg: Any, name: str, ok: Callable[[float], bool], why: str) -> None:
+def check_number(cfg: Any, name: str, ok: Callable[[float], bool], why: str, kind: str = "training option") -> None:
     """A finite real number (not a bool) for which ``ok`` holds."""
     value = getattr(cfg, name)
     if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value) or not ok(value):
-        raise option_error(name, value, why)
+        raise option_error(name, value, why, kind)
 
 
-def check_flag(cfg: Any, name: str) -> None:
+def check_flag(cfg: Any, name: str, kind: str = "training option") -> None:
     if not isinstance(getattr(cfg, name), bool):
-        raise option_error(name, getattr(cfg, name), "must be true or false")
+        raise option_error(name, getattr(cfg, name), "must be true or false", kind)
 
 
 def lr_at(cfg: Any, step: int) -> float:

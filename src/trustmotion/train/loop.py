@@ -192,9 +192,8 @@ def validate(
 
 
 def check_word_drop(model: nn.Module, cfg: TrainConfig) -> None:
-    """``word_drop`` is a rate, and only a DiP with the sentence slot can read a caption without its words."""
-    if not 0 <= cfg.word_drop <= 1:  # NaN too
-        raise TrustmotionError(f"word_drop must be in [0, 1], got {cfg.word_drop}", param="word_drop")
+    """Only a DiP with the sentence slot can read a caption without its words (that ``word_drop`` is a rate,
+    ``TrainConfig.check`` says)."""
     if cfg.word_drop and getattr(model, "sentence", None) is None:
         raise TrustmotionError("word_drop needs a DiP with the sentence slot (model config sentence_token: true)",
                                param="word_drop")
