@@ -118,12 +118,12 @@ def measure_rep(gen: Any, evaluator: Any, clips: list, seed: int, smooths: list[
     every = list(range(len(clips)))
 
     def generate(constraints: list[Any], idx: list[int], default: bool = False) -> list[np.ndarray]:
+        """Edited motions, with the default smoothing or (for the rows that smooth after, per setting) none."""
         out: list[np.ndarray] = []
-        for a in range(0, len(idx), batch):  # unsmoothed: smoothing is applied after, per row
+        for a in range(0, len(idx), batch):
             part = idx[a: a + batch]
-            b = E.edit_generate(gen, [prompts[k] for k in part], [constraints[k] for k in part], seed=seed + a,
-                                smooth=0)
-            out += [E.smooth_seams(f, constraints[k]) if default else f for f, k in zip(b.features, part, strict=True)]
+            out += E.edit_generate(gen, [prompts[k] for k in part], [constraints[k] for k in part], seed=seed + a,
+                                   smooth=E.SEAM_SMOOTH_FRAMES if default else 0).features
         return out
 
     def plain(idx: list[int]) -> list[np.ndarray]:
